@@ -1,0 +1,5 @@
+import sys
+
+from givnav.cli import main
+
+sys.exit(main())

@@ -1,0 +1,140 @@
+"""givnav CSV: one header row of named columns, one row per epoch, a `# frame:` comment first.
+
+Primary columns (read back exactly, float64 printed with 17 significant digits):
+  t_gps; positions ecef_x,ecef_y,ecef_z [m] | lat_deg,lon_deg,h_m | e_m,n_m,u_m [m] | x_m,y_m,z_m;
+  velocity vel_x.. (ECEF) or vel_e,vel_n,vel_u [m/s]; quaternion qw,qx,qy,qz;
+  covariance cov_11,cov_22,cov_33,cov_12,cov_13,cov_23 [m^2] in the frame's axes (ENU for LLH).
+Convenience columns for global frames (ignored on reading when primary ones exist):
+  lat_deg,lon_deg,h_m; std_e,std_n,std_u [m]; vel_e,vel_n,vel_u [m/s].
+Any other column is a per-epoch extra (n_sat, pdop, ...).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from givnav.errors import format_error
+from givnav.trajectory import Frame, Trajectory
+
+_POS = {"ecef": ["ecef_x", "ecef_y", "ecef_z"], "llh": ["lat_deg", "lon_deg", "h_m"],
+        "enu": ["e_m", "n_m", "u_m"], "local": ["x_m", "y_m", "z_m"]}
+_VEL = {"ecef": ["vel_x", "vel_y", "vel_z"], "llh": ["vel_e", "vel_n", "vel_u"],
+        "enu": ["vel_e", "vel_n", "vel_u"], "local": ["vel_x", "vel_y", "vel_z"]}
+_COV = ["cov_11", "cov_22", "cov_33", "cov_12", "cov_13", "cov_23"]
+_COV_IDX = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
+
+
+def write_csv(traj: Trajectory, path) -> Path:
+    path = Path(path)
+    kind = traj.frame.kind
+    cols, names = [traj.t], ["t_gps"]
+    pos = traj.pos.copy()
+    if kind == "llh":
+        pos[:, :2] = np.degrees(pos[:, :2])
+    cols += list(pos.T)
+    names += _POS[kind]
+    if traj.vel is not None:
+        cols += list(traj.vel.T)
+        names += _VEL[kind]
+    if traj.quat is not None:
+        cols += list(traj.quat.T)
+        names += ["qw", "qx", "qy", "qz"]
+    if traj.cov is not None:
+        cols += [traj.cov[:, i, j] for i, j in _COV_IDX]
+        names += _COV
+    if kind == "ecef":
+        enu = traj.to_llh()
+        cols += [np.degrees(enu.pos[:, 0]), np.degrees(enu.pos[:, 1]), enu.pos[:, 2]]
+        names += ["lat_deg", "lon_deg", "h_m"]
+        if enu.vel is not None:
+            cols += list(enu.vel.T)
+            names += ["vel_e", "vel_n", "vel_u"]
+        if enu.cov is not None:
+            cols += [np.sqrt(enu.cov[:, i, i]) for i in range(3)]
+            names += ["std_e", "std_n", "std_u"]
+    elif kind in ("enu", "llh") and traj.cov is not None:
+        cols += [np.sqrt(traj.cov[:, i, i]) for i in range(3)]
+        names += ["std_e", "std_n", "std_u"]
+    for k, v in traj.extra.items():
+        if k in names:
+            continue
+        cols.append(np.asarray(v, dtype=float))
+        names.append(k)
+    a = np.column_stack(cols) if cols else np.empty((0, 0))
+    with open(path, "w") as f:
+        f.write(f"# frame: {traj.frame.describe()}\n")
+        f.write(",".join(names) + "\n")
+        np.savetxt(f, a, fmt="%.17g", delimiter=",")
+    return path
+
+
+def read_csv(path, name: str | None = None) -> Trajectory:
+    path = Path(path)
+    frame = None
+    header = None
+    data_start = 0
+    lines = path.read_text().splitlines()
+    for i, line in enumerate(lines):
+        s = line.strip()
+        if s.startswith("#"):
+            if s[1:].strip().startswith("frame:"):
+                frame = Frame.parse(s[1:].strip()[6:])
+            continue
+        if s:
+            header = [c.strip() for c in s.split(",")]
+            data_start = i + 1
+            break
+    if header is None:
+        raise format_error(path, None, "no header row")
+    if "t_gps" not in header:
+        raise format_error(path, data_start, f"header has no 't_gps' column: {header}")
+    rows = []
+    for j, line in enumerate(lines[data_start:], data_start + 1):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        parts = line.split(",")
+        if len(parts) != len(header):
+            raise format_error(path, j, f"expected {len(header)} columns, got {len(parts)}")
+        try:
+            rows.append([float(v) if v.strip() else np.nan for v in parts])
+        except ValueError:
+            raise format_error(path, j, f"non-numeric value in {line!r}") from None
+    a = np.array(rows, dtype=float).reshape(-1, len(header))
+    col = {c: a[:, k] for k, c in enumerate(header)}
+    if frame is None:
+        frame = Frame.ecef() if "ecef_x" in col else Frame.llh() if "lat_deg" in col else None
+        if frame is None:
+            raise format_error(path, data_start, "no '# frame:' line and no ecef_x or lat_deg columns")
+    kind = frame.kind
+    missing = [c for c in _POS[kind] if c not in col]
+    if missing:
+        raise format_error(path, data_start, f"frame {kind} needs columns {missing}")
+    pos = np.column_stack([col[c] for c in _POS[kind]])
+    if kind == "llh":
+        pos[:, :2] = np.radians(pos[:, :2])
+    used = {"t_gps", *_POS[kind]}
+    vel = None
+    if all(c in col for c in _VEL[kind]):
+        vel = np.column_stack([col[c] for c in _VEL[kind]])
+        used |= set(_VEL[kind])
+    quat = None
+    if all(c in col for c in ("qw", "qx", "qy", "qz")):
+        quat = np.column_stack([col[c] for c in ("qw", "qx", "qy", "qz")])
+        used |= {"qw", "qx", "qy", "qz"}
+    cov = None
+    if all(c in col for c in _COV):
+        cov = np.empty((a.shape[0], 3, 3))
+        for c, (i, j) in zip(_COV, _COV_IDX):
+            cov[:, i, j] = cov[:, j, i] = col[c]
+        used |= set(_COV)
+    elif kind != "ecef" and all(c in col for c in ("std_e", "std_n", "std_u")):
+        cov = np.zeros((a.shape[0], 3, 3))
+        for i, c in enumerate(("std_e", "std_n", "std_u")):
+            cov[:, i, i] = col[c] ** 2
+    if kind == "ecef":
+        used |= {"lat_deg", "lon_deg", "h_m", "std_e", "std_n", "std_u", "vel_e", "vel_n", "vel_u"}
+    elif cov is not None:
+        used |= {"std_e", "std_n", "std_u"}
+    extra = {c: col[c] for c in header if c not in used}
+    return Trajectory(col["t_gps"], pos, frame, vel=vel, quat=quat, cov=cov, extra=extra, name=name or path.stem)
