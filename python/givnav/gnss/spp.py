@@ -1,0 +1,406 @@
+"""Pseudorange single point positioning: iterative weighted least squares at transmit time,
+batched over all epochs at once (no per-epoch or per-satellite Python loops).
+
+Model per observation i of epoch k (RTKLIB's pntpos model):
+    P_i = |r_s - r_k| + Sagnac_i + c*dt_k,sys(i) - c*dts_i + I_i + T_i + e_i,
+    var(e_i) = f_sys^2 (a^2 + b^2 / sin^2 el_i)            (elevation weighting), or
+    var(e_i) = f_sys^2 (a^2 + c_cn0^2 * 10^(-C/N0_i / 10))  (C/N0 weighting, phones).
+One receiver clock per constellation absorbs the inter-system biases. RAIM/FDE: a chi-square
+test on the weighted residuals, excluding the worst satellite and re-solving while it fails.
+Receiver velocity follows from Doppler with one common clock drift.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from givnav import geodesy
+from givnav.errors import ConfigError, DataError
+from givnav.gnss import corrections, ephemeris
+from givnav.gnss.constants import C_LIGHT, CODE_PRIORITY, OMEGA_E_GPS, carrier_frequency
+from givnav.gnss.rinex_nav import NavData
+from givnav.gnss.rinex_obs import ObsData
+from givnav.trajectory import Frame, Trajectory
+
+STATUS_UNSOLVED, STATUS_OK, STATUS_CHI2_FAILED = 0, 1, 2
+REASONS = {0: "", 1: "too few satellites", 2: "geometry (GDOP too large)", 3: "no convergence",
+           4: "chi-square test failed after exclusions (kept, flagged)"}
+
+
+@dataclass
+class SppConfig:
+    systems: str = "GREC J".replace(" ", "")
+    elevation_mask_deg: float = 10.0
+    weighting: str = "elevation"  # or "cn0"
+    code_sigma_a_m: float = 0.3
+    code_sigma_b_m: float = 0.3
+    cn0_sigma_m: float = 150.0  # sigma^2 term c^2 10^(-C/N0/10): ~3.0 m at 34 dB-Hz
+    system_factor: dict = field(default_factory=lambda: {"G": 1.0, "E": 1.0, "C": 1.0, "J": 1.0, "R": 1.5})
+    min_cn0_dbhz: float = 0.0
+    ionosphere: bool = True
+    troposphere: bool = True
+    raim: bool = True
+    chi2_alpha: float = 1e-3
+    max_exclusions: int = 6
+    max_gdop: float = 30.0
+    max_iterations: int = 12
+    doppler_sigma_mps: float = 0.1
+    keep_chi2_failures: bool = True
+
+    def validate(self):
+        if not set(self.systems) <= set("GRECJ"):
+            raise ConfigError(f"systems: {self.systems!r} has letters outside G R E C J")
+        if self.weighting not in ("elevation", "cn0"):
+            raise ConfigError(f"weighting: expected 'elevation' or 'cn0', got {self.weighting!r}")
+        if not 0 <= self.elevation_mask_deg < 90:
+            raise ConfigError(f"elevation_mask_deg: {self.elevation_mask_deg} is not in [0, 90)")
+        if min(self.code_sigma_a_m, self.code_sigma_b_m) < 0:
+            raise ConfigError("code_sigma_a_m / code_sigma_b_m must be >= 0")
+
+    @staticmethod
+    def smartphone(**kw) -> "SppConfig":
+        """Defaults for phone pseudoranges: C/N0 weighting, looser code noise."""
+        base = dict(weighting="cn0", code_sigma_a_m=1.0, cn0_sigma_m=300.0, min_cn0_dbhz=18.0, max_exclusions=8,
+                    doppler_sigma_mps=0.3)
+        base.update(kw)
+        return SppConfig(**base)
+
+
+@dataclass
+class SppResult:
+    t: np.ndarray  # (E,) GPS s, every epoch of the file
+    ecef: np.ndarray  # (E,3) m (NaN where unsolved)
+    cov_ecef: np.ndarray  # (E,3,3) m^2
+    clock_m: np.ndarray  # (E, n_sys) receiver clock per system [m]
+    systems: str
+    n_sat: np.ndarray
+    gdop: np.ndarray
+    pdop: np.ndarray
+    hdop: np.ndarray
+    vdop: np.ndarray
+    status: np.ndarray  # 0 unsolved, 1 ok, 2 chi-square failed (kept)
+    reason: np.ndarray  # code into REASONS
+    vel_ecef: np.ndarray  # (E,3) m/s, NaN without Doppler
+    vel_cov_ecef: np.ndarray
+    n_excluded: np.ndarray
+    missing_nav: dict = field(default_factory=dict)  # system -> observations without ephemeris
+
+    @property
+    def solved(self) -> np.ndarray:
+        return self.status > 0
+
+    def to_trajectory(self, include_unsolved: bool = False) -> Trajectory:
+        m = np.ones(self.t.size, bool) if include_unsolved else self.solved
+        has_vel = np.isfinite(self.vel_ecef[m]).all(axis=1)
+        vel = self.vel_ecef[m] if has_vel.any() else None
+        extra = {"n_sat": self.n_sat[m], "pdop": self.pdop[m], "hdop": self.hdop[m], "gdop": self.gdop[m],
+                 "status": self.status[m], "n_excluded": self.n_excluded[m]}
+        return Trajectory(self.t[m], self.ecef[m], Frame.ecef(), vel=vel, cov=self.cov_ecef[m], extra=extra, name="spp")
+
+    def summary(self) -> str:
+        n = self.t.size
+        s = int(self.solved.sum())
+        parts = [f"{s}/{n} epochs solved ({100.0 * s / max(n, 1):.1f}%)"]
+        for code, text in REASONS.items():
+            k = int(np.sum(self.reason == code))
+            if code and k:
+                parts.append(f"{k} {text}")
+        for sys_, k in self.missing_nav.items():
+            if k:
+                parts.append(f"{k} {sys_} observations without a usable ephemeris")
+        return "; ".join(parts)
+
+
+def _chi2_quantile(dof: np.ndarray, alpha: float) -> np.ndarray:
+    """Upper-tail chi-square quantile (Wilson-Hilferty; within 1% of the exact value here)."""
+    from statistics import NormalDist
+
+    z = NormalDist().inv_cdf(1.0 - alpha)
+    d = np.maximum(dof, 1).astype(float)
+    return d * (1.0 - 2.0 / (9.0 * d) + z * np.sqrt(2.0 / (9.0 * d))) ** 3
+
+
+def _pick(block, codes):
+    out = None
+    for c in codes:
+        col = block.column(c)
+        if col is None:
+            continue
+        out = col.copy() if out is None else np.where(np.isfinite(out), out, col)
+    return out
+
+
+@dataclass
+class _Obs:
+    ep: np.ndarray
+    sysi: np.ndarray
+    P: np.ndarray
+    D: np.ndarray
+    cn0: np.ndarray
+    freq: np.ndarray
+    rs: np.ndarray
+    vs: np.ndarray
+    dts: np.ndarray
+    ddts: np.ndarray
+    sys_factor: np.ndarray
+
+
+def _gather(obs: ObsData, nav: NavData, cfg: SppConfig):
+    systems = [s for s in "GRECJ" if s in cfg.systems and s in obs.blocks and s in nav.tables]
+    if not systems:
+        have_o, have_n = "".join(obs.blocks), "".join(nav.tables)
+        raise DataError(f"no constellation in common: observations {have_o}, navigation {have_n}, requested {cfg.systems}")
+    parts, missing = [], {}
+    for si, s in enumerate(systems):
+        b = obs.blocks[s]
+        pcodes, dcodes, scodes = CODE_PRIORITY[s]
+        P = _pick(b, pcodes)
+        if P is None:
+            continue
+        D = _pick(b, dcodes)
+        S = _pick(b, scodes)
+        D = np.full(P.shape, np.nan) if D is None else D
+        S = np.full(P.shape, np.nan) if S is None else S
+        ok = np.isfinite(P) & (P > 1.0e7) & (P < 6.0e7)
+        if cfg.min_cn0_dbhz > 0:
+            ok &= ~(S < cfg.min_cn0_dbhz)
+        ep, prn = b.epoch[ok], b.prn[ok]
+        P, D, S = P[ok], D[ok], S[ok]
+        t_rx = obs.t[ep]
+        t_tx = t_rx - P / C_LIGHT
+        idx, tab = ephemeris.select(nav.tables[s], prn, t_tx)
+        have = idx >= 0
+        missing[s] = int(np.sum(~have))
+        ep, prn, P, D, S, t_tx, idx = ep[have], prn[have], P[have], D[have], S[have], t_tx[have], idx[have]
+        _, dts0 = ephemeris.sat_state(tab, idx, t_tx, prn)
+        t_tx = t_tx - dts0
+        rs, dts, vs, ddts = ephemeris.sat_state(tab, idx, t_tx, prn, velocity=True)
+        if s == "R":
+            k = np.array([obs.glonass_slots.get(f"R{p:02d}", np.nan) for p in prn]) if obs.glonass_slots else None
+            if k is None or np.isnan(k).any():
+                kk = {int(p): f for p, f in zip(tab.prn, tab["freq"])}
+                k = np.array([kk.get(int(p), 0.0) for p in prn])
+            freq = carrier_frequency("R", k)
+        else:
+            freq = np.full(P.shape, carrier_frequency(s))
+        parts.append(_Obs(ep, np.full(ep.shape, si), P, D, S, freq, rs, vs, dts, ddts,
+                          np.full(ep.shape, cfg.system_factor.get(s, 1.0))))
+    if not parts:
+        raise DataError("no usable pseudoranges for the requested systems")
+    cat = {f: np.concatenate([getattr(p, f) for p in parts]) for f in _Obs.__dataclass_fields__}
+    order = np.argsort(cat["ep"], kind="stable")
+    return _Obs(**{k: v[order] for k, v in cat.items()}), systems, missing
+
+
+def _normal(ep, E, H, w, r):
+    """Per-epoch normal equations N = sum w h h^T, b = sum w h r, via bincount (vectorised)."""
+    k = H.shape[1]
+    N = np.empty((E, k, k))
+    b = np.empty((E, k))
+    for i in range(k):
+        wh = w * H[:, i]
+        b[:, i] = np.bincount(ep, weights=wh * r, minlength=E)
+        for j in range(i, k):
+            N[:, i, j] = N[:, j, i] = np.bincount(ep, weights=wh * H[:, j], minlength=E)
+    return N, b
+
+
+def solve_spp(obs: ObsData, nav: NavData, config: SppConfig | None = None) -> SppResult:
+    """SPP for every epoch of ``obs``; unsolved epochs are kept with a reason."""
+    cfg = config or SppConfig()
+    cfg.validate()
+    o, systems, missing = _gather(obs, nav, cfg)
+    E = obs.n_epochs
+    ns = len(systems)
+    k = 3 + ns
+    M = o.ep.size
+    x = np.zeros((E, k))
+    if obs.approx_ecef is not None:
+        x[:, :3] = obs.approx_ecef
+    onehot = np.zeros((M, ns))
+    onehot[np.arange(M), o.sysi] = 1.0
+    active = np.ones(M, bool)
+    mask_el = np.radians(cfg.elevation_mask_deg)
+    iono_coef = nav.iono_gps
+
+    def model(x):
+        rr = x[o.ep, :3]
+        d = o.rs - rr
+        geo = np.linalg.norm(d, axis=1)
+        los = d / geo[:, None]
+        rho = geo + OMEGA_E_GPS * (o.rs[:, 0] * rr[:, 1] - o.rs[:, 1] * rr[:, 0]) / C_LIGHT
+        plausible = np.linalg.norm(rr, axis=1) > 6.0e6
+        llh = geodesy.ecef_to_llh(np.where(plausible[:, None], rr, [6378137.0, 0, 0]))
+        az, el = corrections.az_el(llh, los)
+        el = np.where(plausible, el, np.pi / 2)
+        corr = np.zeros(M)
+        if cfg.ionosphere:
+            corr += np.where(plausible, corrections.klobuchar(obs.t[o.ep], llh, az, el, iono_coef) * corrections.iono_scale(o.freq), 0.0)
+        if cfg.troposphere:
+            corr += np.where(plausible, corrections.saastamoinen(llh, el), 0.0)
+        clk = np.sum(x[o.ep, 3:] * onehot, axis=1)
+        res = o.P - (rho + clk - C_LIGHT * o.dts + corr)
+        s_el = np.maximum(np.sin(el), 0.05)
+        if cfg.weighting == "cn0":
+            cn0 = np.where(np.isfinite(o.cn0), o.cn0, 30.0)
+            var = cfg.code_sigma_a_m**2 + cfg.cn0_sigma_m**2 * 10.0 ** (-cn0 / 10.0) / s_el**2
+        else:
+            var = cfg.code_sigma_a_m**2 + cfg.code_sigma_b_m**2 / s_el**2
+        var = var * o.sys_factor**2
+        use = active & (el >= mask_el)
+        H = np.column_stack([-los, onehot])
+        return res, var, use, H, el
+
+    def iterate(x, n_iter):
+        conv = np.zeros(E, bool)
+        for _ in range(n_iter):
+            res, var, use, H, el = model(x)
+            w = np.where(use, 1.0 / var, 0.0)
+            N, b = _normal(o.ep, E, H, w, res)
+            nuse = np.bincount(o.ep, weights=use.astype(float), minlength=E)
+            present = np.diagonal(N, axis1=1, axis2=2)[:, 3:] > 0
+            kk = 3 + present.sum(axis=1)
+            solvable = nuse >= kk
+            idx = np.arange(ns)
+            N[:, 3 + idx, 3 + idx] += np.where(present, 0.0, 1.0)
+            N[~solvable] = np.eye(k)
+            b[~solvable] = 0.0
+            try:
+                dx = np.linalg.solve(N, b[..., None])[..., 0]
+            except np.linalg.LinAlgError:
+                dx = np.zeros_like(b)
+                for e in range(E):
+                    try:
+                        dx[e] = np.linalg.solve(N[e], b[e])
+                    except np.linalg.LinAlgError:
+                        solvable[e] = False
+            x = x + dx
+            conv = np.linalg.norm(dx[:, :3], axis=1) < 1e-3
+            if conv[solvable].all():
+                break
+        return x, conv, solvable
+
+    x, conv, solvable = iterate(x, cfg.max_iterations)
+    n_excl = np.zeros(E, int)
+    chi_fail = np.zeros(E, bool)
+    if cfg.raim:
+        for _round in range(cfg.max_exclusions + 1):
+            res, var, use, H, el = model(x)
+            z2 = np.where(use, res * res / var, 0.0)
+            chi2 = np.bincount(o.ep, weights=z2, minlength=E)
+            nuse = np.bincount(o.ep, weights=use.astype(float), minlength=E)
+            nsys = np.zeros(E)
+            for si in range(ns):
+                nsys += np.bincount(o.ep, weights=(use & (o.sysi == si)).astype(float), minlength=E) > 0
+            dof = nuse - 3 - nsys
+            chi_fail = solvable & (dof > 0) & (chi2 > _chi2_quantile(dof, cfg.chi2_alpha))
+            can = chi_fail & (dof >= 2)
+            if _round == cfg.max_exclusions or not can.any():
+                break
+            # exclude, per failing epoch, the observation with the largest normalised residual
+            score = np.where(use & can[o.ep], z2, -1.0)
+            best = np.full(E, -1.0)
+            np.maximum.at(best, o.ep, score)
+            worst = (score == best[o.ep]) & (score > 0)
+            first = np.zeros(M, bool)
+            wi = np.flatnonzero(worst)
+            _, uniq = np.unique(o.ep[wi], return_index=True)
+            first[wi[uniq]] = True
+            active &= ~first
+            n_excl += np.bincount(o.ep[first], minlength=E)
+            x, conv2, solvable = iterate(x, 4)
+            conv = conv | conv2
+    # final statistics, covariance and DOP
+    res, var, use, H, el = model(x)
+    w = np.where(use, 1.0 / var, 0.0)
+    N, _ = _normal(o.ep, E, H, w, res)
+    G, _ = _normal(o.ep, E, H, use.astype(float), res)
+    nuse = np.bincount(o.ep, weights=use.astype(float), minlength=E).astype(int)
+    present = np.diagonal(N, axis1=1, axis2=2)[:, 3:] > 0
+    idx = np.arange(ns)
+    N[:, 3 + idx, 3 + idx] += np.where(present, 0.0, 1.0)
+    G[:, 3 + idx, 3 + idx] += np.where(present, 0.0, 1.0)
+    kk = 3 + present.sum(axis=1)
+    solvable &= nuse >= kk
+    N[~solvable] = np.eye(k)
+    G[~solvable] = np.eye(k)
+    Q = np.linalg.inv(N)
+    Qg = np.linalg.inv(G)
+    llh = geodesy.ecef_to_llh(np.where(solvable[:, None], x[:, :3], [6378137.0, 0, 0]))
+    R = geodesy.enu_rotation(llh)
+    Qenu = np.einsum("nij,njk,nlk->nil", R, Qg[:, :3, :3], R)
+    gdop = np.sqrt(np.trace(Qg, axis1=1, axis2=2) - np.where(present, 0.0, 1.0).sum(axis=1))
+    pdop = np.sqrt(np.trace(Qenu, axis1=1, axis2=2))
+    hdop = np.sqrt(Qenu[:, 0, 0] + Qenu[:, 1, 1])
+    vdop = np.sqrt(Qenu[:, 2, 2])
+    z2 = np.where(use, res * res / var, 0.0)
+    dof = nuse - kk
+    s0 = np.bincount(o.ep, weights=z2, minlength=E) / np.maximum(dof, 1)
+    scale = np.where(dof >= 3, np.maximum(s0, 1.0), 1.0)
+    cov = Q[:, :3, :3] * scale[:, None, None]
+
+    status = np.full(E, STATUS_OK)
+    reason = np.zeros(E, int)
+    reason[chi_fail] = 4
+    status[chi_fail] = STATUS_CHI2_FAILED if cfg.keep_chi2_failures else STATUS_UNSOLVED
+    bad_conv = solvable & ~conv
+    reason[bad_conv] = 3
+    reason[solvable & (gdop > cfg.max_gdop)] = 2
+    reason[~solvable] = 1
+    status[np.isin(reason, (1, 2, 3))] = STATUS_UNSOLVED
+    ok = status > 0
+    ecef = np.where(ok[:, None], x[:, :3], np.nan)
+
+    vel, vcov = _doppler_velocity(o, E, x, use, ok, cfg)
+    return SppResult(obs.t.copy(), ecef, cov, np.where(ok[:, None], x[:, 3:], np.nan), "".join(systems),
+                     nuse, gdop, pdop, hdop, vdop, status, reason, vel, vcov, n_excl, missing)
+
+
+def _doppler_velocity(o: _Obs, E: int, x: np.ndarray, use: np.ndarray, ok: np.ndarray, cfg: SppConfig):
+    """Receiver velocity [m/s] and its covariance from Doppler (one common clock drift)."""
+    vel = np.full((E, 3), np.nan)
+    vcov = np.full((E, 3, 3), np.nan)
+    dm = use & np.isfinite(o.D) & ok[o.ep]
+    if not dm.any():
+        return vel, vcov
+    rr = x[o.ep, :3]
+    d = o.rs - rr
+    los = d / np.linalg.norm(d, axis=1)[:, None]
+    rate = -o.D * C_LIGHT / o.freq
+    v = np.zeros((E, 4))
+    active = dm.copy()
+    for rnd in range(4):
+        pred = np.sum(los * (o.vs - v[o.ep, :3]), axis=1) + v[o.ep, 3] - C_LIGHT * o.ddts
+        res = rate - pred
+        H = np.column_stack([-los, np.ones(o.ep.size)])
+        w = np.where(active, 1.0 / cfg.doppler_sigma_mps**2, 0.0)
+        N, b = _normal(o.ep, E, H, w, res)
+        n = np.bincount(o.ep, weights=active.astype(float), minlength=E)
+        good = n >= 5
+        N[~good] = np.eye(4)
+        b[~good] = 0
+        v = v + np.linalg.solve(N, b[..., None])[..., 0]
+        pred = np.sum(los * (o.vs - v[o.ep, :3]), axis=1) + v[o.ep, 3] - C_LIGHT * o.ddts
+        res = rate - pred
+        z2 = np.where(active, (res / cfg.doppler_sigma_mps) ** 2, 0.0)
+        chi2 = np.bincount(o.ep, weights=z2, minlength=E)
+        fail = good & (chi2 > _chi2_quantile(n - 4, cfg.chi2_alpha)) & (n >= 6)
+        if not fail.any() or rnd == 3:
+            break
+        score = np.where(active & fail[o.ep], z2, -1.0)
+        best = np.full(E, -1.0)
+        np.maximum.at(best, o.ep, score)
+        worst = np.flatnonzero((score == best[o.ep]) & (score > 0))
+        _, uniq = np.unique(o.ep[worst], return_index=True)
+        active[worst[uniq]] = False
+    n = np.bincount(o.ep, weights=active.astype(float), minlength=E)
+    dof = np.maximum(n - 4, 1)
+    chi2 = np.bincount(o.ep, weights=np.where(active, (res / cfg.doppler_sigma_mps) ** 2, 0.0), minlength=E)
+    s0 = chi2 / dof
+    # a velocity whose residuals still fail the test is not reported: better none than wrong
+    good = (n >= 6) & (chi2 <= _chi2_quantile(n - 4, cfg.chi2_alpha))
+    Q = np.linalg.inv(N)[:, :3, :3] * (cfg.doppler_sigma_mps**2) * np.maximum(s0, 1.0)[:, None, None] / cfg.doppler_sigma_mps**2
+    vel[good] = v[good, :3]
+    vcov[good] = Q[good]
+    return vel, vcov
