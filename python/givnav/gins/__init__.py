@@ -1,0 +1,9 @@
+"""Loosely coupled GNSS/IMU integration (paper §3, eq. 7-11): INS mechanization and the
+21-state adaptive error-state Kalman filter run in the Rust core; this package prepares the
+logs (units, mounting, alignment) and shapes the result."""
+from givnav.gins.alignment import Alignment, align
+from givnav.gins.config import GinsConfig, ImuSpec
+from givnav.gins.engine import GinsResult, GnssFixes, run
+from givnav.gins.imu import ImuLog
+
+__all__ = ["GinsConfig", "ImuSpec", "ImuLog", "GnssFixes", "GinsResult", "Alignment", "align", "run"]

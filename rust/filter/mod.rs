@@ -1,0 +1,7 @@
+//! Kalman filters: the 21-state loosely coupled GNSS/INS error-state filter (paper eq. 7-11)
+//! and the adaptive measurement-noise estimator (eq. 10-11), built to be shared with the
+//! visual fusion filter (eq. 12-13).
+pub mod adaptive;
+pub mod config;
+pub mod gins;
+pub mod gins_batch;

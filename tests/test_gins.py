@@ -1,0 +1,129 @@
+"""GNSS/IMU filter: bindings' error handling, real phone-grade data (comma2k19), outages."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import givnav
+from givnav import _core, gins
+from givnav.gins import GinsConfig, GnssFixes, ImuLog
+from givnav.gins.config import BMI260
+from tests.conftest import data_path
+
+
+def _comma():
+    from givnav.io import comma2k19 as cm
+
+    seg = data_path("gins", "comma2k19_ex1")
+    t, g, a = cm.read_imu(seg)
+    ub = cm.read_ublox(seg)
+    return ImuLog.from_rates(t, g, a), ub, cm.read_truth(seg)
+
+
+def _h_rmse(tr, truth):
+    ref = truth.to_llh().pos[0]
+    te, e = truth.to_enu(ref), tr.to_enu(ref)
+    m = (e.t >= te.t[0]) & (e.t <= te.t[-1])
+    tru = np.column_stack([np.interp(e.t[m], te.t, te.pos[:, i]) for i in range(3)])
+    d = e.pos[m] - tru
+    return float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2)))
+
+
+def test_bmi260_preset_units():
+    core = GinsConfig(imu=BMI260).to_core()
+    # 0.008 dps/sqrt(Hz) = 1.396e-4 rad/sqrt(s); 160 ug/sqrt(Hz) = 1.569e-3 m/s/sqrt(s)
+    assert core["arw_rad_per_sqrt_s"] == pytest.approx(np.radians(0.008), rel=1e-9)
+    assert core["vrw_mps_per_sqrt_s"] == pytest.approx(160e-6 * 9.80665, rel=1e-9)
+    assert core["accel_bias_std_mps2"] == pytest.approx(0.020 * 9.80665)
+    assert core["gyro_scale_std"] == pytest.approx(0.004)
+
+
+def test_comma2k19_filter_no_worse_than_ublox():
+    imu, ub, truth = _comma()
+    fixes = GnssFixes.from_trajectory(ub, default_std_m=(2.0, 2.0, 30.0), default_vel_std_mps=0.2)
+    base = _h_rmse(ub, truth)
+    ekf = gins.run(imu, fixes, GinsConfig(adaptive=False))
+    akf = gins.run(imu, fixes, GinsConfig(adaptive=True))
+    assert ekf.accepted_fraction > 0.95
+    h_ekf = _h_rmse(ekf.trajectory(at=ub.t), truth)
+    h_akf = _h_rmse(akf.trajectory(at=ub.t), truth)
+    # measured here: u-blox 2.09 m (a ~2 m north offset to the camera reference dominates),
+    # EKF 2.02 m, AKF 2.13 m
+    assert h_ekf <= base
+    assert h_akf <= 1.05 * base
+    assert np.isfinite(akf.llh).all() and np.all(akf.std[:, :9] > 0)
+
+
+def test_comma2k19_outage_bridging():
+    imu, ub, truth = _comma()
+    fixes = GnssFixes.from_trajectory(ub, default_std_m=(2.0, 2.0, 30.0), default_vel_std_mps=0.2)
+    cut = fixes.with_outages(every_s=30.0, length_s=10.0, start_after_s=15.0)
+    assert len(cut.t) < len(fixes.t) - 150
+    r = gins.run(imu, cut, GinsConfig(adaptive=False))
+    # 10 s phone-grade coasting at highway speed: the integrated track stays within ~10 m
+    assert _h_rmse(r.trajectory(), truth) < 10.0
+
+
+def _tiny_inputs():
+    t = np.arange(0, 2, 0.01) + 1e9
+    imu = np.zeros((t.size, 7))
+    imu[:, 0] = t
+    imu[:, 6] = -9.8 * 0.01
+    gnss = np.array([[t[50], 0.6, 1.0, 10.0, 1.0, 1.0, 2.0]])
+    return imu, gnss, np.empty((0, 7)), t[1], [0.6, 1.0, 10.0, 0, 0, 0, 0, 0, 0]
+
+
+@pytest.mark.parametrize("defect", ["nan", "backwards", "columns", "badstd"])
+def test_bad_input_raises_givnav_errors(defect):
+    imu, gnss, vel, t0, init = _tiny_inputs()
+    if defect == "nan":
+        imu[10, 3] = np.nan
+    elif defect == "backwards":
+        imu[20, 0] = imu[19, 0]
+    elif defect == "columns":
+        imu = np.ascontiguousarray(imu[:, :6])
+    elif defect == "badstd":
+        gnss[0, 4] = 0.0
+    with pytest.raises(givnav.DataError):
+        _core.gins_run(imu, gnss, vel, t0, init, GinsConfig().to_core())
+
+
+def test_bad_config_raises_config_error():
+    imu, gnss, vel, t0, init = _tiny_inputs()
+    cfg = GinsConfig().to_core()
+    cfg["fading_b"] = 1.5
+    with pytest.raises(givnav.ConfigError, match="fading factor"):
+        _core.gins_run(imu, gnss, vel, t0, init, cfg)
+    del cfg["corr_time_s"]
+    with pytest.raises(givnav.ConfigError, match="corr_time_s"):
+        _core.gins_run(imu, gnss, vel, t0, init, cfg)
+    with pytest.raises(givnav.ConfigError, match="unknown"):
+        GinsConfig.from_dict({"fading": 0.9})
+
+
+def test_wrong_accel_units_are_caught():
+    imu, *_ = _tiny_inputs()
+    log = ImuLog(imu[:, 0], imu[:, 1:4], imu[:, 4:7] / 9.8)  # in g, not m/s^2
+    with pytest.raises(givnav.DataError, match="far from g"):
+        log.check()
+
+
+def test_static_filter_stays_put_and_estimates_stay_finite():
+    # a level, north-facing IMU at rest with 1 Hz fixes at the same point: no drift, no NaN
+    lat, lon, h = 0.6, 1.0, 10.0
+    dt = 0.01
+    t = 1e9 + np.arange(0, 60, dt)
+    g = _core.normal_gravity(lat, h)
+    we = 7.2921151467e-5
+    imu = np.zeros((t.size, 7))
+    imu[:, 0] = t
+    imu[:, 1] = we * np.cos(lat) * dt
+    imu[:, 3] = -we * np.sin(lat) * dt
+    imu[:, 6] = -g * dt
+    fixes = GnssFixes(t[100::100], np.tile([lat, lon, h], (t[100::100].size, 1)), np.tile([1.0, 1.0, 2.0], (t[100::100].size, 1)))
+    al = gins.Alignment(t[0], np.array([lat, lon, h]), np.zeros(3), np.zeros(3), "given")
+    r = gins.run(ImuLog(t, imu[:, 1:4], imu[:, 4:7]), fixes, GinsConfig(), alignment=al)
+    d_n = (r.llh[-1, 0] - lat) * 6.37e6
+    d_e = (r.llh[-1, 1] - lon) * 6.37e6 * np.cos(lat)
+    assert abs(d_n) < 0.05 and abs(d_e) < 0.05 and abs(r.llh[-1, 2] - h) < 0.05
+    assert np.isfinite(r.std).all()
