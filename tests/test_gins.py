@@ -127,3 +127,42 @@ def test_static_filter_stays_put_and_estimates_stay_finite():
     d_e = (r.llh[-1, 1] - lon) * 6.37e6 * np.cos(lat)
     assert abs(d_n) < 0.05 and abs(d_e) < 0.05 and abs(r.llh[-1, 2] - h) < 0.05
     assert np.isfinite(r.std).all()
+
+
+def test_noise_free_synthesis_navigates_back_300s_200hz():
+    """Issue 4: noise-free IMU synthesised from a known trajectory must navigate back to it,
+    < 1 mm position drift over 300 s at 200 Hz (pure INS, no GNSS)."""
+    from givnav import geodesy
+    from givnav.gins.config import ImuSpec
+    from givnav.sim.walk import WalkScenario, simulate_walk
+
+    zero = ImuSpec("noise-free", 0, 0, 0, 0, 0, 0)
+    d = simulate_walk(WalkScenario(imu=zero, laps=6.0, imu_rate_hz=200.0), seed=0)
+    tr = d.truth
+    v = tr.vel[0]
+    init = [*tr.pos[0], v[1], v[0], -v[2], 0.0, 0.0, np.pi / 2 - np.arctan2(v[1], v[0])]
+    out = _core.gins_run(d.imu.as_array(), np.empty((0, 7)), np.empty((0, 7)), tr.t[0], init, GinsConfig().to_core(), 1)
+    nav = out["nav"]
+    assert nav[-1, 0] - tr.t[0] >= 300.0
+    ref = tr.pos[0]
+    est = geodesy.ecef_to_enu(geodesy.llh_to_ecef(nav[:, 1:4]), ref)
+    true = geodesy.ecef_to_enu(geodesy.llh_to_ecef(tr.pos), ref)
+    true_i = np.column_stack([np.interp(nav[:, 0], tr.t, true[:, i]) for i in range(3)])
+    assert np.max(np.linalg.norm(est - true_i, axis=1)) < 1e-3
+
+
+def test_demo_writes_tables_and_metrics(tmp_path):
+    import json
+
+    from givnav.cli import main
+
+    assert main(["demo", "-o", str(tmp_path)]) == 0
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert len(m["runs"]) == 6 and set(m["groups"]) == {"open", "obstructed"}
+    for r in m["runs"]:
+        for sol in ("spp", "gnss_imu"):
+            for k in ("std_m", "rmse_m"):
+                assert set(r[sol][k]) == {"e", "n", "h"}
+    # the GNSS/IMU filter must beat the raw fixes on average in both groups (measured, not assumed)
+    for g in m["groups"].values():
+        assert g["gnss_imu"]["rmse_m"]["h"] < g["spp"]["rmse_m"]["h"]

@@ -22,3 +22,69 @@ def geodesy_suite(quick: bool = False):
 
 
 SUITES = {"geodesy": geodesy_suite}
+
+
+def synthetic_drive(hours: float = 1.0, rate_hz: float = 200.0, seed: int = 0):
+    """A level drive on a slow circle with 1 Hz fixes, for throughput runs: (imu (N,7), gnss
+    (M,7), init). Its IMU is not exactly consistent with the motion; accuracy is not the point."""
+    rng = np.random.default_rng(seed)
+    dt = 1.0 / rate_hz
+    n = int(hours * 3600 * rate_hz)
+    t = 1.3e9 + np.arange(n) * dt
+    lat, lon, h = np.radians(30.5), np.radians(114.3), 20.0
+    yaw_rate = 2 * np.pi / 600.0
+    imu = np.zeros((n, 7))
+    imu[:, 0] = t
+    imu[:, 3] = yaw_rate * dt + rng.normal(0, 1e-6, n)
+    imu[:, 5] = 10.0 * yaw_rate * dt
+    imu[:, 6] = -9.79 * dt + rng.normal(0, 1e-5, n)
+    tg = t[::int(rate_hz)][1:]
+    gnss = np.column_stack([tg, np.full(tg.size, lat), np.full(tg.size, lon), np.full(tg.size, h), np.full((tg.size, 3), 1.0)])
+    init = [lat, lon, h, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    return imu, gnss, init
+
+
+def gins_suite(quick: bool = False):
+    """Full mechanization + 21-state covariance propagation at every IMU epoch + 1 Hz updates:
+    Rust core vs the numpy reference of the same filter vs FilterPy's KalmanFilter predict/update."""
+    from givnav import _core
+    from givnav.gins import GinsConfig
+    from givnav.reference_gins import run_reference
+
+    hours = 0.1 if quick else 1.0
+    imu, gnss, init = synthetic_drive(hours)
+    cfg = GinsConfig(gate_chi2=0.0).to_core()
+    n = imu.shape[0]
+    empty = np.empty((0, 7))
+    peer_n = 2000 if quick else 6000
+    yield measure(
+        "gins.imu_epochs (1 core, stride 1)", n,
+        lambda: _core.gins_run(imu, gnss, empty, float(imu[0, 0]), init, cfg, 1),
+        peer="numpy reference", peer_fn=lambda: run_reference(imu, gnss, init, cfg, peer_n),
+        repeat=3, peer_repeat=1, peer_n=peer_n,
+    )
+    try:
+        from filterpy.kalman import KalmanFilter
+    except ImportError:
+        return
+
+    def filterpy_run():
+        kf = KalmanFilter(dim_x=21, dim_z=3)
+        kf.F = np.eye(21) + np.eye(21, k=3) * 0.005
+        kf.Q = np.eye(21) * 1e-8
+        kf.H = np.eye(3, 21)
+        kf.R = np.eye(3)
+        z = np.zeros(3)
+        for k in range(peer_n):
+            kf.predict()
+            if k % 200 == 0:
+                kf.update(z)
+
+    yield measure(
+        "gins.imu_epochs vs FilterPy (cov only)", n,
+        lambda: _core.gins_run(imu, gnss, empty, float(imu[0, 0]), init, cfg, 1),
+        peer="filterpy.KalmanFilter", peer_fn=filterpy_run, repeat=3, peer_repeat=1, peer_n=peer_n,
+    )
+
+
+SUITES["gins"] = gins_suite

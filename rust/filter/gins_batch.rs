@@ -95,8 +95,10 @@ pub fn run(cfg: &GinsConfig, inp: &Inputs) -> CoreResult<BatchOutput> {
         vi += 1;
     }
     let mut written = 0usize;
-    for k in 1..imu.len() {
-        let (t_prev, t_cur) = (imu[k - 1][0], imu[k][0]);
+    for k in 0..imu.len() {
+        // row k is the interval ending at its time; the first one has the median length
+        let t_cur = imu[k][0];
+        let t_prev = if k == 0 { t_cur - median_dt } else { imu[k - 1][0] };
         if t_cur <= inp.t0 {
             continue;
         }
@@ -148,7 +150,7 @@ pub fn run(cfg: &GinsConfig, inp: &Inputs) -> CoreResult<BatchOutput> {
             kf.propagate(&sample);
         }
         out.imu_used += 1;
-        if (k - 1) % stride == 0 || k == imu.len() - 1 {
+        if out.imu_used % stride == 1 || stride == 1 || k == imu.len() - 1 {
             if !kf.healthy() {
                 return Err(CoreError::Numerical(format!(
                     "filter diverged at t={t_cur:.3} (IMU row {k}): non-finite state or covariance"
