@@ -186,13 +186,15 @@ impl GinsFilter {
         phi_aa.fixed_view_mut::<3, 3>(PHI, V).add_assign(&(f_pv * dt));
         phi_aa.fixed_view_mut::<3, 3>(PHI, PHI).add_assign(&(f_pp * dt));
 
-        // sensor errors -> velocity (b_a, s_a) and attitude (b_g, s_g); columns relative to BG
+        // sensor errors -> velocity (b_a, s_a) and attitude (b_g, s_g): Phi_ab has four 3x3
+        // blocks only, so products with it are done block by block (see `PhiAb::mul`)
         let cdt = c_nb * dt;
-        let mut phi_ab = Mat9x12::zeros();
-        phi_ab.fixed_view_mut::<3, 3>(V, BA - BG).copy_from(&cdt);
-        phi_ab.fixed_view_mut::<3, 3>(V, SA - BG).copy_from(&(cdt * Matrix3::from_diagonal(&self.f_b)));
-        phi_ab.fixed_view_mut::<3, 3>(PHI, BG - BG).copy_from(&(-cdt));
-        phi_ab.fixed_view_mut::<3, 3>(PHI, SG - BG).copy_from(&(-cdt * Matrix3::from_diagonal(&self.w_ib)));
+        let phi_ab = PhiAb {
+            v_ba: cdt,
+            v_sa: cdt * Matrix3::from_diagonal(&self.f_b),
+            p_bg: -cdt,
+            p_sg: -cdt * Matrix3::from_diagonal(&self.w_ib),
+        };
 
         let d = 1.0 - dt / self.cfg.noise.corr_time;
 
@@ -200,9 +202,9 @@ impl GinsFilter {
         let pab: Mat9x12 = self.p.fixed_view::<9, 12>(0, 9).into_owned();
         let pbb: Mat12 = self.p.fixed_view::<12, 12>(9, 9).into_owned();
 
-        let x = phi_aa * paa + phi_ab * pab.transpose();
-        let y = phi_aa * pab + phi_ab * pbb;
-        let mut naa = x * phi_aa.transpose() + y * phi_ab.transpose();
+        let x = phi_aa * paa + phi_ab.mul(&pab.transpose());
+        let y = phi_aa * pab + phi_ab.mul(&pbb);
+        let mut naa = x * phi_aa.transpose() + phi_ab.mul(&y.transpose()).transpose();
         let nab = y * d;
         let mut nbb = pbb * (d * d);
 
@@ -320,6 +322,26 @@ impl GinsFilter {
 
     pub fn healthy(&self) -> bool {
         self.nav.is_finite() && self.p.iter().all(|v| v.is_finite()) && (0..N).all(|i| self.p[(i, i)] >= 0.0)
+    }
+}
+
+/// The sensor-error block of the transition matrix (rows dr, dv, phi x columns bg, ba, sg, sa).
+struct PhiAb {
+    v_ba: Matrix3<f64>,
+    v_sa: Matrix3<f64>,
+    p_bg: Matrix3<f64>,
+    p_sg: Matrix3<f64>,
+}
+
+impl PhiAb {
+    /// Phi_ab * m for a 12-row `m`, using only the non-zero blocks.
+    #[inline]
+    fn mul<const K: usize>(&self, m: &SMatrix<f64, 12, K>) -> SMatrix<f64, 9, K> {
+        let mut out = SMatrix::<f64, 9, K>::zeros();
+        let rows = |r: usize| m.fixed_view::<3, K>(r, 0);
+        out.fixed_view_mut::<3, K>(V, 0).copy_from(&(self.v_ba * rows(BA - BG) + self.v_sa * rows(SA - BG)));
+        out.fixed_view_mut::<3, K>(PHI, 0).copy_from(&(self.p_bg * rows(0) + self.p_sg * rows(SG - BG)));
+        out
     }
 }
 
