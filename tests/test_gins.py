@@ -60,8 +60,9 @@ def test_comma2k19_outage_bridging():
     cut = fixes.with_outages(every_s=30.0, length_s=10.0, start_after_s=15.0)
     assert len(cut.t) < len(fixes.t) - 150
     r = gins.run(imu, cut, GinsConfig(adaptive=False))
-    # 10 s phone-grade coasting at highway speed: the integrated track stays within ~10 m
-    assert _h_rmse(r.trajectory(), truth) < 10.0
+    # 10 s of phone-grade coasting every 30 s at highway speed: measured 1.97 m horizontal RMSE
+    # over the whole track (u-blox with no outage: 2.09 m); 3 m leaves room for platform noise
+    assert _h_rmse(r.trajectory(), truth) < 3.0
 
 
 def _tiny_inputs():

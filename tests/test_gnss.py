@@ -41,7 +41,7 @@ def test_rinex2_obs_and_nav():
 def test_geonet_gps_spp_beats_rtklib():
     d = data_path("gnss", "geonet_0759_2005092")
     res = solve_spp(read_obs(d / "07590920.05o"), read_nav(d / "07590920.05n"), SppConfig(systems="G"))
-    assert res.solved.sum() >= 110  # nav starts at 02:00: early epochs have ephemerides > 2 h old
+    assert res.solved.all()
     h, _ = _errors(res, GEONET_TRUTH)
     assert h <= 0.52, h
 
