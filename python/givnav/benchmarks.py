@@ -88,3 +88,53 @@ def gins_suite(quick: bool = False):
 
 
 SUITES["gins"] = gins_suite
+
+
+def spp_suite(quick: bool = False):
+    """Parse + SPP of the ESBC 24 h multi-GNSS file (../shared/data), vs pyrtklib's pntpos
+    when it is installed (same file, same run)."""
+    import os
+    from pathlib import Path
+
+    from givnav.gnss import SppConfig, read_nav, read_obs, solve_spp
+
+    root = Path(os.environ.get("GIVNAV_SHARED", Path(__file__).resolve().parents[2].parent / "shared"))
+    d = root / "data" / "gnss" / "esbc00dnk_2020177"
+    obs_f = d / ("DERIVED_ESBC00DNK_20201770200-0400_30S_MO.rnx" if quick else "ESBC00DNK_R_20201770000_01D_30S_MO.crx.gz")
+    nav_f = d / "ESBC00DNK_R_20201770000_01D_MN.rnx.gz"
+    if not obs_f.exists():
+        return
+    holder = {}
+
+    def ours():
+        obs = read_obs(obs_f)
+        holder["n"] = obs.n_epochs
+        solve_spp(obs, read_nav(nav_f), SppConfig(systems="GEC"))
+
+    ours()
+    peer_fn = None
+    try:
+        import tempfile
+
+        import pyrtklib as rtk
+
+        from givnav.gnss.rinex_text import read_rinex_bytes
+
+        tmp = Path(tempfile.mkdtemp(prefix="givnav-bench-"))
+        plain_obs, plain_nav = tmp / "obs.rnx", tmp / "nav.rnx"
+        plain_obs.write_bytes(read_rinex_bytes(obs_f))  # RTKLIB gets plain files, untimed
+        plain_nav.write_bytes(read_rinex_bytes(nav_f))
+
+        def peer_fn():
+            popt, sopt, fopt = rtk.prcopt_default, rtk.solopt_default, rtk.filopt_t()
+            popt.mode = 0
+            popt.navsys = rtk.SYS_GPS | rtk.SYS_GAL | rtk.SYS_CMP
+            popt.elmin = np.radians(10.0)
+            popt.ionoopt, popt.tropopt = 1, 1
+            rtk.postpos(rtk.gtime_t(), rtk.gtime_t(), 0.0, 0.0, popt, sopt, fopt, [str(plain_obs), str(plain_nav)], 2,
+                        rtk.Arr1Dchar(str(tmp / "out.pos")), "", "")
+    except ImportError:
+        pass
+    yield measure("spp.esbc parse+solve GEC (epochs)", holder["n"], ours, repeat=1,
+                  peer="pyrtklib postpos (plain files)" if peer_fn else None, peer_fn=peer_fn)
+SUITES["spp"] = spp_suite
