@@ -6,6 +6,7 @@ pub mod geodesy;
 pub mod filter;
 pub mod ins;
 pub mod rotation;
+pub mod vision;
 
 #[cfg(feature = "python")]
 mod py {
@@ -16,8 +17,11 @@ mod py {
     use crate::ins::state::NavState;
     use pyo3::types::PyDict;
     use crate::rotation;
+    use crate::error::CoreResult;
+    use crate::vision::pnp::{self, Intrinsics, PnpConfig};
+    use crate::vision::se3::Pose;
     use nalgebra::{Matrix3, Vector3};
-    use numpy::{IntoPyArray, PyArray2, PyArray3, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
+    use numpy::{IntoPyArray, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
     use pyo3::create_exception;
     use pyo3::exceptions::PyException;
     use pyo3::prelude::*;
@@ -261,6 +265,156 @@ mod py {
         Ok(d)
     }
 
+    fn pose_from_4x4(name: &str, m: &[f64]) -> PyResult<Pose> {
+        if m.len() != 16 || !m.iter().all(|v| v.is_finite()) {
+            return Err(DataError::new_err(format!("{name}: expected a finite 4x4 matrix")));
+        }
+        Ok(Pose { r: Matrix3::from_row_slice(&[m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]]), t: Vector3::new(m[3], m[7], m[11]) })
+    }
+
+    fn pose_to_4x4(p: &Pose, out: &mut Vec<f64>) {
+        for i in 0..3 {
+            out.extend_from_slice(&[p.r[(i, 0)], p.r[(i, 1)], p.r[(i, 2)], p.t[i]]);
+        }
+        out.extend_from_slice(&[0.0, 0.0, 0.0, 1.0]);
+    }
+
+    fn pnp_inputs<'a>(
+        points: &'a PyReadonlyArray2<'a, f64>,
+        pixels: &'a PyReadonlyArray2<'a, f64>,
+        weights: &'a Option<PyReadonlyArray1<'a, f64>>,
+        k: &[f64],
+    ) -> PyResult<(&'a [f64], &'a [f64], &'a [f64], Intrinsics)> {
+        let pts = rows("points", points, 3)?;
+        let uv = rows("pixels", pixels, 2)?;
+        if pts.len() / 3 != uv.len() / 2 {
+            return Err(DataError::new_err(format!("points has {} rows but pixels has {}", pts.len() / 3, uv.len() / 2)));
+        }
+        let w: &[f64] = match weights {
+            Some(w) => w.as_slice().map_err(|_| DataError::new_err("weights: array must be contiguous"))?,
+            None => &[],
+        };
+        if !w.is_empty() && (w.len() != pts.len() / 3 || w.iter().any(|v| !(v.is_finite() && *v > 0.0))) {
+            return Err(DataError::new_err("weights: expected one positive finite weight per point"));
+        }
+        if k.len() != 4 || k.iter().any(|v| !v.is_finite()) || k[0] <= 0.0 || k[1] <= 0.0 {
+            return Err(DataError::new_err("k: expected [fx, fy, cx, cy] with fx, fy > 0"));
+        }
+        Ok((pts, uv, w, Intrinsics { fx: k[0], fy: k[1], cx: k[2], cy: k[3] }))
+    }
+
+    fn pnp_config(max_iterations: usize, rounds: usize, chi2_outlier: f64, huber_delta: Option<f64>, min_inliers: usize, step_tolerance: f64) -> PyResult<PnpConfig> {
+        if !(chi2_outlier > 0.0) || max_iterations == 0 || rounds == 0 {
+            return Err(ConfigError::new_err("pnp: max_iterations and rounds must be >= 1 and chi2_outlier > 0"));
+        }
+        let huber_delta = huber_delta.unwrap_or(chi2_outlier.sqrt());
+        if !(huber_delta > 0.0) || !(step_tolerance >= 0.0) {
+            return Err(ConfigError::new_err("pnp: huber_delta must be > 0 and step_tolerance >= 0"));
+        }
+        Ok(PnpConfig { max_iterations, rounds, huber_delta, chi2_outlier, step_tolerance, min_inliers })
+    }
+
+    /// Gauss-Newton PnP on SE(3) (paper eq. 1-6) for one frame. points (N,3) world [m],
+    /// pixels (N,2) undistorted [px], k [fx, fy, cx, cy], pose (4,4) initial T_cw.
+    #[pyfunction]
+    #[pyo3(signature = (points, pixels, k, pose, weights=None, max_iterations=10, rounds=4, chi2_outlier=5.991, huber_delta=None, min_inliers=6, step_tolerance=1e-6))]
+    #[allow(clippy::too_many_arguments)]
+    fn pnp_refine<'py>(
+        py: Python<'py>,
+        points: PyReadonlyArray2<'py, f64>,
+        pixels: PyReadonlyArray2<'py, f64>,
+        k: Vec<f64>,
+        pose: PyReadonlyArray2<'py, f64>,
+        weights: Option<PyReadonlyArray1<'py, f64>>,
+        max_iterations: usize,
+        rounds: usize,
+        chi2_outlier: f64,
+        huber_delta: Option<f64>,
+        min_inliers: usize,
+        step_tolerance: f64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let (pts, uv, w, kk) = pnp_inputs(&points, &pixels, &weights, &k)?;
+        let cfg = pnp_config(max_iterations, rounds, chi2_outlier, huber_delta, min_inliers, step_tolerance)?;
+        let init = pose_from_4x4("pose", pose.as_slice().map_err(|_| DataError::new_err("pose: array must be C-contiguous"))?)?;
+        let r = pnp::refine(&kk, pts, uv, w, &init, &cfg).map_err(to_py)?;
+        let d = PyDict::new(py);
+        let mut m = Vec::with_capacity(16);
+        pose_to_4x4(&r.pose, &mut m);
+        d.set_item("pose", to_2d(py, m, 4))?;
+        d.set_item("inliers", numpy::PyArray1::from_vec(py, r.inliers))?;
+        d.set_item("n_inliers", r.n_inliers)?;
+        d.set_item("iterations", r.iterations)?;
+        d.set_item("rms_px", r.rms_px)?;
+        d.set_item("status", r.status as u8)?;
+        d.set_item("information", to_2d(py, r.information.transpose().as_slice().to_vec(), 6))?;
+        Ok(d)
+    }
+
+    /// Refines many frames in one call across cores (GIL released). Frame f owns rows
+    /// offsets[f]..offsets[f+1] of points/pixels/weights; poses (F,4,4) are the seeds.
+    #[pyfunction]
+    #[pyo3(signature = (points, pixels, offsets, k, poses, weights=None, max_iterations=10, rounds=4, chi2_outlier=5.991, huber_delta=None, min_inliers=6, step_tolerance=1e-6))]
+    #[allow(clippy::too_many_arguments)]
+    fn pnp_refine_batch<'py>(
+        py: Python<'py>,
+        points: PyReadonlyArray2<'py, f64>,
+        pixels: PyReadonlyArray2<'py, f64>,
+        offsets: Vec<usize>,
+        k: Vec<f64>,
+        poses: PyReadonlyArray3<'py, f64>,
+        weights: Option<PyReadonlyArray1<'py, f64>>,
+        max_iterations: usize,
+        rounds: usize,
+        chi2_outlier: f64,
+        huber_delta: Option<f64>,
+        min_inliers: usize,
+        step_tolerance: f64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let (pts, uv, w, kk) = pnp_inputs(&points, &pixels, &weights, &k)?;
+        let cfg = pnp_config(max_iterations, rounds, chi2_outlier, huber_delta, min_inliers, step_tolerance)?;
+        let n = pts.len() / 3;
+        let shape = poses.shape();
+        if shape.len() != 3 || shape[1] != 4 || shape[2] != 4 {
+            return Err(DataError::new_err(format!("poses: expected shape (F, 4, 4), got {shape:?}")));
+        }
+        let f = shape[0];
+        if offsets.len() != f + 1 || offsets[0] != 0 || offsets[f] != n || offsets.windows(2).any(|p| p[1] < p[0]) {
+            return Err(DataError::new_err(format!("offsets: expected F+1 = {} non-decreasing values from 0 to {n}", f + 1)));
+        }
+        let ps = poses.as_slice().map_err(|_| DataError::new_err("poses: array must be C-contiguous"))?;
+        let seeds: Vec<Pose> = (0..f).map(|i| pose_from_4x4(&format!("poses[{i}]"), &ps[16 * i..16 * i + 16])).collect::<PyResult<_>>()?;
+        let results: Vec<CoreResult<pnp::PnpResult>> = py.allow_threads(|| {
+            use rayon::prelude::*;
+            (0..f)
+                .into_par_iter()
+                .map(|i| {
+                    let (a, b) = (offsets[i], offsets[i + 1]);
+                    let wi = if w.is_empty() { &[][..] } else { &w[a..b] };
+                    pnp::refine(&kk, &pts[3 * a..3 * b], &uv[2 * a..2 * b], wi, &seeds[i], &cfg)
+                })
+                .collect()
+        });
+        let (mut out_pose, mut inl, mut n_in, mut status, mut rms, mut iters) =
+            (Vec::with_capacity(16 * f), Vec::with_capacity(n), Vec::with_capacity(f), Vec::with_capacity(f), Vec::with_capacity(f), Vec::with_capacity(f));
+        for r in results {
+            let r = r.map_err(to_py)?;
+            pose_to_4x4(&r.pose, &mut out_pose);
+            inl.extend_from_slice(&r.inliers);
+            n_in.push(r.n_inliers as i64);
+            status.push(r.status as u8);
+            rms.push(r.rms_px);
+            iters.push(r.iterations as i64);
+        }
+        let d = PyDict::new(py);
+        d.set_item("poses", numpy::ndarray::Array3::from_shape_vec((f, 4, 4), out_pose).unwrap().into_pyarray(py))?;
+        d.set_item("inliers", numpy::PyArray1::from_vec(py, inl))?;
+        d.set_item("n_inliers", numpy::PyArray1::from_vec(py, n_in))?;
+        d.set_item("status", numpy::PyArray1::from_vec(py, status))?;
+        d.set_item("rms_px", numpy::PyArray1::from_vec(py, rms))?;
+        d.set_item("iterations", numpy::PyArray1::from_vec(py, iters))?;
+        Ok(d)
+    }
+
     #[pymodule]
     fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         let py = m.py();
@@ -278,6 +432,8 @@ mod py {
         m.add_function(wrap_pyfunction!(normal_gravity, m)?)?;
         m.add_function(wrap_pyfunction!(radii, m)?)?;
         m.add_function(wrap_pyfunction!(gins_run, m)?)?;
+        m.add_function(wrap_pyfunction!(pnp_refine, m)?)?;
+        m.add_function(wrap_pyfunction!(pnp_refine_batch, m)?)?;
         m.add("__version__", env!("CARGO_PKG_VERSION"))?;
         Ok(())
     }

@@ -80,3 +80,26 @@ def unix_from_gps(t_gps, leap: int | None = None):
     if leap is None:
         leap = leap_seconds(datetime_from_gps(float(np.min(t))) if t.size else _dt.datetime(2017, 1, 1))
     return t + GPS_EPOCH_UNIX - leap
+
+
+def associate(t_a: np.ndarray, t_b: np.ndarray, max_dt: float = 0.02) -> tuple:
+    """TUM associate.py: greedy one-to-one nearest pairs within ``max_dt`` [s], sorted by time.
+    Returns index arrays (ia, ib)."""
+    if len(t_a) == 0 or len(t_b) == 0:
+        return np.zeros(0, int), np.zeros(0, int)
+    j = np.clip(np.searchsorted(t_b, t_a), 1, len(t_b) - 1)
+    cand = np.where(np.abs(t_b[j - 1] - t_a) <= np.abs(t_b[j] - t_a), j - 1, j)
+    dt = np.abs(t_b[cand] - t_a)
+    order = np.argsort(dt, kind="stable")
+    used_a, used_b = np.zeros(len(t_a), bool), np.zeros(len(t_b), bool)
+    ia, ib = [], []
+    for i in order:
+        if dt[i] > max_dt:
+            break
+        if not used_b[cand[i]]:
+            used_a[i] = used_b[cand[i]] = True
+            ia.append(i)
+            ib.append(cand[i])
+    ia, ib = np.array(ia, int), np.array(ib, int)
+    s = np.argsort(ia)
+    return ia[s], ib[s]

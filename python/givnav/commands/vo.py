@@ -1,0 +1,66 @@
+"""`givnav vo SEQUENCE_DIR [--intrinsics FILE] -o vo.tum`: RGB-D visual odometry.
+
+Writes the tracked camera poses (TUM, camera-to-world in the first camera's frame), and beside
+them ``<output>.frames.csv`` with every frame's state (ok / recovered / lost / init), matches,
+inliers, keyframe flag and the reason a frame was lost.
+"""
+from __future__ import annotations
+
+import csv
+import sys
+from pathlib import Path
+
+from givnav.errors import ConfigError
+from givnav.io.tum import write_tum
+from givnav.progress import Progress
+from givnav.vo import STATE_NAMES, TUM_FR1, VoConfig, load_camera, open_sequence, run_vo
+from givnav.vo.sequence import TumRgbd
+
+
+def configure(p):
+    p.add_argument("sequence", help="TUM RGB-D directory (rgb.txt, depth.txt) or 7-Scenes frame folder")
+    p.add_argument("-o", "--output", required=True, help="output TUM trajectory")
+    p.add_argument("--intrinsics", help="ORB-SLAM2 settings YAML (Camera.fx ... DepthMapFactor) or a 3x3 matrix file")
+    p.add_argument("--fps", type=float, default=30.0, help="frame rate of a folder without timestamps (default 30)")
+    p.add_argument("--start", type=int, default=0, help="first frame index")
+    p.add_argument("--stop", type=int, default=None, help="stop before this frame index")
+    p.add_argument("--features", type=int, default=1000, help="ORB features per frame (default 1000)")
+    p.add_argument("--keyframes", help="also write the keyframe trajectory (TUM) here")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+
+
+def default_camera(seq_dir: Path, seq):
+    for name in ("camera-intrinsics.txt",):
+        for d in (seq_dir, seq_dir / "frames", seq_dir.parent):
+            if (d / name).exists():
+                return load_camera(d / name)
+    if isinstance(seq, TumRgbd) and "freiburg1" in seq_dir.name:
+        return TUM_FR1
+    raise ConfigError(f"{seq_dir}: no camera-intrinsics.txt and not a known TUM freiburg1 sequence; pass --intrinsics FILE")
+
+
+def run(args) -> int:
+    seq_dir = Path(args.sequence)
+    seq = open_sequence(seq_dir, fps=args.fps)
+    cam = load_camera(args.intrinsics) if args.intrinsics else default_camera(seq_dir, seq)
+    print(f"vo: {len(seq)} frames, fx={cam.fx:g} fy={cam.fy:g} cx={cam.cx:g} cy={cam.cy:g}, depth {cam.depth_factor:g}/m",
+          file=sys.stderr)
+    res = run_vo(seq, cam, VoConfig(n_features=args.features), progress=Progress("vo", enabled=not args.quiet),
+                 start=args.start, stop=args.stop)
+    print(f"vo: {res.summary()}", file=sys.stderr)
+    out = Path(args.output)
+    traj = res.trajectory()
+    if len(traj):
+        write_tum(traj, out)
+    frames = out.with_suffix(out.suffix + ".frames.csv") if out.suffix != ".csv" else out.with_name(out.stem + ".frames.csv")
+    with open(frames, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["index", "t", "state", "n_matches", "n_inliers", "keyframe", "note"])
+        for i in range(len(res)):
+            idx = args.start + i
+            w.writerow([idx, repr(float(res.t[i])), STATE_NAMES[int(res.state[i])], int(res.n_matches[i]),
+                        int(res.n_inliers[i]), int(res.keyframe[i]), res.notes.get(idx, "")])
+    if args.keyframes:
+        write_tum(res.trajectory(keyframes_only=True), args.keyframes)
+    print(f"wrote {out if len(traj) else '(no tracked frames)'} and {frames}", file=sys.stderr)
+    return 0 if res.tracked.any() else 1

@@ -1,0 +1,91 @@
+"""Running the tracker over a sequence: per-frame results gathered into arrays, bad frames
+recorded rather than raised, progress reported."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from givnav.geometry import inv_pose, rot_to_quat
+from givnav.progress import silent
+from givnav.trajectory import Frame, Trajectory
+from givnav.vo.camera import Camera
+from givnav.vo.sequence import FrameError
+from givnav.vo.tracker import STATE_NAMES, TRACK_LOST, Tracker, VoConfig
+
+
+@dataclass
+class VoResult:
+    t: np.ndarray  # (F,) [s]
+    pose_wc: np.ndarray  # (F,4,4) camera-to-world, world = first camera frame
+    state: np.ndarray  # (F,) int8, see STATE_NAMES
+    n_inliers: np.ndarray
+    n_matches: np.ndarray
+    keyframe: np.ndarray  # (F,) bool
+    notes: dict = field(default_factory=dict)  # frame index -> why it was lost / flagged
+    n_map_points: int = 0
+    seconds: float = 0.0
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    @property
+    def tracked(self) -> np.ndarray:
+        return self.state != TRACK_LOST
+
+    def trajectory(self, include_lost: bool = False, keyframes_only: bool = False) -> Trajectory:
+        """Camera poses in the VO frame (the first camera's frame; x right, y down, z forward)."""
+        m = np.ones(len(self.t), bool) if include_lost else self.tracked.copy()
+        if keyframes_only:
+            m &= self.keyframe
+        p = self.pose_wc[m]
+        return Trajectory(
+            self.t[m], p[:, :3, 3].copy(), Frame.local("camera"), quat=rot_to_quat(p[:, :3, :3]),
+            extra={"state": self.state[m].astype(float), "n_inliers": self.n_inliers[m].astype(float),
+                   "keyframe": self.keyframe[m].astype(float)},
+            name="vo_keyframes" if keyframes_only else "vo",
+        )
+
+    def summary(self) -> str:
+        counts = {STATE_NAMES[s]: int((self.state == s).sum()) for s in STATE_NAMES}
+        fps = len(self.t) / self.seconds if self.seconds > 0 else float("nan")
+        inl = self.n_inliers[self.tracked]
+        med = float(np.median(inl)) if inl.size else 0.0
+        return (f"{len(self.t)} frames ({', '.join(f'{k} {v}' for k, v in counts.items() if v)}), "
+                f"{int(self.keyframe.sum())} keyframes, {self.n_map_points} map points, "
+                f"median inliers {med:.0f}, {fps:.1f} frames/s")
+
+
+def run_vo(sequence, camera: Camera, config: VoConfig | None = None, progress=silent,
+           start: int = 0, stop: int | None = None) -> VoResult:
+    """Tracks frames ``start:stop`` of a sequence (``open_sequence``). A frame that cannot be
+    read is recorded as lost with its reason; nothing raises mid-run."""
+    tracker = Tracker(camera, config)
+    stop = len(sequence) if stop is None else min(stop, len(sequence))
+    idx = range(start, stop)
+    out = []
+    t0 = time.perf_counter()
+    for j, k in enumerate(idx):
+        try:
+            frame = sequence.read(k)
+        except FrameError as e:
+            out.append(tracker.skip(k, float(sequence.t[k]), str(e)))
+        else:
+            out.append(tracker.track(frame))
+        if (j + 1) % 10 == 0 or j + 1 == len(idx):
+            progress(j + 1, len(idx), STATE_NAMES[out[-1].state])
+    secs = time.perf_counter() - t0
+    n = len(out)
+    pose_cw = np.array([r.pose_cw for r in out]).reshape(n, 4, 4)
+    return VoResult(
+        t=np.array([r.t for r in out], dtype=np.float64),
+        pose_wc=inv_pose(pose_cw),
+        state=np.array([r.state for r in out], dtype=np.int8),
+        n_inliers=np.array([r.n_inliers for r in out], dtype=np.int64),
+        n_matches=np.array([r.n_matches for r in out], dtype=np.int64),
+        keyframe=np.array([r.keyframe for r in out], dtype=bool),
+        notes={r.index: r.note for r in out if r.note},
+        n_map_points=int(tracker.map.alive[: tracker.map.n].sum()),
+        seconds=secs,
+    )

@@ -1,0 +1,273 @@
+"""RGB-D tracking in the spirit of ORB-SLAM2's Tracking thread (paper §2):
+
+* motion-model prediction of the pose (constant velocity on SE(3));
+* tracking against a local map (points of the recent keyframes), matched by projection,
+  refined by Gauss-Newton PnP in Rust (eq. 1-6), then a second, tighter projection pass;
+* when the motion model fails: matching against the reference keyframe and a RANSAC seed;
+* when the frame is lost: relocalisation against recent keyframes;
+* keyframe insertion when tracking weakens, creating new points from depth.
+
+There is no bundle adjustment or loop closing: this is odometry, which the fusion filter
+anchors to GNSS. Poses are ``T_cw`` internally; results are reported as ``T_wc``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from givnav.geometry import inv_pose
+from givnav.vo import pnp
+from givnav.vo.camera import Camera
+from givnav.vo.features import Features, OrbExtractor, match_bruteforce, match_projected
+from givnav.vo.map import Keyframe, PointMap
+from givnav.vo.sequence import FrameError, RgbdFrame
+
+#: per-frame tracking states
+TRACK_OK, TRACK_RECOVERED, TRACK_LOST, TRACK_INIT = 0, 1, 2, 3
+STATE_NAMES = {TRACK_OK: "ok", TRACK_RECOVERED: "recovered", TRACK_LOST: "lost", TRACK_INIT: "init"}
+
+
+@dataclass
+class VoConfig:
+    n_features: int = 1000
+    #: guided-matching radius around the predicted projection [px] (doubled on a retry)
+    search_radius_px: float = 15.0
+    #: radius of the second projection pass, after the first refinement [px]
+    refine_radius_px: float = 4.0
+    max_hamming: int = 50
+    ratio: float = 0.9
+    #: fewer PnP inliers than this: the frame is not tracked
+    min_inliers: int = 30
+    #: keyframes whose points form the local map
+    local_keyframes: int = 10
+    #: a keyframe at least this often [frames]
+    kf_max_frames: int = 30
+    #: a keyframe when inliers drop below this fraction of the reference keyframe's points
+    kf_tracked_ratio: float = 0.75
+    #: or below this count
+    kf_min_tracked: int = 100
+    #: keyframes tried when relocalising
+    reloc_keyframes: int = 8
+    #: reject depth where the 5x5 neighbourhood spans more than this fraction of the depth
+    #: (object edges; and colour/depth misregistration as in 7-Scenes)
+    depth_edge_ratio: float = 0.04
+    chi2_outlier: float = 5.991
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "VoConfig":
+        from givnav.errors import ConfigError
+
+        known = set(cls.__dataclass_fields__)
+        bad = set(d) - known
+        if bad:
+            raise ConfigError(f"vo: unknown keys {sorted(bad)}; expected some of {sorted(known)}")
+        return cls(**d)
+
+
+@dataclass
+class FrameResult:
+    index: int
+    t: float
+    state: int
+    pose_cw: np.ndarray
+    n_matches: int = 0
+    n_inliers: int = 0
+    keyframe: bool = False
+    note: str = ""
+
+
+@dataclass
+class _Track:
+    pose_cw: np.ndarray
+    point_ids: np.ndarray  # inlier map points
+    feat_ids: np.ndarray  # their features
+    n_matches: int
+
+
+class Tracker:
+    def __init__(self, camera: Camera, config: VoConfig | None = None):
+        self.camera = camera
+        self.cfg = config or VoConfig()
+        self.extract = OrbExtractor(camera, self.cfg.n_features)
+        self.map = PointMap()
+        self.keyframes: list[Keyframe] = []
+        self.last_pose: np.ndarray | None = None
+        self.velocity: np.ndarray | None = None
+        self.last_state = TRACK_LOST
+        self.frames_since_kf = 0
+        #: inliers of the first frame tracked after the newest keyframe: what "tracking well" means now
+        self.ref_tracked: int | None = None
+        self.edge_kernel = np.ones((5, 5), np.uint8)
+
+    # -- public ------------------------------------------------------------------------------
+    def track(self, frame: RgbdFrame) -> FrameResult:
+        feats = self.extract(frame.gray)
+        if not self.keyframes:
+            return self._initialize(frame, feats)
+        pred = self.last_pose if self.velocity is None else self.velocity @ self.last_pose
+        state = TRACK_OK
+        tr = None
+        if self.last_state in (TRACK_OK, TRACK_RECOVERED, TRACK_INIT):
+            tr = self._track_local_map(feats, pred, self.cfg.search_radius_px)
+            if tr is None:
+                tr = self._track_local_map(feats, pred, 2 * self.cfg.search_radius_px)
+        if tr is None:
+            tr = self._relocalise(feats)
+            state = TRACK_RECOVERED if self.last_state == TRACK_LOST else TRACK_OK
+        if tr is None:
+            self.last_state = TRACK_LOST
+            self.velocity = None
+            return FrameResult(frame.index, frame.t, TRACK_LOST, pred, note="tracking and relocalisation failed")
+        if self.last_state != TRACK_LOST and self.last_pose is not None:
+            self.velocity = tr.pose_cw @ inv_pose(self.last_pose)
+        else:
+            self.velocity = None
+        self.last_pose = tr.pose_cw
+        self.last_state = state
+        self.frames_since_kf += 1
+        res = FrameResult(frame.index, frame.t, state, tr.pose_cw, tr.n_matches, len(tr.point_ids))
+        if self._need_keyframe(len(tr.point_ids)):
+            try:
+                self._insert_keyframe(frame, feats, tr)
+                res.keyframe = True
+            except FrameError as e:
+                res.note = str(e)
+        return res
+
+    def skip(self, index: int, t: float, reason: str) -> FrameResult:
+        """Records an unusable frame (unreadable, bad depth): the motion model is dropped."""
+        self.velocity = None
+        pose = self.last_pose if self.last_pose is not None else np.eye(4)
+        return FrameResult(index, t, TRACK_LOST, pose, note=reason)
+
+    # -- steps -------------------------------------------------------------------------------
+    def _initialize(self, frame: RgbdFrame, feats: Features) -> FrameResult:
+        pose = np.eye(4)
+        tr = _Track(pose, np.zeros(0, int), np.zeros(0, int), 0)
+        try:
+            n = self._insert_keyframe(frame, feats, tr)
+        except FrameError as e:
+            return FrameResult(frame.index, frame.t, TRACK_LOST, pose, note=str(e))
+        if n < self.cfg.min_inliers * 3:
+            self.keyframes.clear()
+            self.map = PointMap()
+            return FrameResult(frame.index, frame.t, TRACK_LOST, pose, note=f"initialisation: only {n} features with valid depth")
+        self.last_pose = pose
+        self.last_state = TRACK_INIT
+        return FrameResult(frame.index, frame.t, TRACK_INIT, pose, keyframe=True, n_inliers=n)
+
+    def _local_ids(self) -> np.ndarray:
+        ids = np.unique(np.concatenate([kf.point_ids for kf in self.keyframes[-self.cfg.local_keyframes:]]))
+        return ids[self.map.alive[ids]]
+
+    def _project(self, pose_cw: np.ndarray, ids: np.ndarray):
+        p = self.map.pos[ids]
+        pc = p @ pose_cw[:3, :3].T + pose_cw[:3, 3]
+        z = pc[:, 2]
+        front = z > 0.1
+        zs = np.where(front, z, 1.0)
+        uv = np.column_stack([self.camera.fx * pc[:, 0] / zs + self.camera.cx, self.camera.fy * pc[:, 1] / zs + self.camera.cy])
+        inside = front & (uv[:, 0] >= 0) & (uv[:, 0] < self.camera.width) & (uv[:, 1] >= 0) & (uv[:, 1] < self.camera.height)
+        return ids[inside], uv[inside]
+
+    def _refine(self, pose_cw, point_ids, feats: Features, feat_ids):
+        w = self.extract.inv_sigma2[np.minimum(feats.octave[feat_ids], len(self.extract.inv_sigma2) - 1)]
+        sol = pnp.refine(self.map.pos[point_ids], feats.uv[feat_ids], self.camera.k, pose_cw, weights=w,
+                         chi2_outlier=self.cfg.chi2_outlier, min_inliers=self.cfg.min_inliers)
+        if not sol.ok or sol.n_inliers < self.cfg.min_inliers:
+            return None
+        return sol
+
+    def _track_local_map(self, feats: Features, pred: np.ndarray, radius: float):
+        ids = self._local_ids()
+        vis, uv = self._project(pred, ids)
+        mi, fi, _ = match_projected(uv, self.map.desc[vis], feats, radius, self.cfg.max_hamming, self.cfg.ratio)
+        if len(mi) < self.cfg.min_inliers:
+            return None
+        sol = self._refine(pred, vis[mi], feats, fi)
+        if sol is None:
+            return None
+        return self._second_pass(feats, sol.pose_cw, ids)
+
+    def _second_pass(self, feats: Features, pose_cw: np.ndarray, ids: np.ndarray):
+        vis, uv = self._project(pose_cw, ids)
+        mi, fi, _ = match_projected(uv, self.map.desc[vis], feats, self.cfg.refine_radius_px, self.cfg.max_hamming, self.cfg.ratio)
+        if len(mi) < self.cfg.min_inliers:
+            return None
+        sol = self._refine(pose_cw, vis[mi], feats, fi)
+        if sol is None:
+            return None
+        # visibility statistics for culling (ORB-SLAM2's IncreaseVisible / IncreaseFound)
+        self.map.visible[vis] += 1
+        inl = sol.inliers
+        self.map.found[vis[mi][inl]] += 1
+        return _Track(sol.pose_cw, vis[mi][inl], fi[inl], len(mi))
+
+    def _relocalise(self, feats: Features):
+        for kf in reversed(self.keyframes[-self.cfg.reloc_keyframes:]):
+            alive = self.map.alive[kf.desc_point_ids]
+            if alive.sum() < self.cfg.min_inliers:
+                continue
+            kdesc, kids = kf.desc[alive], kf.desc_point_ids[alive]
+            ia, ib = match_bruteforce(feats.desc, kdesc)
+            if len(ia) < self.cfg.min_inliers // 2:
+                continue
+            seed, mask = pnp.ransac_seed(self.map.pos[kids[ib]], feats.uv[ia], self.camera.k)
+            if seed is None or mask.sum() < 10:
+                continue
+            sol = self._refine(seed, kids[ib], feats, ia)
+            if sol is None:
+                continue
+            tr = self._second_pass(feats, sol.pose_cw, self._local_ids())
+            if tr is not None:
+                return tr
+        return None
+
+    def _need_keyframe(self, n_inliers: int) -> bool:
+        if self.ref_tracked is None:
+            self.ref_tracked = n_inliers
+            return False
+        return (
+            self.frames_since_kf >= self.cfg.kf_max_frames
+            or n_inliers < self.cfg.kf_tracked_ratio * self.ref_tracked
+            or n_inliers < self.cfg.kf_min_tracked
+        )
+
+    def _depth_at(self, frame: RgbdFrame, feats: Features) -> np.ndarray:
+        """Depth [m] at each feature, NaN where invalid, out of range or on a depth edge."""
+        d = frame.depth_raw
+        hi = cv2.dilate(d, self.edge_kernel)
+        lo = cv2.erode(d, self.edge_kernel)
+        h, w = d.shape
+        u = np.clip(np.rint(feats.kp_uv[:, 0]).astype(int), 0, w - 1)
+        v = np.clip(np.rint(feats.kp_uv[:, 1]).astype(int), 0, h - 1)
+        f = self.camera.depth_factor
+        z = d[v, u] / f
+        span = (hi[v, u].astype(np.float64) - lo[v, u]) / f
+        ok = (lo[v, u] > 0) & (z >= self.camera.depth_min_m) & (z <= self.camera.depth_max_m) & (span <= self.cfg.depth_edge_ratio * z)
+        valid = d[d > 0]
+        if valid.size > 1000:
+            med = float(np.median(valid[:: max(1, valid.size // 5000)])) / f
+            if not 0.05 <= med <= 50.0:
+                raise FrameError(f"frame {frame.index}: median depth {med:.3g} m with DepthMapFactor {f:g}: wrong depth scale?")
+        return np.where(ok, z, np.nan)
+
+    def _insert_keyframe(self, frame: RgbdFrame, feats: Features, tr: _Track) -> int:
+        z = self._depth_at(frame, feats)
+        matched = np.zeros(len(feats), bool)
+        matched[tr.feat_ids] = True
+        new = np.flatnonzero(~matched & np.isfinite(z))
+        pc = self.camera.backproject(feats.uv[new], z[new])
+        twc = inv_pose(tr.pose_cw)
+        pw = pc @ twc[:3, :3].T + twc[:3, 3]
+        kf_id = len(self.keyframes)
+        new_ids = self.map.add(pw, feats.desc[new], kf_id)
+        ids = np.concatenate([tr.point_ids, new_ids])
+        fids = np.concatenate([tr.feat_ids, new])
+        self.keyframes.append(Keyframe(kf_id, frame.index, frame.t, tr.pose_cw.copy(), ids, feats.desc[fids], ids))
+        self.frames_since_kf = 0
+        self.ref_tracked = None
+        self.map.cull(kf_id)
+        return len(ids)

@@ -1,0 +1,172 @@
+"""RGB-D visual odometry: Gauss-Newton PnP (Rust), camera files, sequences, tracking on 7-Scenes."""
+from __future__ import annotations
+
+import os
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+
+from conftest import data_path
+from givnav import DataError, FormatError, _core
+from givnav.evaluation.ate import ate
+from givnav.vo import SEVEN_SCENES, STATE_NAMES, TRACK_LOST, open_sequence, read_orbslam_yaml, run_vo
+from givnav.vo import pnp
+
+K = [525.0, 525.0, 320.0, 240.0]
+
+
+def _scene(rng, n=200, noise=1.0, outliers=0.0):
+    pc = np.column_stack([rng.uniform(-1.5, 1.5, n), rng.uniform(-1, 1, n), rng.uniform(1, 4, n)])
+    r = cv2.Rodrigues(rng.normal(0, 0.2, 3))[0]
+    t = rng.normal(0, 0.3, 3)
+    pw = (pc - t) @ r
+    uv = np.column_stack([K[0] * pc[:, 0] / pc[:, 2] + K[2], K[1] * pc[:, 1] / pc[:, 2] + K[3]]) + rng.normal(0, noise, (n, 2))
+    k = int(outliers * n)
+    uv[:k] += rng.uniform(20, 80, (k, 2)) * rng.choice([-1, 1], (k, 2))
+    tr = np.eye(4)
+    tr[:3, :3], tr[:3, 3] = r, t
+    return pw, uv, tr
+
+
+def _perturb(rng, tr, rot=0.02, trans=0.03):
+    out = tr.copy()
+    out[:3, :3] = cv2.Rodrigues(rng.normal(0, rot, 3))[0] @ tr[:3, :3]
+    out[:3, 3] += rng.normal(0, trans, 3)
+    return out
+
+
+def _pose_err(a, b):
+    return np.degrees(np.linalg.norm(cv2.Rodrigues(a[:3, :3] @ b[:3, :3].T)[0])), np.linalg.norm(a[:3, 3] - b[:3, 3])
+
+
+def test_pnp_matches_opencv_lm_without_outliers_and_beats_it_with_them():
+    rng = np.random.default_rng(3)
+    for frac in (0.0, 0.1):
+        ours, lm = [], []
+        for _ in range(60):
+            pw, uv, tr = _scene(rng, outliers=frac)
+            seed = _perturb(rng, tr)
+            s = pnp.refine(pw, uv, K, seed)
+            assert s.ok
+            rv, tv = cv2.solvePnPRefineLM(pw, uv, np.array([[K[0], 0, K[2]], [0, K[1], K[3]], [0, 0, 1.0]]), None,
+                                          cv2.Rodrigues(seed[:3, :3])[0], seed[:3, 3].reshape(3, 1).copy())
+            t_lm = np.eye(4)
+            t_lm[:3, :3], t_lm[:3, 3] = cv2.Rodrigues(rv)[0], tv.ravel()
+            ours.append(_pose_err(s.pose_cw, tr))
+            lm.append(_pose_err(t_lm, tr))
+            if frac:
+                k = int(frac * len(pw))
+                assert not s.inliers[:k].any(), "gross outliers must be flagged"
+        ours, lm = np.median(ours, axis=0), np.median(lm, axis=0)
+        if frac == 0.0:
+            # same least-squares problem: medians within 20% of each other (60 trials)
+            assert ours[0] < 1.2 * lm[0] and ours[1] < 1.2 * lm[1], (ours, lm)
+            assert ours[0] < 0.05 and ours[1] < 2e-3
+        else:
+            # LM has no robust kernel; ours stays at the outlier-free accuracy
+            assert ours[0] < 0.05 and ours[1] < 2e-3 and lm[1] > 5 * ours[1], (ours, lm)
+
+
+def test_pnp_batch_equals_single_calls():
+    rng = np.random.default_rng(5)
+    frames = [_scene(rng, n=50 + 30 * i) for i in range(6)]
+    seeds = np.array([_perturb(rng, f[2]) for f in frames])
+    pts = np.vstack([f[0] for f in frames])
+    uvs = np.vstack([f[1] for f in frames])
+    off = np.concatenate([[0], np.cumsum([len(f[0]) for f in frames])])
+    b = pnp.refine_batch(pts, uvs, off, K, seeds)
+    for i, f in enumerate(frames):
+        s = pnp.refine(f[0], f[1], K, seeds[i])
+        assert np.allclose(b["poses"][i], s.pose_cw, atol=1e-12)
+        assert b["n_inliers"][i] == s.n_inliers
+    assert b["inliers"].shape == (len(pts),)
+
+
+def test_pnp_bad_input_raises_or_flags_never_nan():
+    rng = np.random.default_rng(1)
+    pw, uv, tr = _scene(rng, n=20)
+    with pytest.raises(DataError, match="rows"):
+        pnp.refine(pw, uv[:10], K, tr)
+    bad = pw.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(DataError, match="non-finite"):
+        pnp.refine(bad, uv, K, tr)
+    with pytest.raises(DataError, match="fx"):
+        pnp.refine(pw, uv, [0, 1, 2, 3], tr)
+    with pytest.raises(DataError, match="4x4"):
+        _core.pnp_refine(pw, uv, K, np.eye(3))
+    # collinear points: rank-deficient normal equations -> reported, pose stays finite
+    line = np.column_stack([np.linspace(-1, 1, 20), np.zeros(20), np.full(20, 2.0)])
+    s = pnp.refine(line, uv, K, np.eye(4))
+    assert not s.ok and np.all(np.isfinite(s.pose_cw))
+    # fewer points than the minimum
+    s = pnp.refine(pw[:4], uv[:4], K, tr)
+    assert s.status == pnp.TOO_FEW_INLIERS and np.all(np.isfinite(s.pose_cw))
+
+
+def test_orbslam_yaml_and_errors(tmp_path):
+    p = tmp_path / "TUM1.yaml"
+    p.write_text("%YAML:1.0\nCamera.fx: 517.306408\nCamera.fy: 516.469215\nCamera.cx: 318.643040\n"
+                 "Camera.cy: 255.313989\nCamera.k1: 0.262383\nCamera.k2: -0.953104\nCamera.p1: -0.005358\n"
+                 "Camera.p2: 0.002628\nCamera.k3: 1.163314\nCamera.width: 640\nCamera.height: 480\n"
+                 "Camera.fps: 30.0\nDepthMapFactor: 5000.0\n")
+    cam = read_orbslam_yaml(p)
+    assert cam.fx == pytest.approx(517.306408) and cam.depth_factor == 5000.0 and cam.dist[4] == pytest.approx(1.163314)
+    # distortion is honoured: a distorted corner pixel moves inward
+    u = cam.undistort(np.array([[10.0, 10.0]]))
+    assert np.linalg.norm(u - [10, 10]) > 1.0
+    (tmp_path / "bad.yaml").write_text("Camera.fx: 500\nCamera.fy: abc\n")
+    with pytest.raises(FormatError, match=r"bad.yaml:2: Camera.fy"):
+        read_orbslam_yaml(tmp_path / "bad.yaml")
+    (tmp_path / "short.yaml").write_text("Camera.fx: 500\n")
+    with pytest.raises(FormatError, match="missing Camera.fy"):
+        read_orbslam_yaml(tmp_path / "short.yaml")
+
+
+def test_sevenscenes_vo_accuracy_and_speed():
+    seq = open_sequence(data_path("vo", "sevenscenes_redkitchen_300"))
+    truth = seq.truth()
+    res = run_vo(seq, SEVEN_SCENES)
+    assert (res.state != TRACK_LOST).all()
+    tr = res.trajectory()
+    a100 = ate(tr.between(-1, 99 / 30 + 1e-6), truth).rmse_m
+    a300 = ate(tr, truth).rmse_m
+    # issue #5 targets; measured 0.73 cm and 2.25 cm (frame-to-frame ORB+RANSAC: 1.02 / 4.96)
+    assert a100 <= 0.010, a100
+    assert a300 <= 0.030, a300
+    # 39 frames/s on one core here including decoding; CI machines vary, so only a floor
+    assert len(res) / res.seconds > 10
+
+
+def test_bad_frames_are_reported_and_the_run_goes_on(tmp_path):
+    src = data_path("vo", "sevenscenes_redkitchen_300", "frames")
+    for i in range(40):
+        for kind in ("color.jpg", "depth.png"):
+            os.symlink(src / f"frame-{i:06d}.{kind}", tmp_path / f"frame-{i:06d}.{kind}")
+    (tmp_path / "frame-000012.depth.png").unlink()
+    (tmp_path / "frame-000020.depth.png").unlink()
+    d8 = (cv2.imread(str(src / "frame-000020.depth.png"), cv2.IMREAD_UNCHANGED) // 256).astype(np.uint8)
+    cv2.imwrite(str(tmp_path / "frame-000020.depth.png"), d8)
+    (tmp_path / "frame-000030.color.jpg").unlink()
+    (tmp_path / "frame-000030.color.jpg").write_bytes(b"not a jpeg")
+    res = run_vo(open_sequence(tmp_path), SEVEN_SCENES)
+    assert STATE_NAMES[res.state[12]] == "lost" and "cannot read depth" in res.notes[12]
+    assert "expected 16-bit" in res.notes[20]
+    assert "cannot read colour" in res.notes[30]
+    ok = np.ones(40, bool)
+    ok[[12, 20, 30]] = False
+    assert (res.state[ok] != TRACK_LOST).all(), res.state
+    assert np.all(np.isfinite(res.pose_wc))
+
+
+def test_tum_ate_agrees_with_evo():
+    d = data_path("vo", "tum_fr1_xyz_textonly")
+    from givnav.io.tum import read_tum
+
+    gt, est = read_tum(d / "groundtruth.txt"), read_tum(d / "freiburg1_xyz-rgbdslam_estimate.txt")
+    a = ate(est, gt, max_diff=0.01)
+    assert a.n_pairs == 785
+    assert a.rmse_m == pytest.approx(0.01347, abs=5e-6)  # evo_ape -a: 0.01347 m
+    assert ate(est, gt, align="sim3").rmse_m == pytest.approx(0.01339, abs=5e-6)
