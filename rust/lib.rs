@@ -307,7 +307,7 @@ mod py {
         if !(chi2_outlier > 0.0) || max_iterations == 0 || rounds == 0 {
             return Err(ConfigError::new_err("pnp: max_iterations and rounds must be >= 1 and chi2_outlier > 0"));
         }
-        let huber_delta = huber_delta.unwrap_or(chi2_outlier.sqrt());
+        let huber_delta = huber_delta.unwrap_or(5.991f64.sqrt());
         if !(huber_delta > 0.0) || !(step_tolerance >= 0.0) {
             return Err(ConfigError::new_err("pnp: huber_delta must be > 0 and step_tolerance >= 0"));
         }
@@ -317,7 +317,7 @@ mod py {
     /// Gauss-Newton PnP on SE(3) (paper eq. 1-6) for one frame. points (N,3) world [m],
     /// pixels (N,2) undistorted [px], k [fx, fy, cx, cy], pose (4,4) initial T_cw.
     #[pyfunction]
-    #[pyo3(signature = (points, pixels, k, pose, weights=None, max_iterations=10, rounds=4, chi2_outlier=5.991, huber_delta=None, min_inliers=6, step_tolerance=1e-6))]
+    #[pyo3(signature = (points, pixels, k, pose, weights=None, max_iterations=10, rounds=3, chi2_outlier=9.21, huber_delta=None, min_inliers=6, step_tolerance=1e-5))]
     #[allow(clippy::too_many_arguments)]
     fn pnp_refine<'py>(
         py: Python<'py>,
@@ -353,7 +353,7 @@ mod py {
     /// Refines many frames in one call across cores (GIL released). Frame f owns rows
     /// offsets[f]..offsets[f+1] of points/pixels/weights; poses (F,4,4) are the seeds.
     #[pyfunction]
-    #[pyo3(signature = (points, pixels, offsets, k, poses, weights=None, max_iterations=10, rounds=4, chi2_outlier=5.991, huber_delta=None, min_inliers=6, step_tolerance=1e-6))]
+    #[pyo3(signature = (points, pixels, offsets, k, poses, weights=None, max_iterations=10, rounds=3, chi2_outlier=9.21, huber_delta=None, min_inliers=6, step_tolerance=1e-5))]
     #[allow(clippy::too_many_arguments)]
     fn pnp_refine_batch<'py>(
         py: Python<'py>,

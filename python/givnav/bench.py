@@ -52,11 +52,18 @@ def measure(
 
     ``peer_n`` lets a slow peer run on fewer items; its time is scaled to ``n`` for the ratio.
     """
-    s = best_time(ours, repeat)
+    if peer_fn is not None and (peer_repeat or repeat) == repeat:
+        # alternate the two so a slow spell of the machine hits both alike
+        s = ps = float("inf")
+        for _ in range(max(1, repeat)):
+            s = min(s, best_time(ours, 1))
+            ps = min(ps, best_time(peer_fn, 1))
+    else:
+        s = best_time(ours, repeat)
+        ps = best_time(peer_fn, peer_repeat or repeat) if peer_fn is not None else None
     rec = {"name": name, "n": int(n), "seconds": s, "rate": n / s if s > 0 else float("inf"),
            "peer": peer, "peer_seconds": None, "ratio": None}
     if peer_fn is not None:
-        ps = best_time(peer_fn, peer_repeat or repeat)
         if peer_n:
             ps *= n / peer_n
         rec["peer_seconds"] = ps

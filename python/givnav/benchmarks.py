@@ -138,3 +138,83 @@ def spp_suite(quick: bool = False):
     yield measure("spp.esbc parse+solve GEC (epochs)", holder["n"], ours, repeat=1,
                   peer="pyrtklib postpos (plain files)" if peer_fn else None, peer_fn=peer_fn)
 SUITES["spp"] = spp_suite
+
+
+def pnp_problems(count: int, n_points: int = 200, noise_px: float = 1.0, outlier_frac: float = 0.0, seed: int = 0):
+    """Synthetic PnP problems as issue #5 specifies them: 640x480, fx=525, points 1-4 m ahead,
+    Gaussian pixel noise, a share of gross outliers (20-80 px), seeds off by ~1 deg / 3 cm."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(count):
+        pc = np.column_stack([rng.uniform(-1.5, 1.5, n_points), rng.uniform(-1, 1, n_points), rng.uniform(1, 4, n_points)])
+        r = cv2.Rodrigues(rng.normal(0, 0.2, 3))[0]
+        t = rng.normal(0, 0.3, 3)
+        pw = (pc - t) @ r
+        uv = np.column_stack([525 * pc[:, 0] / pc[:, 2] + 320, 525 * pc[:, 1] / pc[:, 2] + 240]) + rng.normal(0, noise_px, (n_points, 2))
+        k = int(outlier_frac * n_points)
+        uv[:k] += rng.uniform(20, 80, (k, 2)) * rng.choice([-1, 1], (k, 2))
+        truth = np.eye(4)
+        truth[:3, :3], truth[:3, 3] = r, t
+        seed_pose = truth.copy()
+        seed_pose[:3, :3] = cv2.Rodrigues(rng.normal(0, 0.02, 3))[0] @ r
+        seed_pose[:3, 3] += rng.normal(0, 0.03, 3)
+        out.append((pw, uv, truth, seed_pose))
+    return out
+
+
+def _pose_errors(poses, problems):
+    import cv2
+
+    rot = [np.degrees(np.linalg.norm(cv2.Rodrigues(p[:3, :3] @ q[2][:3, :3].T)[0])) for p, q in zip(poses, problems)]
+    tr = [np.linalg.norm(p[:3, 3] - q[2][:3, 3]) * 1e3 for p, q in zip(poses, problems)]
+    return float(np.median(rot)), float(np.median(tr))
+
+
+def pnp_suite(quick: bool = False):
+    """Gauss-Newton PnP refinement per call (Rust, from Python) vs cv2.solvePnPRefineLM on the
+    same problems, with and without 10% outliers, plus the batch rate across cores."""
+    import cv2
+
+    from givnav.vo import pnp
+
+    k = [525.0, 525.0, 320.0, 240.0]
+    kmat = np.array([[525.0, 0, 320.0], [0, 525.0, 240.0], [0, 0, 1.0]])
+    count = 200 if quick else 2000
+    for frac in (0.0, 0.1):
+        probs = pnp_problems(count, outlier_frac=frac, seed=int(frac * 100))
+        seeds = [(cv2.Rodrigues(p[3][:3, :3])[0], p[3][:3, 3].reshape(3, 1).copy()) for p in probs]
+        res_ours, res_lm = [], []
+
+        def ours():
+            res_ours[:] = [pnp.refine(p[0], p[1], k, p[3]).pose_cw for p in probs]
+
+        def lm():
+            out = []
+            for p, (rv, tv) in zip(probs, seeds):
+                r, t = cv2.solvePnPRefineLM(p[0], p[1], kmat, None, rv.copy(), tv.copy())
+                m = np.eye(4)
+                m[:3, :3], m[:3, 3] = cv2.Rodrigues(r)[0], t.ravel()
+                out.append(m)
+            res_lm[:] = out
+
+        # this VM's timings wander by 2x between runs: best of 7, alternating ours and the peer
+        rec = measure(f"pnp.refine 200 pts, {int(frac * 100)}% outliers (calls)", count, ours,
+                      peer="cv2.solvePnPRefineLM", peer_fn=lm, repeat=7)
+        rec["us_per_call"] = rec["seconds"] / count * 1e6
+        rec["peer_us_per_call"] = rec["peer_seconds"] / count * 1e6
+        rec["median_rot_deg"], rec["median_trans_mm"] = _pose_errors(res_ours, probs)
+        rec["peer_median_rot_deg"], rec["peer_median_trans_mm"] = _pose_errors(res_lm, probs)
+        yield rec
+    probs = pnp_problems(count, outlier_frac=0.1, seed=7)
+    pts = np.vstack([p[0] for p in probs])
+    uvs = np.vstack([p[1] for p in probs])
+    off = np.concatenate([[0], np.cumsum([len(p[0]) for p in probs])])
+    seeds = np.array([p[3] for p in probs])
+    yield measure("pnp.refine_batch 200 pts, 10% outliers (frames)", count,
+                  lambda: pnp.refine_batch(pts, uvs, off, k, seeds),
+                  peer="pnp.refine one call per frame", peer_fn=lambda: [pnp.refine(p[0], p[1], k, p[3]) for p in probs])
+
+
+SUITES["pnp"] = pnp_suite

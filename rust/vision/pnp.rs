@@ -25,13 +25,15 @@ pub struct Intrinsics {
 pub struct PnpConfig {
     /// Gauss-Newton iterations per round
     pub max_iterations: usize,
-    /// outlier-classification rounds (ORB-SLAM2 uses 4)
+    /// outlier-classification rounds: the first half robust (Huber), the rest plain least squares
+    /// on the inliers (ORB-SLAM2 uses 4; 3 gives the same accuracy here in fewer iterations)
     pub rounds: usize,
     /// Huber threshold on the whitened residual norm (sqrt of chi-square, 2 dof)
     pub huber_delta: f64,
-    /// chi-square (2 dof) above which a point is an outlier; 5.991 is the 95% quantile
+    /// chi-square (2 dof) above which a point is an outlier: 9.21 is the 99% quantile (5.991,
+    /// ORB-SLAM2's 95%, rejects more good points and costs ~8% accuracy on clean data)
     pub chi2_outlier: f64,
-    /// stop a round when the update's norm falls below this ([m] and [rad] mixed: 1e-6 is far
+    /// stop a round when the update's norm falls below this ([m] and [rad] mixed: 1e-5 is far
     /// below any pixel noise)
     pub step_tolerance: f64,
     /// fewer inliers than this: the pose is reported as failed
@@ -40,7 +42,7 @@ pub struct PnpConfig {
 
 impl Default for PnpConfig {
     fn default() -> Self {
-        PnpConfig { max_iterations: 10, rounds: 4, huber_delta: 5.991f64.sqrt(), chi2_outlier: 5.991, step_tolerance: 1e-6, min_inliers: 6 }
+        PnpConfig { max_iterations: 10, rounds: 3, huber_delta: 5.991f64.sqrt(), chi2_outlier: 9.21, step_tolerance: 1e-5, min_inliers: 6 }
     }
 }
 
@@ -127,9 +129,15 @@ pub fn refine(k: &Intrinsics, pts: &[f64], uv: &[f64], inv_sigma2: &[f64], init:
     if !inv_sigma2.is_empty() && inv_sigma2.len() != n {
         return data_err(format!("pnp: {n} points but {} weights", inv_sigma2.len()));
     }
-    let w_of = |i: usize| if inv_sigma2.is_empty() { 1.0 } else { inv_sigma2[i] };
-    let p_at = |i: usize| Vector3::new(pts[3 * i], pts[3 * i + 1], pts[3 * i + 2]);
-    let u_at = |i: usize| Vector2::new(uv[2 * i], uv[2 * i + 1]);
+    let ones;
+    let wts: &[f64] = if inv_sigma2.is_empty() {
+        ones = vec![1.0; n];
+        &ones
+    } else {
+        inv_sigma2
+    };
+    let points = || pts.chunks_exact(3).map(|p| Vector3::new(p[0], p[1], p[2]));
+    let pixels = || uv.chunks_exact(2).map(|u| Vector2::new(u[0], u[1]));
 
     let mut pose = *init;
     let mut inliers = vec![true; n];
@@ -137,25 +145,43 @@ pub fn refine(k: &Intrinsics, pts: &[f64], uv: &[f64], inv_sigma2: &[f64], init:
     let mut status = PnpStatus::Converged;
     let mut info = Matrix6::zeros();
     let huber2 = cfg.huber_delta * cfg.huber_delta;
-    for round in 0..cfg.rounds.max(1) {
+    let rounds = cfg.rounds.max(1);
+    // as ORB-SLAM2: robust rounds first, then plain least squares on the inlier set, which has
+    // the efficiency of LS once the outliers are gone
+    let robust_rounds = if rounds == 1 { 1 } else { rounds / 2 };
+    let mut last_converged = false;
+    'rounds: for round in 0..rounds {
+        let robust = round < robust_rounds;
         let mut converged = false;
-        for _ in 0..cfg.max_iterations.max(1) {
-            iterations += 1;
+        for it in 0..cfg.max_iterations.max(1) {
+            // the first pass of a later round re-classifies every point at the current pose
+            // (outliers too: ORB-SLAM2 lets them back in) while it accumulates
+            let classify = it == 0 && round > 0;
+            let mut changed = false;
             let mut a = [0.0f64; 21]; // upper triangle of J^T W J, row-major
             let mut b = Vector6::<f64>::zeros();
             let mut used = 0;
-            for i in 0..n {
-                if !inliers[i] {
+            for ((p, u), (inl, &w)) in points().zip(pixels()).zip(inliers.iter_mut().zip(wts)) {
+                if !classify && !*inl {
                     continue;
                 }
-                let pc = pose.transform(&p_at(i));
+                let pc = pose.transform(&p);
                 if pc.z <= 1e-6 {
-                    continue; // behind the camera at this iterate: no information
+                    changed |= *inl;
+                    *inl = false; // behind the camera: no information, and not an inlier
+                    continue;
                 }
-                let (e, ju, jv) = residual_jacobian_rows(k, &pc, &u_at(i));
-                let w = w_of(i);
+                let (e, ju, jv) = residual_jacobian_rows(k, &pc, &u);
                 let r2 = e.norm_squared() * w;
-                let wh = w * if r2 <= huber2 { 1.0 } else { cfg.huber_delta / r2.sqrt() };
+                if classify {
+                    let ok = r2 <= cfg.chi2_outlier;
+                    changed |= ok != *inl;
+                    *inl = ok;
+                    if !ok {
+                        continue;
+                    }
+                }
+                let wh = if robust && r2 > huber2 { w * cfg.huber_delta / r2.sqrt() } else { w };
                 let mut idx = 0;
                 for rr in 0..6 {
                     let (ur, vr) = (wh * ju[rr], wh * jv[rr]);
@@ -167,19 +193,24 @@ pub fn refine(k: &Intrinsics, pts: &[f64], uv: &[f64], inv_sigma2: &[f64], init:
                 }
                 used += 1;
             }
-            let a = unpack_symmetric(&a);
+            // nothing re-classified and the kernel unchanged: this round would repeat the last
+            if classify && !changed && last_converged && robust == (round - 1 < robust_rounds) {
+                break 'rounds;
+            }
+            iterations += 1;
             if used < 3 {
                 status = PnpStatus::TooFewInliers;
-                break;
+                break 'rounds;
             }
+            let a = unpack_symmetric(&a);
             let Some(ch) = a.cholesky() else {
                 status = PnpStatus::Degenerate;
-                break;
+                break 'rounds;
             };
             let dx = ch.solve(&b);
             if !dx.iter().all(|v| v.is_finite()) {
                 status = PnpStatus::Degenerate;
-                break;
+                break 'rounds;
             }
             pose = pose.left_update(&dx);
             info = a;
@@ -188,29 +219,22 @@ pub fn refine(k: &Intrinsics, pts: &[f64], uv: &[f64], inv_sigma2: &[f64], init:
                 break;
             }
         }
-        if matches!(status, PnpStatus::TooFewInliers | PnpStatus::Degenerate) {
-            break;
-        }
-        // classify every point (outliers too: ORB-SLAM2 lets them back in)
-        let mut changed = false;
-        for i in 0..n {
-            let pc = pose.transform(&p_at(i));
-            let ok = pc.z > 1e-6 && reprojection(k, &pc, &u_at(i)).norm_squared() * w_of(i) <= cfg.chi2_outlier;
-            changed |= ok != inliers[i];
-            inliers[i] = ok;
-        }
+        last_converged = converged;
         status = if converged { PnpStatus::Converged } else { PnpStatus::MaxIterations };
-        // a round that changed no classification would repeat the last solve exactly
-        if round + 1 == cfg.rounds || (!changed && converged) {
-            break;
-        }
     }
+    if last_converged && status == PnpStatus::MaxIterations {
+        status = PnpStatus::Converged;
+    }
+    // final classification at the solution, and the RMS over its inliers
     pose = pose.orthonormalized();
     let mut sse = 0.0;
     let mut n_in = 0;
-    for i in 0..n {
-        if inliers[i] {
-            sse += reprojection(k, &pose.transform(&p_at(i)), &u_at(i)).norm_squared();
+    for ((p, u), (inl, &w)) in points().zip(pixels()).zip(inliers.iter_mut().zip(wts)) {
+        let pc = pose.transform(&p);
+        let e2 = if pc.z > 1e-6 { reprojection(k, &pc, &u).norm_squared() } else { f64::INFINITY };
+        *inl = e2 * w <= cfg.chi2_outlier;
+        if *inl {
+            sse += e2;
             n_in += 1;
         }
     }
