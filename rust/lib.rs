@@ -13,6 +13,7 @@ mod py {
     use crate::error::CoreError;
     use crate::filter::config::{GinsConfig, ImuNoise};
     use crate::filter::gins_batch;
+    use crate::filter::visual::{self, VisualConfig};
     use crate::geodesy::{earth, frames};
     use crate::ins::state::NavState;
     use pyo3::types::PyDict;
@@ -415,6 +416,35 @@ mod py {
         Ok(d)
     }
 
+    /// The second adaptive filter (paper eq. 12-13) over whole aligned streams (GIL released).
+    /// rows (K,12): t, segment, has_vis, r_vis ENU, r_nav ENU, nav std ENU [m].
+    #[pyfunction]
+    fn visual_run<'py>(py: Python<'py>, rows: PyReadonlyArray2<'py, f64>, config: &Bound<'py, PyDict>) -> PyResult<Bound<'py, PyDict>> {
+        let cfg = VisualConfig {
+            q_vel_psd: cfg_f64(config, "q_vel_psd_m2_s3")?,
+            init_pos_std: cfg_f64(config, "init_pos_std_m")?,
+            init_vel_std: cfg_f64(config, "init_vel_std_mps")?,
+            vis_std: cfg_f64(config, "vis_std_m")?,
+            adaptive: cfg_f64(config, "adaptive")? != 0.0,
+            fading_b: cfg_f64(config, "fading_b")?,
+            r_floor: cfg_f64(config, "r_floor_m2")?,
+            gate_chi2: cfg_f64(config, "gate_chi2")?,
+            smooth: cfg_f64(config, "smooth")? != 0.0,
+        };
+        let r = flat("rows", &rows, visual::IN_COLS)?;
+        let out = py.allow_threads(|| visual::run(&cfg, r)).map_err(to_py)?;
+        let d = PyDict::new(py);
+        d.set_item("fused", to_2d(py, out.fused, 3))?;
+        d.set_item("state", to_2d(py, out.state, 6))?;
+        d.set_item("std", to_2d(py, out.std, 6))?;
+        d.set_item("flag", numpy::PyArray1::from_vec(py, out.flag))?;
+        d.set_item("nis", numpy::PyArray1::from_vec(py, out.nis))?;
+        d.set_item("r_diag", to_2d(py, out.r_diag, 3))?;
+        d.set_item("fallbacks", out.fallbacks)?;
+        d.set_item("resets", out.resets)?;
+        Ok(d)
+    }
+
     #[pymodule]
     fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         let py = m.py();
@@ -433,6 +463,7 @@ mod py {
         m.add_function(wrap_pyfunction!(radii, m)?)?;
         m.add_function(wrap_pyfunction!(gins_run, m)?)?;
         m.add_function(wrap_pyfunction!(pnp_refine, m)?)?;
+        m.add_function(wrap_pyfunction!(visual_run, m)?)?;
         m.add_function(wrap_pyfunction!(pnp_refine_batch, m)?)?;
         m.add("__version__", env!("CARGO_PKG_VERSION"))?;
         Ok(())

@@ -5,3 +5,4 @@ pub mod adaptive;
 pub mod config;
 pub mod gins;
 pub mod gins_batch;
+pub mod visual;
