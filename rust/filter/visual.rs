@@ -113,13 +113,14 @@ pub fn run(cfg: &VisualConfig, rows: &[f64]) -> CoreResult<VisualOutput> {
         let nav = Vector3::new(r[6], r[7], r[8]);
         let nav_std = Vector3::new(r[9], r[10], r[11]);
         if has_vis && (!started || seg != segment) {
-            // a new VO segment (first, or re-aligned after loss): its error starts afresh.
-            // The state is initialised from this first difference, so no update is spent on it.
+            // a new VO segment (first, or re-aligned after loss): its error starts afresh. VO
+            // arrives aligned to ENU (the paper corrects it with satellite positioning first), so
+            // its error starts at zero with the alignment's uncertainty (init_pos_std), rather
+            // than at this one epoch's navigation error.
             if started {
                 out.resets += 1;
             }
             x = V6::zeros();
-            x.fixed_view_mut::<3, 1>(0, 0).copy_from(&(vis - nav));
             p = p0;
             segment = seg;
             started = true;

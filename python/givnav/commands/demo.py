@@ -1,5 +1,5 @@
-"""`givnav demo [-o DIR]`: simulated walks in the paper's two settings, processed by the stages
-built so far (GNSS position fixes -> adaptive GNSS/IMU filter), scored like Tables 2 and 3."""
+"""`givnav demo [-o DIR]`: simulated walks in the paper's two settings (three open, three
+obstructed), processed by every stage and scored as the paper's Tables 2 and 3."""
 from __future__ import annotations
 
 import json
@@ -8,7 +8,6 @@ import time
 from pathlib import Path
 
 from givnav import gins
-from givnav.evaluation import enu_errors, horizontal_metrics, improvement_pct
 from givnav.gins import GinsConfig
 from givnav.io import save
 from givnav.sim.walk import WalkScenario, simulate_walk
@@ -26,55 +25,74 @@ RUNS = [
 def configure(p):
     p.add_argument("-o", "--output", default="givnav-demo", help="output folder (default ./givnav-demo)")
     p.add_argument("--fading-b", type=float, default=0.97, help="fading factor b of eq. (11)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+
+
+PAPER_RMSE = {"open": {"spp": 5.8128, "gnss_imu": 3.8178, "fused": 2.8853},
+              "obstructed": {"spp": 10.68, "gnss_imu": 7.1339, "fused": 4.5068}}
+
+
+def run_one(name, group, sc, seed, fading_b, out, plots=True):
+    """One simulated walk through every stage; returns its Table 2/3 record."""
+    from givnav.evaluation import evaluate, run_record
+    from givnav.fusion import VisualFusionConfig, align_segments, fuse, vo_velocity_updates
+    from givnav.sim.vo import VoErrorModel, simulate_vo
+
+    d = simulate_walk(sc, seed=seed)
+    cfg = GinsConfig(fading_b=fading_b)
+    res = gins.run(d.imu, d.fixes, cfg)
+    gi = res.trajectory(at=d.spp.t)
+    ref = tuple(d.truth.pos[0])
+    model = VoErrorModel.xtion_open() if group == "open" else VoErrorModel.xtion_dim()
+    vo = simulate_vo(d.truth.to_enu(ref), model, seed=seed)
+    vo_enu, fits, _ = align_segments(vo, gi, ref_llh=ref)  # the smoother of the two references
+    fused = fuse(gi, vo_enu, VisualFusionConfig(fading_b=fading_b)).fused
+    vres = gins.run(d.imu, d.fixes, cfg, velocity_updates=vo_velocity_updates(vo_enu))
+    fused_v = vres.trajectory(at=d.spp.t)
+    trajs = {"spp": d.spp, "gnss_imu": gi, "fused": fused, "fused_vo_velocity": fused_v}
+    metrics = {k: evaluate(v, d.truth) for k, v in trajs.items()}
+    stem = name.lower()
+    for k, v in trajs.items():
+        save(v, out / f"{stem}_{k}.csv")
+    save(d.truth.select(slice(None, None, 100)), out / f"{stem}_truth.csv")
+    if plots:
+        from givnav.evaluation import plots as pl
+
+        pl.plot_trajectories(trajs, d.truth.select(slice(None, None, 10)), out / f"{stem}_trajectories.png",
+                             f"{name} run ({group}): Figure 4")
+        pl.plot_alignment(next(iter(fits.values())), out / f"{stem}_alignment.png")
+    rec = run_record(name, group, metrics)
+    rec["scenario"] = sc.name
+    rec["vo_segments"] = len(fits)
+    return rec
 
 
 def run(args) -> int:
+    from givnav.evaluation import group_summary, table_markdown, write_tables
+
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
-    print("givnav demo: simulated pedestrian walks (BMI260 IMU, Table 1 SPP error figures, 1 Hz fixes)")
-    print("stages run: GNSS fixes -> adaptive GNSS/IMU filter (eq. 7-11); the visual stage is not built yet\n")
+    print("givnav demo: six simulated walks (BMI260 IMU, Table 1 SPP errors at 1 Hz, Xtion-like VO keyframes)")
+    print("stages: GNSS fixes -> adaptive GNSS/IMU filter (eq. 7-11) -> VO aligned to ENU -> visual AKF (eq. 12-13)\n")
     runs = []
-    for name, group, sc, seed in RUNS:
+    for i, (name, group, sc, seed) in enumerate(RUNS):
         t0 = time.perf_counter()
-        d = simulate_walk(sc, seed=seed)
-        res = gins.run(d.imu, d.fixes, GinsConfig(fading_b=args.fading_b))
-        gi = res.trajectory(at=d.spp.t)
-        m_spp = horizontal_metrics(enu_errors(d.spp, d.truth)[1])
-        m_gi = horizontal_metrics(enu_errors(gi, d.truth)[1])
-        save(d.spp, out / f"{name.lower()}_spp.csv")
-        save(gi, out / f"{name.lower()}_gnss_imu.csv")
-        save(d.truth.select(slice(None, None, 100)), out / f"{name.lower()}_truth.csv")
-        runs.append({
-            "name": name, "group": group, "scenario": sc.name, "spp": m_spp, "gnss_imu": m_gi,
-            "improvement_pct": {
-                "rmse_vs_spp": improvement_pct(m_spp["rmse_m"]["h"], m_gi["rmse_m"]["h"]),
-                "std_vs_spp": improvement_pct(m_spp["std_m"]["h"], m_gi["std_m"]["h"]),
-            },
-        })
-        print(f"  {name:7s} {group:10s} {sc.name:17s} {len(d.imu.t):6d} IMU epochs  ({time.perf_counter() - t0:.1f} s)", file=sys.stderr)
-    groups = {}
+        runs.append(run_one(name, group, sc, seed, args.fading_b, out, plots=not args.no_plots))
+        print(f"  [{i + 1}/{len(RUNS)}] {name:7s} {group:10s} {sc.name:17s} ({time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+    groups = group_summary(runs)
+    paths = write_tables(runs, groups, out, extra={"paper_rmse_m": PAPER_RMSE})
+    print(table_markdown(runs, groups, "std_m", "Table 2. Horizontal STD [m] (eq. 14)"))
+    print(table_markdown(runs, groups, "rmse_m", "Table 3. Horizontal RMSE [m] (eq. 14)"))
+    print("Fused RMSE improvement, givnav vs paper (Table 3 averages):")
     for g in ("open", "obstructed"):
-        rs = [r for r in runs if r["group"] == g]
-        avg = lambda key, kind: sum(r[key][kind]["h"] for r in rs) / len(rs)
-        groups[g] = {
-            "spp": {"std_m": {"h": avg("spp", "std_m")}, "rmse_m": {"h": avg("spp", "rmse_m")}},
-            "gnss_imu": {"std_m": {"h": avg("gnss_imu", "std_m")}, "rmse_m": {"h": avg("gnss_imu", "rmse_m")}},
-        }
-        groups[g]["improvement_pct"] = {
-            "rmse_vs_spp": improvement_pct(groups[g]["spp"]["rmse_m"]["h"], groups[g]["gnss_imu"]["rmse_m"]["h"]),
-            "std_vs_spp": improvement_pct(groups[g]["spp"]["std_m"]["h"], groups[g]["gnss_imu"]["std_m"]["h"]),
-        }
-    (out / "metrics.json").write_text(json.dumps({"runs": runs, "groups": groups}, indent=2))
-    for kind, title in (("std_m", "Table 2 (STD, eq. 14)"), ("rmse_m", "Table 3 (RMSE, eq. 14)")):
-        key = "std_vs_spp" if kind == "std_m" else "rmse_vs_spp"
-        print(f"\n{title}  [m]")
-        print(f"{'Environment':12s} {'Run':7s} {'Satellite':>10s} {'GNSS/IMU':>10s} {'Improvement %':>14s}")
-        for g in ("open", "obstructed"):
-            for r in [r for r in runs if r["group"] == g]:
-                print(f"{g:12s} {r['name']:7s} {r['spp'][kind]['h']:10.3f} {r['gnss_imu'][kind]['h']:10.3f} {r['improvement_pct'][key]:14.1f}")
-            gg = groups[g]
-            print(f"{g:12s} {'Average':7s} {gg['spp'][kind]['h']:10.3f} {gg['gnss_imu'][kind]['h']:10.3f} {gg['improvement_pct'][key]:14.1f}")
-    print(f"\npaper (Table 3 averages): GNSS/IMU improves RMSE by {100 * (5.8128 - 3.8178) / 5.8128:.1f}% (open) and "
-          f"{100 * (10.68 - 7.1339) / 10.68:.1f}% (obstructed) over satellite positioning")
-    print(f"wrote {out}/metrics.json and per-run CSV trajectories")
+        gs, pp = groups[g], PAPER_RMSE[g]
+        ours = gs["improvement_pct"]
+        paper_spp = 100 * (pp["spp"] - pp["fused"]) / pp["spp"]
+        paper_gi = 100 * (pp["gnss_imu"] - pp["fused"]) / pp["gnss_imu"]
+        print(f"  {g:10s} vs SPP {ours['rmse_vs_spp']:5.1f}% (paper {paper_spp:.1f}%), "
+              f"vs GNSS/IMU {ours['rmse_vs_gnss_imu']:5.1f}% (paper {paper_gi:.1f}%)")
+    vv = {g: sum(r["fused_vo_velocity"]["rmse_m"]["h"] for r in runs if r["group"] == g) / 3 for g in groups}
+    print("  second mode (VO displacements as velocity updates in the 21-state filter), average RMSE H: "
+          + ", ".join(f"{g} {v:.2f} m" for g, v in vv.items()))
+    print(f"\nwrote {paths['json']}, {paths['markdown']}, {paths['csv']} and per-run trajectories/plots in {out}")
     return 0

@@ -23,6 +23,8 @@ class AteResult:
     alignment: Similarity
     t: np.ndarray
     errors_m: np.ndarray  # (K,) translational error after alignment
+    est_index: np.ndarray = None  # the pairs: est rows, reference rows
+    ref_index: np.ndarray = None
 
     def as_dict(self) -> dict:
         return {"ate_rmse_m": self.rmse_m, "ate_mean_m": self.mean_m, "ate_median_m": self.median_m,
@@ -53,7 +55,7 @@ def ate(est: Trajectory, ref: Trajectory, max_diff: float = 0.01, align: str = "
         raise DataError(f"ate: align must be se3, sim3, yaw or none, not {align!r}")
     e = np.linalg.norm(sim.apply(pe) - pr, axis=1)
     return AteResult(float(np.sqrt(np.mean(e * e))), float(e.mean()), float(np.median(e)), float(e.max()),
-                     len(ie), sim, ref.t[ir], e)
+                     len(ie), sim, ref.t[ir], e, ie, ir)
 
 
 def rpe(est: Trajectory, ref: Trajectory, delta: int = 1, max_diff: float = 0.01) -> dict:

@@ -44,7 +44,7 @@ class VoAlignment:
 
 
 def align_vo(vo: Trajectory, ref: Trajectory, mode: str = "se3", window_s: float | None = None,
-             max_gap_s: float = 1.0, trim_sigma: float = 3.0, iterations: int = 5, ref_llh=None) -> VoAlignment:
+             max_gap_s: float = 3.0, trim_sigma: float = 3.0, iterations: int = 5, ref_llh=None) -> VoAlignment:
     """Fits ENU = s R vo + t against ``ref`` (a global trajectory: SPP or integrated navigation),
     using ``ref``'s epochs within the first ``window_s`` seconds of overlap (None: all), at which
     VO is interpolated (no gap longer than ``max_gap_s``). Fixes whose residual exceeds

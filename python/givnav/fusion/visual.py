@@ -18,8 +18,9 @@ NO_VIS, ACCEPTED, REJECTED = 0, 1, 2
 class VisualFusionConfig:
     #: PSD of the white acceleration of the VO error [m^2/s^3]: how fast VO drift may change
     q_vel_psd_m2_s3: float = 1e-4
-    init_pos_std_m: float = 5.0
-    init_vel_std_mps: float = 0.2
+    #: std of the aligned VO's initial position error (the alignment's uncertainty) [m]
+    init_pos_std_m: float = 1.0
+    init_vel_std_mps: float = 0.05
     #: VO position noise added to the navigation's nominal R [m]
     vis_std_m: float = 0.05
     adaptive: bool = True

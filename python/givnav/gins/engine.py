@@ -107,9 +107,11 @@ def _gnss_arrays(g: GnssFixes, config: GinsConfig):
 
 
 def run(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None = None, alignment: Alignment | None = None,
-        output_stride: int = 1) -> GinsResult:
+        output_stride: int = 1, velocity_updates: np.ndarray | None = None) -> GinsResult:
     """Runs the GNSS/IMU filter over whole logs. ``imu`` is in the sensor frame; the config's
-    mounting rotation takes it to body FRD."""
+    mounting rotation takes it to body FRD. ``velocity_updates`` (K,7) [t, vN, vE, vD, std N,
+    E, D] are extra NED velocity observations (e.g. VO displacements, fusion mode 2), merged
+    with any GNSS Doppler velocities by time."""
     cfg = config or GinsConfig()
     notes = imu.check()
     c_bs = geodesy.euler_to_dcm(np.radians([cfg.mounting_rpy_deg]))[0]
@@ -118,6 +120,11 @@ def run(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None = None, alignmen
         raise DataError("no GNSS fixes")
     al = alignment or align(body, gnss)
     pos, vel = _gnss_arrays(gnss, cfg)
+    if velocity_updates is not None and len(velocity_updates):
+        extra = np.asarray(velocity_updates, dtype=np.float64).reshape(-1, 7)
+        vel = np.vstack([vel, extra]) if len(vel) else extra
+        vel = vel[np.argsort(vel[:, 0], kind="stable")]
+        vel = np.ascontiguousarray(vel[np.concatenate([[True], np.diff(vel[:, 0]) > 0])])
     out = _core.gins_run(body.as_array(), pos, vel, float(al.t0), al.as_init(), cfg.to_core(), int(output_stride))
     if out["gaps"]:
         notes.append(f"propagated through {out['gaps']} IMU gap(s)")

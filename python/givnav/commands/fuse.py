@@ -1,0 +1,33 @@
+"""`givnav fuse NAV VO -o fused.csv`: aligns a VO trajectory (TUM / ORB-SLAM2, local frame) to a
+navigation solution (CSV, .pos, .nav) and fuses them with the second adaptive filter."""
+from __future__ import annotations
+
+import sys
+
+from givnav.fusion import VisualFusionConfig, align_segments, fuse
+from givnav.io import load, read_orbslam, save
+
+
+def configure(p):
+    p.add_argument("nav", help="integrated navigation (or SPP) trajectory: .csv, .pos, .nav")
+    p.add_argument("vo", help="VO trajectory in its own frame: TUM / ORB-SLAM2 CameraTrajectory.txt")
+    p.add_argument("-o", "--output", required=True, help="fused trajectory (.csv, .kml, .gpx, .tum)")
+    p.add_argument("--align", default="se3", choices=["se3", "sim3", "yaw"], help="VO alignment model (default se3)")
+    p.add_argument("--align-window", type=float, default=None, help="align on the first N seconds only (default: whole overlap)")
+    p.add_argument("--fading-b", type=float, default=0.97, help="fading factor b of eq. (11)")
+    p.add_argument("--smooth", action="store_true", help="RTS backward pass after the filter (batch reprocessing)")
+
+
+def run(args) -> int:
+    nav = load(args.nav)
+    vo = read_orbslam(args.vo)
+    vo_enu, fits, skipped = align_segments(vo, nav, mode=args.align, window_s=args.align_window)
+    for al in fits.values():
+        print(f"fuse: {al.summary()}", file=sys.stderr)
+    for s, why in skipped.items():
+        print(f"fuse: VO segment {s} skipped: {why}", file=sys.stderr)
+    res = fuse(nav, vo_enu, VisualFusionConfig(fading_b=args.fading_b, smooth=args.smooth))
+    print(f"fuse: {res.summary()}", file=sys.stderr)
+    save(res.fused, args.output)
+    print(f"wrote {args.output}", file=sys.stderr)
+    return 0

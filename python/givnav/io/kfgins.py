@@ -1,0 +1,43 @@
+"""KF-GINS navigation results and reference files (``.nav``): 11 columns
+``week sow lat[deg] lon[deg] h[m] vN vE vD[m/s] roll pitch yaw[deg]``. Week 0 (as KF-GINS
+writes when it does not know it) keeps the seconds of week as the time."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from givnav.errors import format_error
+from givnav.geodesy import euler_to_dcm
+from givnav.geometry import rot_to_quat
+from givnav.trajectory import Frame, Trajectory
+
+
+def read_nav(path) -> Trajectory:
+    path = Path(path)
+    rows = []
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise format_error(path, None, f"cannot read: {e}") from None
+    for i, line in enumerate(text.splitlines(), 1):
+        s = line.strip()
+        if not s or s.startswith("#") or s.startswith("%"):
+            continue
+        parts = s.split()
+        if len(parts) < 11:
+            raise format_error(path, i, f"expected 11 columns 'week sow lat lon h vN vE vD roll pitch yaw', got {len(parts)}")
+        try:
+            rows.append([float(v) for v in parts[:11]])
+        except ValueError:
+            raise format_error(path, i, f"non-numeric value in {s!r}") from None
+    if not rows:
+        raise format_error(path, None, "no navigation records")
+    a = np.array(rows)
+    t = a[:, 0] * 604800.0 + a[:, 1]
+    llh = np.column_stack([np.radians(a[:, 2]), np.radians(a[:, 3]), a[:, 4]])
+    vel_enu = np.column_stack([a[:, 6], a[:, 5], -a[:, 7]])
+    # attitude C_nb (NED) as a quaternion: the body-to-navigation rotation
+    quat = rot_to_quat(euler_to_dcm(np.radians(a[:, 8:11])))
+    tr = Trajectory(t, llh, Frame.llh(), vel=vel_enu, quat=quat, extra={"week": a[:, 0]}, name=path.stem)
+    return tr.select(np.argsort(t, kind="stable"))

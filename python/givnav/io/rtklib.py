@@ -1,0 +1,100 @@
+"""RTKLIB solution files (``.pos``, rnx2rtkp / rtkpost output).
+
+Reads latitude/longitude/height in degrees or ECEF x/y/z, times as ``yyyy/mm/dd hh:mm:ss.s``
+(GPST, or UTC when the header says so) or ``week tow``; the quality flag Q and satellite count
+go to ``extra``; sdn/sde/sdu (and sdne, sdeu, sdun) to an ENU covariance; vn/ve/vu, when
+present, to an ENU velocity.
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from givnav.errors import format_error
+from givnav.timeutil import gps_from_calendar, gps_from_utc, gps_from_week_tow
+from givnav.trajectory import Frame, Trajectory
+
+
+def _time(parts, utc: bool, path, line):
+    try:
+        if "/" in parts[0]:
+            y, mo, d = (int(v) for v in parts[0].split("/"))
+            hh, mm, ss = parts[1].split(":")
+            if utc:
+                import datetime as dt
+
+                base = dt.datetime(y, mo, d, int(hh), int(mm))
+                return gps_from_utc(base) + float(ss), 2
+            return gps_from_calendar(y, mo, d, int(hh), int(mm), float(ss)), 2
+        return float(gps_from_week_tow(int(parts[0]), float(parts[1]))), 2
+    except (ValueError, IndexError):
+        raise format_error(path, line, f"cannot read the time {' '.join(parts[:2])!r}") from None
+
+
+def read_pos(path) -> Trajectory:
+    path = Path(path)
+    try:
+        lines = path.read_text(errors="replace").splitlines()
+    except OSError as e:
+        raise format_error(path, None, f"cannot read: {e}") from None
+    utc = False
+    cols = None
+    rows, q, ns = [], [], []
+    for i, line in enumerate(lines, 1):
+        s = line.strip()
+        if not s:
+            continue
+        if s.startswith("%"):
+            if "UTC" in s and ("GPST" not in s):
+                utc = True
+            if re.search(r"latitude|x-ecef", s):
+                cols = s.lstrip("%").split()
+            continue
+        parts = s.split()
+        if cols is None:
+            raise format_error(path, i, "no RTKLIB column header (% GPST latitude(deg) ... or x-ecef(m)) before the data")
+        t, k = _time(parts, utc, path, i)
+        try:
+            vals = [float(v) for v in parts[k:]]
+        except ValueError:
+            raise format_error(path, i, f"non-numeric value in {s!r}") from None
+        if len(vals) < 5:
+            raise format_error(path, i, f"expected position, Q and ns after the time, got {len(vals)} values")
+        rows.append([t] + vals)
+    if not rows:
+        raise format_error(path, None, "no solutions in file")
+    width = min(len(r) for r in rows)
+    a = np.array([r[:width] for r in rows])
+    names = cols[1:] if cols[0] in ("GPST", "UTC") else cols
+    names = ["t"] + names[-(width - 1):] if len(names) >= width - 1 else ["t"] + names
+    idx = {n.split("(")[0].lower(): j for j, n in enumerate(names)}
+    ecef = "x-ecef" in idx
+    if ecef:
+        pos, frame = a[:, 1:4], Frame.ecef()
+    else:
+        pos, frame = np.column_stack([np.radians(a[:, 1]), np.radians(a[:, 2]), a[:, 3]]), Frame.llh()
+    cov = None
+    if not ecef and all(k in idx for k in ("sdn", "sde", "sdu")):
+        sn, se, su = a[:, idx["sdn"]], a[:, idx["sde"]], a[:, idx["sdu"]]
+        cov = np.zeros((len(a), 3, 3))
+        cov[:, 0, 0], cov[:, 1, 1], cov[:, 2, 2] = se**2, sn**2, su**2
+        if all(k in idx for k in ("sdne", "sdeu", "sdun")):
+            # RTKLIB stores signed square roots of the covariances
+            f = lambda x: np.sign(x) * x * x
+            cne, ceu, cun = f(a[:, idx["sdne"]]), f(a[:, idx["sdeu"]]), f(a[:, idx["sdun"]])
+            cov[:, 0, 1] = cov[:, 1, 0] = cne
+            cov[:, 0, 2] = cov[:, 2, 0] = ceu
+            cov[:, 1, 2] = cov[:, 2, 1] = cun
+    vel = None
+    if all(k in idx for k in ("vn", "ve", "vu")):
+        vel = np.column_stack([a[:, idx["ve"]], a[:, idx["vn"]], a[:, idx["vu"]]])
+    extra = {}
+    if "q" in idx:
+        extra["q"] = a[:, idx["q"]]
+    if "ns" in idx:
+        extra["ns"] = a[:, idx["ns"]]
+    order = np.argsort(a[:, 0], kind="stable")
+    tr = Trajectory(a[:, 0], pos, frame, vel=vel, cov=cov, extra=extra, name=path.stem)
+    return tr.select(order)
