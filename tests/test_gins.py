@@ -161,9 +161,15 @@ def test_demo_writes_tables_and_metrics(tmp_path):
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert len(m["runs"]) == 6 and set(m["groups"]) == {"open", "obstructed"}
     for r in m["runs"]:
-        for sol in ("spp", "gnss_imu"):
+        assert {"name", "group", "spp", "gnss_imu", "fused", "improvement_pct"} <= set(r)
+        assert {"rmse_vs_spp", "rmse_vs_gnss_imu", "std_vs_spp", "std_vs_gnss_imu"} <= set(r["improvement_pct"])
+        for sol in ("spp", "gnss_imu", "fused"):
             for k in ("std_m", "rmse_m"):
-                assert set(r[sol][k]) == {"e", "n", "h"}
+                assert {"e", "n", "h"} <= set(r[sol][k])
+    # the visual stage must help in the open group, where VO keyframes are regular
+    # (measured: RMSE 5.04 m fused vs 6.21 m GNSS/IMU, 18.9%)
+    assert m["groups"]["open"]["improvement_pct"]["rmse_vs_gnss_imu"] > 8.0
+    assert (tmp_path / "tables.md").read_text().count("Average") == 4
     # the GNSS/IMU filter must beat the raw fixes on average in both groups (measured, not assumed)
     for g in m["groups"].values():
         assert g["gnss_imu"]["rmse_m"]["h"] < g["spp"]["rmse_m"]["h"]

@@ -1,0 +1,162 @@
+"""Alignment, time alignment, the visual AKF (eq. 12-13), evaluation and the whole pipeline."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import DATA, data_path
+from givnav import ConfigError, DataError
+from givnav.fusion import VisualFusionConfig, align_vo, fuse, interpolate
+from givnav.geometry import quat_to_rot, rot_to_quat
+from givnav.trajectory import Frame, Trajectory
+
+REF = (np.radians(34.75), np.radians(113.65), 110.0)
+
+
+def _enu_loop(n=300, dt=1.0):
+    t = 1.3e9 + np.arange(n) * dt
+    th = 2 * np.pi * np.arange(n) / 120.0
+    return Trajectory(t, np.column_stack([14 * np.cos(th), 7.5 * np.sin(th), 0.1 * np.sin(3 * th)]), Frame.enu(REF), name="truth")
+
+
+def test_align_recovers_transform_and_trims_outliers():
+    truth = _enu_loop()
+    r = quat_to_rot(np.array([0.8, 0.1, -0.5, 0.3]))
+    vo_pos = (truth.pos - [3.0, -2.0, 1.0]) @ r  # vo = R^T (enu - t)
+    vo = Trajectory(truth.t, vo_pos, Frame.local("camera"), quat=rot_to_quat(np.broadcast_to(r.T, (len(truth), 3, 3))))
+    ref = Trajectory(truth.t, truth.pos.copy(), Frame.enu(REF), name="gnss")
+    ref.pos[::25] += 40.0  # gross outliers among the fixes
+    al = align_vo(vo, ref, mode="se3", ref_llh=REF)
+    assert np.allclose(al.transform.r, r, atol=1e-9) and np.allclose(al.transform.t, [3, -2, 1], atol=1e-8)
+    assert (~al.used).sum() == len(truth.t[::25])
+    assert al.rms_m["h"] < 1e-8
+    back = al.apply(vo)
+    assert np.allclose(back.pos, truth.pos, atol=1e-8)
+    with pytest.raises(DataError, match="local frame"):
+        align_vo(back, ref)
+
+
+def test_time_alignment_never_crosses_gaps_or_extrapolates():
+    t = np.array([0.0, 1.0, 2.0, 10.0, 11.0])
+    tr = Trajectory(t, np.column_stack([t, 2 * t, 0 * t]), Frame.local("x"))
+    p, _, ok = interpolate(tr, np.array([-0.5, 0.5, 1.5, 5.0, 10.5, 11.5]), max_gap_s=2.0)
+    assert ok.tolist() == [False, True, True, False, True, False]
+    assert np.allclose(p[ok, 0], [0.5, 1.5, 10.5]) and np.isnan(p[~ok]).all()
+
+
+def test_visual_akf_beats_gnss_imu_on_a_simulated_walk_and_reports_bad_input():
+    from givnav import gins
+    from givnav.evaluation import evaluate
+    from givnav.fusion import align_segments
+    from givnav.gins import GinsConfig
+    from givnav.sim.vo import VoErrorModel, simulate_vo
+    from givnav.sim.walk import WalkScenario, simulate_walk
+
+    d = simulate_walk(WalkScenario("field", 52.5, 34.0, laps=1.0), seed=3)
+    gi = gins.run(d.imu, d.fixes, GinsConfig(fading_b=0.97)).trajectory(at=d.spp.t)
+    ref = tuple(d.truth.pos[0])
+    vo = simulate_vo(d.truth.to_enu(ref), VoErrorModel.xtion_open(), seed=3)
+    vo_enu, fits, _ = align_segments(vo, gi, ref_llh=ref)
+    res = fuse(gi, vo_enu, VisualFusionConfig())
+    m_gi, m_f = evaluate(gi, d.truth), evaluate(res.fused, d.truth)
+    # measured: 3.00 m fused vs 4.22 m GNSS/IMU (29%)
+    assert m_f["rmse_m"]["h"] < 0.85 * m_gi["rmse_m"]["h"], (m_f["rmse_m"], m_gi["rmse_m"])
+    assert (res.flag == 1).sum() > 0.9 * len(res.flag)
+    # streams that do not overlap: an error naming both spans
+    late = Trajectory(vo_enu.t + 1e5, vo_enu.pos, vo_enu.frame, name="vo")
+    with pytest.raises(DataError, match=r"do not overlap in time.*\.\..*\.\."):
+        fuse(gi, late)
+    with pytest.raises(DataError, match="aligned to ENU"):
+        fuse(gi, vo)
+    with pytest.raises(Exception, match="fading_b"):
+        fuse(gi, vo_enu, VisualFusionConfig(fading_b=2.0))
+    with pytest.raises(ConfigError, match="unknown keys"):
+        VisualFusionConfig.from_dict({"q": 1})
+
+
+def test_rtklib_pos_and_kfgins_nav_readers():
+    from givnav.io import load
+
+    pos = load(data_path("gins", "rtkx_drive0708", "gnss_1934_sf.pos"))
+    assert len(pos) == 2197 and pos.frame.kind == "llh" and set(np.unique(pos.extra["q"])) <= {1.0, 2.0, 5.0}
+    assert np.degrees(pos.pos[0, 0]) == pytest.approx(40.0966268) and pos.cov[0, 1, 1] == pytest.approx(0.0098995**2)
+    nav = load(data_path("gins", "kfgins_matlab_ds2", "truth.nav"))
+    assert len(nav) == 3882 and nav.t[0] == pytest.approx(116454.0)
+
+
+def test_eval_cli_writes_ate_and_eq14_metrics(tmp_path):
+    from givnav.cli import main
+
+    d = data_path("vo", "tum_fr1_xyz_textonly")
+    assert main(["eval", "--truth", str(d / "groundtruth.txt"), str(d / "freiburg1_xyz-rgbdslam_estimate.txt"), "-o", str(tmp_path)]) == 0
+    m = json.loads((tmp_path / "metrics.json").read_text())["estimates"]["freiburg1_xyz-rgbdslam_estimate.txt"]
+    assert m["ate_rmse_m"] == pytest.approx(0.01347, abs=5e-6)
+    assert {"e", "n", "h"} <= set(m["std_m"]) and {"e", "n", "h"} <= set(m["rmse_m"])
+
+
+def _comma_config(tmp_path, **drop):
+    seg = str(data_path("gins", "comma2k19_ex1"))
+    text = f"""
+[run]
+name = "comma"
+[gnss]
+format = "comma2k19"
+segment = "{seg}"
+default_std_m = [2.0, 2.0, 30.0]
+[imu]
+format = "comma2k19"
+segment = "{seg}"
+[vo]
+simulate = "open"
+seed = 1
+[fusion]
+mode = "both"
+[truth]
+format = "comma2k19"
+segment = "{seg}"
+"""
+    for section in drop:
+        start = text.index(f"[{section}]")
+        end = text.find("\n[", start + 1)
+        text = text[:start] + (text[end + 1:] if end >= 0 else "")
+    p = tmp_path / "run.toml"
+    p.write_text(text)
+    return p
+
+
+def test_pipeline_on_real_comma2k19(tmp_path):
+    from givnav.pipeline import load_config, run_chain
+
+    cfg, base = load_config(_comma_config(tmp_path))
+    res = run_chain(cfg, base, tmp_path / "out", plots=True)
+    m = res.metrics
+    assert {"spp", "gnss_imu", "vo", "fused", "fused_vo_velocity"} <= set(m)
+    # real IMU + u-blox; VO displacements as velocity updates improve on GNSS/IMU
+    # (measured 1.81 m vs 2.11 m RMSE H)
+    assert m["fused_vo_velocity"]["rmse_m"]["h"] < 0.95 * m["gnss_imu"]["rmse_m"]["h"]
+    out = tmp_path / "out"
+    for f in ("report.md", "metrics.json", "trajectories.png", "error_cdf.png", "alignment_deviation.png", "fused.kml", "gnss_imu.csv"):
+        assert (out / f).exists(), f
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["metrics"]["spp"]["rmse_m"]["h"] > 0
+
+
+def test_pipeline_skips_missing_streams_and_names_bad_keys(tmp_path):
+    from givnav.pipeline import load_config, run_chain
+
+    cfg, base = load_config(_comma_config(tmp_path, imu=True))
+    res = run_chain(cfg, base, tmp_path / "out", plots=False)
+    assert "gnss_imu" in res.skipped and "IMU" in res.skipped["gnss_imu"] or "imu" in res.skipped["gnss_imu"]
+    assert "fused" in res.metrics  # VO still fused with the SPP solution
+    assert "Skipped stages" in (tmp_path / "out" / "report.md").read_text()
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[gins]\nfading = 0.9\n')
+    cfg, base = load_config(bad)
+    with pytest.raises(ConfigError, match="fading"):
+        run_chain(cfg, base, tmp_path / "o2", plots=False)
+    bad.write_text('[gnss]\nobs = "nope.obs"\nnav = "x"\n')
+    cfg, base = load_config(bad)
+    with pytest.raises(ConfigError, match=r"\[gnss\] obs: .*nope.obs does not exist"):
+        run_chain(cfg, base, tmp_path / "o3", plots=False)
