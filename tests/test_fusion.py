@@ -160,3 +160,20 @@ def test_pipeline_skips_missing_streams_and_names_bad_keys(tmp_path):
     cfg, base = load_config(bad)
     with pytest.raises(ConfigError, match=r"\[gnss\] obs: .*nope.obs does not exist"):
         run_chain(cfg, base, tmp_path / "o3", plots=False)
+
+
+def test_gins_and_vo_subcommands(tmp_path):
+    from givnav.cli import main
+    from givnav.io import load, read_orbslam
+
+    seg = data_path("gins", "comma2k19_ex1")
+    assert main(["gins", "--comma2k19", str(seg), "-o", str(tmp_path / "nav.csv"), "--gnss-std", "2", "2", "30"]) == 0
+    nav = load(tmp_path / "nav.csv")
+    assert len(nav) > 500 and nav.cov is not None
+    seq = data_path("vo", "sevenscenes_redkitchen_300")
+    assert main(["vo", str(seq), "-o", str(tmp_path / "vo.tum"), "--stop", "40", "--quiet"]) == 0
+    vo = read_orbslam(tmp_path / "vo.tum")
+    assert len(vo) == 40
+    frames = (tmp_path / "vo.tum.frames.csv").read_text().splitlines()
+    assert frames[0].startswith("index,t,state") and len(frames) == 41
+    assert main(["gins", "--imu", str(tmp_path / "missing.csv"), "--gnss", str(tmp_path / "nav.csv"), "-o", str(tmp_path / "x.csv")]) == 1

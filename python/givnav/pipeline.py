@@ -95,7 +95,6 @@ def _stage_gnss(cfg, base, res, progress):
         raise ConfigError("[gnss] nav: missing; expected a RINEX navigation file or a list of them")
     navs = [navs] if isinstance(navs, str) else list(navs)
     nav_paths = [_path(base, n, "gnss", "nav") for n in navs]
-    progress(0, 1, "reading RINEX")
     o = read_obs(obs)
     n = read_nav(*nav_paths)
     scfg = (SppConfig.smartphone if g.get("phone", False) else SppConfig)(
@@ -201,7 +200,9 @@ def run_chain(cfg: dict, base: Path, out_dir=None, progress=silent, plots: bool 
     res = ChainResult(meta.get("name", out.name), meta.get("group", "default"), out)
     clock = time.perf_counter
 
+    stage = _StageLog(progress)
     t0 = clock()
+    stage("reading truth and GNSS; SPP")
     truth = _stage_truth(cfg, base)
     spp = _stage_gnss(cfg, base, res, progress)
     res.seconds["spp"] = clock() - t0
@@ -209,6 +210,7 @@ def run_chain(cfg: dict, base: Path, out_dir=None, progress=silent, plots: bool 
         res.trajectories["spp"] = spp
 
     t0 = clock()
+    stage("GNSS/IMU filter")
     imu, why = _stage_imu(cfg, base, res, truth)
     gi = None
     gi_cfg = GinsConfig.from_dict(cfg.get("gins", {}))
@@ -229,6 +231,7 @@ def run_chain(cfg: dict, base: Path, out_dir=None, progress=silent, plots: bool 
     res.seconds["gnss_imu"] = clock() - t0
 
     t0 = clock()
+    stage("visual odometry")
     vo, why = _stage_vo(cfg, base, res, truth, progress)
     res.seconds["vo"] = clock() - t0
     nav = gi if gi is not None else spp
@@ -240,6 +243,7 @@ def run_chain(cfg: dict, base: Path, out_dir=None, progress=silent, plots: bool 
         raise ConfigError(f"[fusion] mode: {mode!r} is not 'akf', 'vo_velocity' or 'both'")
     fcfg = VisualFusionConfig.from_dict(fcfg_d)
     t0 = clock()
+    stage("alignment and visual fusion")
     if vo is None:
         res.skipped["fused"] = why
     elif nav is None:
@@ -267,8 +271,27 @@ def run_chain(cfg: dict, base: Path, out_dir=None, progress=silent, plots: bool 
                 res.notes.append(f"GNSS/IMU + VO velocity ({len(extra)} updates): {vres.summary()}")
     res.seconds["fusion"] = clock() - t0
 
+    stage("evaluation, report and plots")
     _write_outputs(res, truth, plots)
+    stage.done()
     return res
+
+
+class _StageLog:
+    """Reports 'stage k/5: what' through the progress callable."""
+
+    N = 5
+
+    def __init__(self, progress):
+        self.progress = progress
+        self.k = 0
+
+    def __call__(self, what: str) -> None:
+        self.progress(self.k, self.N, f"stage {self.k + 1}/{self.N}: {what}")
+        self.k += 1
+
+    def done(self) -> None:
+        self.progress(self.N, self.N, "done")
 
 
 def _write_outputs(res: ChainResult, truth, plots: bool):

@@ -26,7 +26,7 @@ class Progress:
             self.stream.flush()
         else:
             dec = int(frac * 10)
-            if dec != self.last_decile or done >= total:
+            if dec != self.last_decile or done >= total or note.startswith("stage"):
                 self.last_decile = dec
                 print(msg, file=self.stream, flush=True)
 

@@ -47,21 +47,26 @@ def improvements(base: dict, new: dict) -> dict:
             "std": improvement_pct(base["std_m"]["h"], new["std_m"]["h"])}
 
 
+def table_improvements(sol: dict) -> dict:
+    """The paper's improvement columns for one row (solution -> metrics): fused vs satellite
+    positioning and vs GNSS/IMU, and GNSS/IMU vs satellite positioning, in percent."""
+    imp = {}
+    for new, bases, prefix in (("fused", ("spp", "gnss_imu"), ""), ("gnss_imu", ("spp",), "gnss_imu_")):
+        if new not in sol:
+            continue
+        for base in bases:
+            if base in sol:
+                i = improvements(sol[base], sol[new])
+                imp[f"{prefix}rmse_vs_{base}"], imp[f"{prefix}std_vs_{base}"] = i["rmse"], i["std"]
+    return imp
+
+
 def run_record(name: str, group: str, metrics: dict) -> dict:
     """One row of Tables 2/3: ``metrics`` maps solution name -> evaluate() output."""
     rec = {"name": name, "group": group}
     rec.update({k: metrics[k] for k in SOLUTIONS if k in metrics})
     rec.update({k: v for k, v in metrics.items() if k not in SOLUTIONS})
-    imp = {}
-    if "fused" in metrics:
-        for base in ("spp", "gnss_imu"):
-            if base in metrics:
-                i = improvements(metrics[base], metrics["fused"])
-                imp[f"rmse_vs_{base}"], imp[f"std_vs_{base}"] = i["rmse"], i["std"]
-    if "gnss_imu" in metrics and "spp" in metrics:
-        i = improvements(metrics["spp"], metrics["gnss_imu"])
-        imp["gnss_imu_rmse_vs_spp"], imp["gnss_imu_std_vs_spp"] = i["rmse"], i["std"]
-    rec["improvement_pct"] = imp
+    rec["improvement_pct"] = table_improvements(metrics)
     return rec
 
 
@@ -78,13 +83,7 @@ def group_summary(runs: list) -> dict:
                 continue
             out[sol] = {kind: {ax: float(np.mean([h[kind][ax] for h in have])) for ax in ("e", "n", "h")}
                         for kind in ("std_m", "rmse_m")}
-        imp = {}
-        if "fused" in out:
-            for base in ("spp", "gnss_imu"):
-                if base in out:
-                    i = improvements(out[base], out["fused"])
-                    imp[f"rmse_vs_{base}"], imp[f"std_vs_{base}"] = i["rmse"], i["std"]
-        out["improvement_pct"] = imp
+        out["improvement_pct"] = table_improvements(out)
         groups[g] = out
     return groups
 

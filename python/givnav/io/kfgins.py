@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from givnav.errors import format_error
+from givnav.io.textrows import read_rows
 from givnav.geodesy import euler_to_dcm
 from givnav.geometry import rot_to_quat
 from givnav.trajectory import Frame, Trajectory
@@ -15,25 +15,7 @@ from givnav.trajectory import Frame, Trajectory
 
 def read_nav(path) -> Trajectory:
     path = Path(path)
-    rows = []
-    try:
-        text = path.read_text()
-    except OSError as e:
-        raise format_error(path, None, f"cannot read: {e}") from None
-    for i, line in enumerate(text.splitlines(), 1):
-        s = line.strip()
-        if not s or s.startswith("#") or s.startswith("%"):
-            continue
-        parts = s.split()
-        if len(parts) < 11:
-            raise format_error(path, i, f"expected 11 columns 'week sow lat lon h vN vE vD roll pitch yaw', got {len(parts)}")
-        try:
-            rows.append([float(v) for v in parts[:11]])
-        except ValueError:
-            raise format_error(path, i, f"non-numeric value in {s!r}") from None
-    if not rows:
-        raise format_error(path, None, "no navigation records")
-    a = np.array(rows)
+    a = read_rows(path, 11, "week sow lat lon h vN vE vD roll pitch yaw")
     t = a[:, 0] * 604800.0 + a[:, 1]
     llh = np.column_stack([np.radians(a[:, 2]), np.radians(a[:, 3]), a[:, 4]])
     vel_enu = np.column_stack([a[:, 6], a[:, 5], -a[:, 7]])

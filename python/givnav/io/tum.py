@@ -9,31 +9,14 @@ from pathlib import Path
 import numpy as np
 
 from givnav.errors import format_error
+from givnav.io.textrows import read_rows
 from givnav.trajectory import Frame, Trajectory
 
 
 def read_tum(path, frame: Frame | None = None, name: str | None = None) -> Trajectory:
     """Reads a TUM file; ``frame`` defaults to a local frame (the file does not say)."""
     path = Path(path)
-    rows = []
-    try:
-        text = path.read_text()
-    except OSError as e:
-        raise format_error(path, None, f"cannot read: {e}") from None
-    for i, line in enumerate(text.splitlines(), 1):
-        s = line.strip()
-        if not s or s.startswith("#"):
-            continue
-        parts = s.replace(",", " ").split()
-        if len(parts) != 8:
-            raise format_error(path, i, f"expected 8 columns 't x y z qx qy qz qw', got {len(parts)}")
-        try:
-            rows.append([float(v) for v in parts])
-        except ValueError:
-            raise format_error(path, i, f"non-numeric value in {s!r}") from None
-    if not rows:
-        raise format_error(path, None, "no poses in file")
-    a = np.array(rows)
+    a = read_rows(path, 8, "t x y z qx qy qz qw", comments="#", exact=True, sep_comma=True)
     order = np.argsort(a[:, 0], kind="stable")
     a = a[order]
     quat = a[:, [7, 4, 5, 6]]
