@@ -236,34 +236,11 @@ mod py {
         output_stride: usize,
     ) -> PyResult<Bound<'py, PyDict>> {
         let cfg = gins_config(config)?;
-        if init.len() != 9 || init.iter().any(|v| !v.is_finite()) {
-            return Err(DataError::new_err("init: expected 9 finite numbers [lat, lon, h, vN, vE, vD, roll, pitch, yaw]"));
-        }
-        let nav0 = NavState::new(
-            Vector3::new(init[0], init[1], init[2]),
-            Vector3::new(init[3], init[4], init[5]),
-            Vector3::new(init[6], init[7], init[8]),
-        );
+        let nav0 = nav_init(&init)?;
         let (imu_s, gnss_s, vel_s) = (flat("imu", &imu, 7)?, flat("gnss", &gnss, 7)?, flat("gnss_vel", &gnss_vel, 7)?);
         let inputs = gins_batch::Inputs { imu: imu_s, gnss: gnss_s, gnss_vel: vel_s, t0, init: nav0, output_stride };
         let out = py.allow_threads(|| gins_batch::run(&cfg, &inputs)).map_err(to_py)?;
-        let d = PyDict::new(py);
-        d.set_item("nav", to_2d(py, out.nav, gins_batch::NAV_COLS))?;
-        d.set_item("std", to_2d(py, out.std, gins_batch::STD_COLS))?;
-        d.set_item("sensors", to_2d(py, out.sensors, 12))?;
-        let mut upd = Vec::with_capacity(out.updates.len() * 10);
-        for u in &out.updates {
-            upd.extend_from_slice(&[
-                u.t, u.kind as f64, u.accepted as u8 as f64, u.nis, u.innovation.x, u.innovation.y, u.innovation.z,
-                u.r_diag.x, u.r_diag.y, u.r_diag.z,
-            ]);
-        }
-        d.set_item("updates", to_2d(py, upd, 10))?;
-        d.set_item("fallbacks_pos", out.fallbacks_pos)?;
-        d.set_item("fallbacks_vel", out.fallbacks_vel)?;
-        d.set_item("gaps", out.gaps)?;
-        d.set_item("imu_used", out.imu_used)?;
-        Ok(d)
+        gins_output(py, out)
     }
 
     fn pose_from_4x4(name: &str, m: &[f64]) -> PyResult<Pose> {
@@ -445,6 +422,91 @@ mod py {
         Ok(d)
     }
 
+    fn nav_init(init: &[f64]) -> PyResult<NavState> {
+        if init.len() != 9 || init.iter().any(|v| !v.is_finite()) {
+            return Err(DataError::new_err("init: expected 9 finite numbers [lat, lon, h, vN, vE, vD, roll, pitch, yaw]"));
+        }
+        Ok(NavState::new(
+            Vector3::new(init[0], init[1], init[2]),
+            Vector3::new(init[3], init[4], init[5]),
+            Vector3::new(init[6], init[7], init[8]),
+        ))
+    }
+
+    fn gins_output<'py>(py: Python<'py>, out: gins_batch::BatchOutput) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        d.set_item("nav", to_2d(py, out.nav, gins_batch::NAV_COLS))?;
+        d.set_item("std", to_2d(py, out.std, gins_batch::STD_COLS))?;
+        d.set_item("sensors", to_2d(py, out.sensors, 12))?;
+        let mut upd = Vec::with_capacity(out.updates.len() * 10);
+        for u in &out.updates {
+            upd.extend_from_slice(&[
+                u.t, u.kind as f64, u.accepted as u8 as f64, u.nis, u.innovation.x, u.innovation.y, u.innovation.z,
+                u.r_diag.x, u.r_diag.y, u.r_diag.z,
+            ]);
+        }
+        d.set_item("updates", to_2d(py, upd, 10))?;
+        d.set_item("fallbacks_pos", out.fallbacks_pos)?;
+        d.set_item("fallbacks_vel", out.fallbacks_vel)?;
+        d.set_item("gaps", out.gaps)?;
+        d.set_item("imu_used", out.imu_used)?;
+        Ok(d)
+    }
+
+    /// Many independent GNSS/INS filters in one call (one per log or per parameter set), spread
+    /// over `threads` cores (default: all) with the GIL released. Each list holds one entry per
+    /// run; the result is a list of the dicts `gins_run` returns, in order. A run that fails
+    /// raises for the whole call, naming the run.
+    #[pyfunction]
+    #[pyo3(signature = (imus, gnss, gnss_vel, t0s, inits, configs, output_stride=1, threads=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn gins_run_many<'py>(
+        py: Python<'py>,
+        imus: Vec<PyReadonlyArray2<'py, f64>>,
+        gnss: Vec<PyReadonlyArray2<'py, f64>>,
+        gnss_vel: Vec<PyReadonlyArray2<'py, f64>>,
+        t0s: Vec<f64>,
+        inits: Vec<Vec<f64>>,
+        configs: Vec<Bound<'py, PyDict>>,
+        output_stride: usize,
+        threads: Option<usize>,
+    ) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        let n = imus.len();
+        if [gnss.len(), gnss_vel.len(), t0s.len(), inits.len(), configs.len()].iter().any(|&k| k != n) {
+            return Err(DataError::new_err(format!("gins_run_many: every list needs {n} entries (one per run)")));
+        }
+        let mut inputs = Vec::with_capacity(n);
+        let mut cfgs = Vec::with_capacity(n);
+        for i in 0..n {
+            let tag = |e: PyErr| DataError::new_err(format!("run {i}: {e}"));
+            cfgs.push(gins_config(&configs[i]).map_err(tag)?);
+            inputs.push(gins_batch::Inputs {
+                imu: flat("imu", &imus[i], 7).map_err(tag)?,
+                gnss: flat("gnss", &gnss[i], 7).map_err(tag)?,
+                gnss_vel: flat("gnss_vel", &gnss_vel[i], 7).map_err(tag)?,
+                t0: t0s[i],
+                init: nav_init(&inits[i]).map_err(tag)?,
+                output_stride,
+            });
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads.unwrap_or(0))
+            .build()
+            .map_err(|e| ConfigError::new_err(format!("threads: {e}")))?;
+        let outs: Vec<CoreResult<gins_batch::BatchOutput>> = py.allow_threads(|| {
+            use rayon::prelude::*;
+            pool.install(|| (0..n).into_par_iter().map(|i| gins_batch::run(&cfgs[i], &inputs[i])).collect())
+        });
+        outs.into_iter()
+            .enumerate()
+            .map(|(i, o)| gins_output(py, o.map_err(|e| to_py(match e {
+                CoreError::Data(m) => CoreError::Data(format!("run {i}: {m}")),
+                CoreError::Config(m) => CoreError::Config(format!("run {i}: {m}")),
+                CoreError::Numerical(m) => CoreError::Numerical(format!("run {i}: {m}")),
+            }))?))
+            .collect()
+    }
+
     #[pymodule]
     fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         let py = m.py();
@@ -462,6 +524,7 @@ mod py {
         m.add_function(wrap_pyfunction!(normal_gravity, m)?)?;
         m.add_function(wrap_pyfunction!(radii, m)?)?;
         m.add_function(wrap_pyfunction!(gins_run, m)?)?;
+        m.add_function(wrap_pyfunction!(gins_run_many, m)?)?;
         m.add_function(wrap_pyfunction!(pnp_refine, m)?)?;
         m.add_function(wrap_pyfunction!(visual_run, m)?)?;
         m.add_function(wrap_pyfunction!(pnp_refine_batch, m)?)?;

@@ -218,3 +218,30 @@ def pnp_suite(quick: bool = False):
 
 
 SUITES["pnp"] = pnp_suite
+
+
+def batch_suite(quick: bool = False):
+    """Many independent GNSS/IMU filters in one Rust call (rayon, GIL released): all cores vs
+    one thread on the same runs; the ratio over the core count is the scaling efficiency."""
+    import os
+
+    from givnav import _core
+    from givnav.gins import GinsConfig
+
+    runs = 4 if quick else 8
+    hours = 0.05 if quick else 0.25
+    cfg = GinsConfig(gate_chi2=0.0).to_core()
+    drives = [synthetic_drive(hours, seed=s) for s in range(runs)]
+    empty = np.empty((0, 7))
+    args = ([d[0] for d in drives], [d[1] for d in drives], [empty] * runs, [float(d[0][0, 0]) for d in drives],
+            [d[2] for d in drives], [cfg] * runs)
+    cores = os.cpu_count() or 1
+    n = sum(d[0].shape[0] for d in drives)
+    rec = measure(f"gins_run_many {runs} runs (IMU epochs), {cores} threads", n,
+                  lambda: _core.gins_run_many(*args, 10, cores),
+                  peer="gins_run_many, 1 thread", peer_fn=lambda: _core.gins_run_many(*args, 10, 1))
+    rec["scaling_efficiency"] = rec["ratio"] / cores if rec["ratio"] else None
+    yield rec
+
+
+SUITES["batch"] = batch_suite

@@ -3,7 +3,7 @@
 logs (units, mounting, alignment) and shapes the result."""
 from givnav.gins.alignment import Alignment, align
 from givnav.gins.config import GinsConfig, ImuSpec
-from givnav.gins.engine import GinsResult, GnssFixes, run
+from givnav.gins.engine import GinsResult, GnssFixes, run, run_many
 from givnav.gins.imu import ImuLog
 
-__all__ = ["GinsConfig", "ImuSpec", "ImuLog", "GnssFixes", "GinsResult", "Alignment", "align", "run"]
+__all__ = ["GinsConfig", "ImuSpec", "ImuLog", "GnssFixes", "GinsResult", "Alignment", "align", "run", "run_many"]

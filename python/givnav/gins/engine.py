@@ -106,12 +106,8 @@ def _gnss_arrays(g: GnssFixes, config: GinsConfig):
     return pos, vel
 
 
-def run(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None = None, alignment: Alignment | None = None,
-        output_stride: int = 1, velocity_updates: np.ndarray | None = None) -> GinsResult:
-    """Runs the GNSS/IMU filter over whole logs. ``imu`` is in the sensor frame; the config's
-    mounting rotation takes it to body FRD. ``velocity_updates`` (K,7) [t, vN, vE, vD, std N,
-    E, D] are extra NED velocity observations (e.g. VO displacements, fusion mode 2), merged
-    with any GNSS Doppler velocities by time."""
+def _prepare(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None, alignment: Alignment | None,
+             velocity_updates: np.ndarray | None):
     cfg = config or GinsConfig()
     notes = imu.check()
     c_bs = geodesy.euler_to_dcm(np.radians([cfg.mounting_rpy_deg]))[0]
@@ -125,9 +121,34 @@ def run(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None = None, alignmen
         vel = np.vstack([vel, extra]) if len(vel) else extra
         vel = vel[np.argsort(vel[:, 0], kind="stable")]
         vel = np.ascontiguousarray(vel[np.concatenate([[True], np.diff(vel[:, 0]) > 0])])
-    out = _core.gins_run(body.as_array(), pos, vel, float(al.t0), al.as_init(), cfg.to_core(), int(output_stride))
+    return body.as_array(), pos, vel, al, cfg.to_core(), notes
+
+
+def _result(out: dict, al: Alignment, notes: list) -> GinsResult:
     if out["gaps"]:
         notes.append(f"propagated through {out['gaps']} IMU gap(s)")
     nav = out["nav"]
     return GinsResult(nav[:, 0], nav[:, 1:4], nav[:, 4:7], nav[:, 7:10], out["std"], out["sensors"], out["updates"],
                       al, notes, (out["fallbacks_pos"], out["fallbacks_vel"]))
+
+
+def run(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None = None, alignment: Alignment | None = None,
+        output_stride: int = 1, velocity_updates: np.ndarray | None = None) -> GinsResult:
+    """Runs the GNSS/IMU filter over whole logs. ``imu`` is in the sensor frame; the config's
+    mounting rotation takes it to body FRD. ``velocity_updates`` (K,7) [t, vN, vE, vD, std N,
+    E, D] are extra NED velocity observations (e.g. VO displacements, fusion mode 2), merged
+    with any GNSS Doppler velocities by time."""
+    body, pos, vel, al, core_cfg, notes = _prepare(imu, gnss, config, alignment, velocity_updates)
+    out = _core.gins_run(body, pos, vel, float(al.t0), al.as_init(), core_cfg, int(output_stride))
+    return _result(out, al, notes)
+
+
+def run_many(jobs, output_stride: int = 1, threads: int | None = None) -> list:
+    """Many independent filters in one Rust call across cores (GIL released): ``jobs`` is a
+    list of (imu, gnss, config) -- one per log, or the same log under a grid of configs for a
+    parameter sweep. Returns the GinsResults in order."""
+    prepared = [_prepare(imu, gnss, cfg, None, None) for imu, gnss, cfg in jobs]
+    outs = _core.gins_run_many([p[0] for p in prepared], [p[1] for p in prepared], [p[2] for p in prepared],
+                               [float(p[3].t0) for p in prepared], [p[3].as_init() for p in prepared],
+                               [p[4] for p in prepared], int(output_stride), threads)
+    return [_result(o, p[3], p[5]) for o, p in zip(outs, prepared)]

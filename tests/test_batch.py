@@ -1,0 +1,91 @@
+"""Batch reprocessing: many filters in one Rust call, the batch runner (local pool, Dask),
+isolation, resumability, sweeps and the aggregated table."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import data_path
+from givnav import DataError, gins
+from givnav.gins import GinsConfig
+from givnav.sim.walk import WalkScenario, simulate_walk
+
+
+def test_run_many_equals_single_runs_and_names_a_bad_run():
+    jobs = []
+    for seed, b in ((1, 0.97), (2, 0.9), (3, 0.99)):
+        d = simulate_walk(WalkScenario("court", 14.0, 7.5, laps=1.0), seed=seed)
+        jobs.append((d.imu, d.fixes, GinsConfig(fading_b=b)))
+    many = gins.run_many(jobs, threads=2)
+    for (imu, fixes, cfg), r in zip(jobs, many):
+        one = gins.run(imu, fixes, cfg)
+        assert np.array_equal(one.llh, r.llh) and np.array_equal(one.std, r.std)
+    from givnav import _core
+
+    bad = [j[0].as_array() for j in jobs]
+    bad[1] = bad[1][::-1].copy()  # times backwards in run 1 only
+    with pytest.raises(DataError, match="run 1"):
+        _core.gins_run_many(bad, [np.column_stack([j[1].t, j[1].llh, j[1].std_ned]) for j in jobs], [np.empty((0, 7))] * 3,
+                            [float(j[0].t[0]) for j in jobs], [[0.6, 2.0, 100, 0, 0, 0, 0, 0, 0]] * 3,
+                            [j[2].to_core() for j in jobs])
+
+
+def _configs(tmp_path):
+    seg = str(data_path("gins", "comma2k19_ex1"))
+    d = tmp_path / "cfg"
+    d.mkdir()
+    (d / "comma.toml").write_text(f"""
+[run]
+name = "comma"
+group = "real"
+[gnss]
+format = "comma2k19"
+segment = "{seg}"
+default_std_m = [2.0, 2.0, 30.0]
+[imu]
+format = "comma2k19"
+segment = "{seg}"
+[vo]
+simulate = "open"
+seed = 1
+[truth]
+format = "comma2k19"
+segment = "{seg}"
+""")
+    (d / "broken.toml").write_text('[run]\nname = "broken"\n[gnss]\nsolution = "missing.pos"\n')
+    return d
+
+
+def test_batch_sweep_isolation_resume_and_table(tmp_path):
+    from givnav.cli import main
+
+    cfg = _configs(tmp_path)
+    out = tmp_path / "out"
+    args = ["batch", str(cfg), "-o", str(out), "--workers", "2", "--sweep", "gins.fading_b=0.9,0.97", "--sort-by", "gnss_imu.rmse_h"]
+    assert main(args) == 0
+    doc = json.loads((out / "batch.json").read_text())
+    status = {r["name"]: r["status"] for r in doc["runs"]}
+    assert status == {"comma_fading_b-0.9": "ok", "comma_fading_b-0.97": "ok",
+                      "broken_fading_b-0.9": "failed", "broken_fading_b-0.97": "failed"}
+    ok = [r for r in doc["runs"] if r["status"] == "ok"]
+    vals = [r["metrics"]["gnss_imu"]["rmse_m"]["h"] for r in ok]
+    assert vals == sorted(vals) and doc["sorted_by"] == "gnss_imu.rmse_h"
+    assert "missing.pos does not exist" in (out / "batch.md").read_text()
+    # rerun: finished runs are not run again
+    assert main(args) == 0
+    doc2 = json.loads((out / "batch.json").read_text())
+    assert {r["name"]: r["status"] for r in doc2["runs"]}["comma_fading_b-0.9"].startswith("skipped")
+
+
+def test_batch_on_a_dask_local_cluster(tmp_path):
+    distributed = pytest.importorskip("dask.distributed", reason="dask.distributed is not installed")
+    from givnav.batch import collect_jobs, run_batch
+
+    jobs = collect_jobs([_configs(tmp_path) / "comma.toml"], tmp_path / "out", ["fusion.smooth=true,false"])
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as client:
+            recs = run_batch(jobs, dask_address=client)
+    assert [r["status"] for r in recs] == ["ok", "ok"]
+    assert all("fused" in r["metrics"] for r in recs)
