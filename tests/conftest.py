@@ -17,3 +17,29 @@ def data_path(*parts) -> Path:
     if not p.exists():
         pytest.skip(f"real data not available: {p} (../shared/data is absent beside the checkout)")
     return p
+
+
+def comma_toml(group: str = "default") -> str:
+    """A `givnav run` configuration over the real comma2k19 segment (real IMU and u-blox
+    fixes, VO simulated along its reference pose), or skip when the data are absent."""
+    seg = str(data_path("gins", "comma2k19_ex1"))
+    return f"""
+[run]
+name = "comma"
+group = "{group}"
+[gnss]
+format = "comma2k19"
+segment = "{seg}"
+default_std_m = [2.0, 2.0, 30.0]
+[imu]
+format = "comma2k19"
+segment = "{seg}"
+[vo]
+simulate = "open"
+seed = 1
+[fusion]
+mode = "both"
+[truth]
+format = "comma2k19"
+segment = "{seg}"
+"""

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from conftest import data_path
+from conftest import comma_toml
 from givnav import DataError, gins
 from givnav.gins import GinsConfig
 from givnav.sim.walk import WalkScenario, simulate_walk
@@ -33,27 +33,9 @@ def test_run_many_equals_single_runs_and_names_a_bad_run():
 
 
 def _configs(tmp_path):
-    seg = str(data_path("gins", "comma2k19_ex1"))
     d = tmp_path / "cfg"
     d.mkdir()
-    (d / "comma.toml").write_text(f"""
-[run]
-name = "comma"
-group = "real"
-[gnss]
-format = "comma2k19"
-segment = "{seg}"
-default_std_m = [2.0, 2.0, 30.0]
-[imu]
-format = "comma2k19"
-segment = "{seg}"
-[vo]
-simulate = "open"
-seed = 1
-[truth]
-format = "comma2k19"
-segment = "{seg}"
-""")
+    (d / "comma.toml").write_text(comma_toml(group="real"))
     (d / "broken.toml").write_text('[run]\nname = "broken"\n[gnss]\nsolution = "missing.pos"\n')
     return d
 

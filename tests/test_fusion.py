@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from conftest import DATA, data_path
+from conftest import comma_toml, data_path
 from givnav import ConfigError, DataError
 from givnav.fusion import VisualFusionConfig, align_vo, fuse, interpolate
 from givnav.geometry import quat_to_rot, rot_to_quat
@@ -97,26 +97,7 @@ def test_eval_cli_writes_ate_and_eq14_metrics(tmp_path):
 
 
 def _comma_config(tmp_path, **drop):
-    seg = str(data_path("gins", "comma2k19_ex1"))
-    text = f"""
-[run]
-name = "comma"
-[gnss]
-format = "comma2k19"
-segment = "{seg}"
-default_std_m = [2.0, 2.0, 30.0]
-[imu]
-format = "comma2k19"
-segment = "{seg}"
-[vo]
-simulate = "open"
-seed = 1
-[fusion]
-mode = "both"
-[truth]
-format = "comma2k19"
-segment = "{seg}"
-"""
+    text = comma_toml()
     for section in drop:
         start = text.index(f"[{section}]")
         end = text.find("\n[", start + 1)
