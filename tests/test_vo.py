@@ -136,7 +136,7 @@ def test_sevenscenes_vo_accuracy_and_speed():
     # issue #5 targets; measured 0.73 cm and 2.25 cm (frame-to-frame ORB+RANSAC: 1.02 / 4.96)
     assert a100 <= 0.010, a100
     assert a300 <= 0.030, a300
-    # 39 frames/s on one core here including decoding; CI machines vary, so only a floor
+    # 29-40 frames/s on one core here including decoding (this VM wanders); only a floor
     assert len(res) / res.seconds > 10
 
 
