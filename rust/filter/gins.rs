@@ -5,7 +5,8 @@
 //!
 //! Covariance propagation exploits the block structure of F: the 12 sensor-error states are
 //! diagonal Gauss-Markov processes and feed only velocity and attitude, so
-//! P = [Paa Pab; Pab^T Pbb] propagates in 9x9 / 9x12 / 12x12 fixed-size blocks.
+//! P = [Paa Pab; Pab^T Pbb] propagates by rows: Phi = I + A is never formed, A is applied
+//! through its non-zero entries only (see `TransitionRows`).
 
 use super::adaptive::AdaptiveR;
 use super::config::GinsConfig;
@@ -20,9 +21,6 @@ use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 pub const N: usize = 21;
 pub type Mat21 = SMatrix<f64, N, N>;
 pub type Vec21 = SVector<f64, N>;
-type Mat9 = SMatrix<f64, 9, 9>;
-type Mat9x12 = SMatrix<f64, 9, 12>;
-type Mat12 = SMatrix<f64, 12, 12>;
 type Mat3x21 = SMatrix<f64, 3, N>;
 
 const R: usize = 0;
@@ -176,55 +174,69 @@ impl GinsFilter {
         let f_vphi = skew(&(c_nb * self.f_b));
         let f_pp = -skew(&(wie + wen));
 
-        let mut phi_aa = Mat9::identity();
-        phi_aa.fixed_view_mut::<3, 3>(R, R).add_assign(&(f_rr * dt));
-        phi_aa.fixed_view_mut::<3, 3>(R, V).add_assign(&(Matrix3::identity() * dt));
-        phi_aa.fixed_view_mut::<3, 3>(V, R).add_assign(&(f_vr * dt));
-        phi_aa.fixed_view_mut::<3, 3>(V, V).add_assign(&(f_vv * dt));
-        phi_aa.fixed_view_mut::<3, 3>(V, PHI).add_assign(&(f_vphi * dt));
-        phi_aa.fixed_view_mut::<3, 3>(PHI, R).add_assign(&(f_pr * dt));
-        phi_aa.fixed_view_mut::<3, 3>(PHI, V).add_assign(&(f_pv * dt));
-        phi_aa.fixed_view_mut::<3, 3>(PHI, PHI).add_assign(&(f_pp * dt));
-
-        // sensor errors -> velocity (b_a, s_a) and attitude (b_g, s_g): Phi_ab has four 3x3
-        // blocks only, so products with it are done block by block (see `PhiAb::mul`)
-        let cdt = c_nb * dt;
-        let phi_ab = PhiAb {
-            v_ba: cdt,
-            v_sa: cdt * Matrix3::from_diagonal(&self.f_b),
-            p_bg: -cdt,
-            p_sg: -cdt * Matrix3::from_diagonal(&self.w_ib),
+        let a = TransitionRows {
+            rr: f_rr * dt,
+            rv: dt,
+            vr: f_vr * dt,
+            vv: f_vv * dt,
+            vphi: f_vphi * dt,
+            pr: f_pr * dt,
+            pv: f_pv * dt,
+            pp: f_pp * dt,
+            cdt: c_nb * dt,
+            f_b: self.f_b,
+            w_ib: self.w_ib,
         };
-
         let d = 1.0 - dt / self.cfg.noise.corr_time;
 
-        let paa: Mat9 = self.p.fixed_view::<9, 9>(0, 0).into_owned();
-        let pab: Mat9x12 = self.p.fixed_view::<9, 12>(0, 9).into_owned();
-        let pbb: Mat12 = self.p.fixed_view::<12, 12>(9, 9).into_owned();
-
-        let x = phi_aa * paa + phi_ab.mul(&pab.transpose());
-        let y = phi_aa * pab + phi_ab.mul(&pbb);
-        let mut naa = x * phi_aa.transpose() + phi_ab.mul(&y.transpose()).transpose();
-        let nab = y * d;
-        let mut nbb = pbb * (d * d);
-
-        // process noise, first order in dt: white noise on dv and phi (rotated to n), GM drivers
-        let q = &self.q_white;
-        let qv = c_nb * Matrix3::from_diagonal_element(q[0] * dt) * c_nb.transpose();
-        let qp = c_nb * Matrix3::from_diagonal_element(q[1] * dt) * c_nb.transpose();
-        naa.fixed_view_mut::<3, 3>(V, V).add_assign(&qv);
-        naa.fixed_view_mut::<3, 3>(PHI, PHI).add_assign(&qp);
-        for i in 0..3 {
-            nbb[(i, i)] += q[2] * dt;
-            nbb[(3 + i, 3 + i)] += q[3] * dt;
-            nbb[(6 + i, 6 + i)] += q[4] * dt;
-            nbb[(9 + i, 9 + i)] += q[5] * dt;
+        // P <- Phi P Phi^T without forming Phi: the rows of W = Phi P are P's rows plus A times
+        // them (P is symmetric, so its rows are its contiguous columns); then N_aa = W_a Phi_a^T
+        // the same way on the columns of W_a. A's element sparsity cuts the work of the dense
+        // block product by half, and every inner loop is a fixed-length axpy.
+        let pc: &[[f64; N]; N] = &self.p.data.0;
+        let mut w = [[0.0f64; N]; 9]; // rows 0..9 of W
+        w.copy_from_slice(&pc[..9]);
+        a.add_times(&mut w, pc);
+        let mut wt = [[0.0f64; 9]; N]; // wt[j] = column j of W_a
+        for (i, row) in w.iter().enumerate() {
+            for (j, v) in row.iter().enumerate() {
+                wt[j][i] = *v;
+            }
         }
-        naa = 0.5 * (naa + naa.transpose());
-        self.p.fixed_view_mut::<9, 9>(0, 0).copy_from(&naa);
-        self.p.fixed_view_mut::<9, 12>(0, 9).copy_from(&nab);
-        self.p.fixed_view_mut::<12, 9>(9, 0).copy_from(&nab.transpose());
-        self.p.fixed_view_mut::<12, 12>(9, 9).copy_from(&nbb);
+        let mut ncols = [[0.0f64; 9]; 9]; // columns of N_aa
+        ncols.copy_from_slice(&wt[..9]);
+        a.add_times(&mut ncols, &wt);
+        // write back in place: P_aa = sym(N_aa) + Q_aa, P_ab = d W_ab, P_bb = d^2 P_bb + Q_bb.
+        // The white noise on dv and phi is isotropic, so rotating it to n leaves it q I.
+        let q = &self.q_white;
+        for c in 0..3 {
+            ncols[V + c][V + c] += q[0] * dt;
+            ncols[PHI + c][PHI + c] += q[1] * dt;
+        }
+        let pm = &mut self.p.data.0;
+        for k in 0..9 {
+            for i in 0..=k {
+                let v = 0.5 * (ncols[k][i] + ncols[i][k]);
+                pm[k][i] = v;
+                pm[i][k] = v;
+            }
+        }
+        for c in 9..N {
+            for i in 0..9 {
+                let v = d * wt[c][i];
+                pm[c][i] = v;
+                pm[i][c] = v;
+            }
+            for i in 9..N {
+                pm[c][i] *= d * d;
+            }
+        }
+        for i in 0..3 {
+            pm[BG + i][BG + i] += q[2] * dt;
+            pm[BA + i][BA + i] += q[3] * dt;
+            pm[SG + i][SG + i] += q[4] * dt;
+            pm[SA + i][SA + i] += q[5] * dt;
+        }
     }
 
     /// Position update (eq. 9): z = r_INS(antenna) - r_GNSS in NED metres, `r_ned` its nominal
@@ -320,40 +332,87 @@ impl GinsFilter {
         Vec21::from_iterator((0..N).map(|i| self.p[(i, i)].max(0.0).sqrt()))
     }
 
+    /// Cheap per-epoch check: a non-finite entry anywhere in P reaches its diagonal within one
+    /// propagation step, so the state and the diagonal suffice between full checks.
+    #[inline]
     pub fn healthy(&self) -> bool {
-        self.nav.is_finite() && self.p.iter().all(|v| v.is_finite()) && (0..N).all(|i| self.p[(i, i)] >= 0.0)
+        self.nav.is_finite() && (0..N).all(|i| self.p[(i, i)] >= 0.0 && self.p[(i, i)].is_finite())
+    }
+
+    /// Every entry of P finite and its diagonal non-negative.
+    pub fn healthy_full(&self) -> bool {
+        self.healthy() && self.p.iter().all(|v| v.is_finite())
     }
 }
 
-/// The sensor-error block of the transition matrix (rows dr, dv, phi x columns bg, ba, sg, sa).
-struct PhiAb {
-    v_ba: Matrix3<f64>,
-    v_sa: Matrix3<f64>,
-    p_bg: Matrix3<f64>,
-    p_sg: Matrix3<f64>,
+/// The dr, dv, phi rows of A = Phi - I = F dt, by blocks. `add_times` knows which entries
+/// of each block are structurally zero (e.g. F_rr, F_pv) and skips them.
+struct TransitionRows {
+    rr: Matrix3<f64>,
+    rv: f64, // dt I
+    vr: Matrix3<f64>,
+    vv: Matrix3<f64>,
+    vphi: Matrix3<f64>, // skew
+    pr: Matrix3<f64>,
+    pv: Matrix3<f64>,
+    pp: Matrix3<f64>, // skew
+    /// C_nb dt: dv <- b_a + diag(f) s_a, phi <- -(b_g + diag(w) s_g)
+    cdt: Matrix3<f64>,
+    f_b: Vector3<f64>,
+    w_ib: Vector3<f64>,
 }
 
-impl PhiAb {
-    /// Phi_ab * m for a 12-row `m`, using only the non-zero blocks.
-    #[inline]
-    fn mul<const K: usize>(&self, m: &SMatrix<f64, 12, K>) -> SMatrix<f64, 9, K> {
-        let mut out = SMatrix::<f64, 9, K>::zeros();
-        let rows = |r: usize| m.fixed_view::<3, K>(r, 0);
-        out.fixed_view_mut::<3, K>(V, 0).copy_from(&(self.v_ba * rows(BA - BG) + self.v_sa * rows(SA - BG)));
-        out.fixed_view_mut::<3, K>(PHI, 0).copy_from(&(self.p_bg * rows(0) + self.p_sg * rows(SG - BG)));
-        out
+const NZ_RR: [(usize, usize); 5] = [(0, 0), (0, 2), (1, 0), (1, 1), (1, 2)];
+const NZ_VR: [(usize, usize); 6] = [(0, 0), (0, 2), (1, 0), (1, 2), (2, 0), (2, 2)];
+const NZ_VV: [(usize, usize); 8] = [(0, 0), (0, 1), (0, 2), (1, 0), (1, 1), (1, 2), (2, 0), (2, 1)];
+const NZ_SKEW: [(usize, usize); 6] = [(0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1)];
+const NZ_PR: [(usize, usize); 5] = [(0, 0), (0, 2), (1, 2), (2, 0), (2, 2)];
+const NZ_PV: [(usize, usize); 3] = [(0, 1), (1, 0), (2, 1)];
+
+impl TransitionRows {
+    /// dst[k] += sum_j A[k][j] src[j] for the nine rows k of dr, dv, phi; `src` holds the 21
+    /// rows j (each of length L) that A multiplies.
+    #[inline(always)]
+    fn add_times<const L: usize>(&self, dst: &mut [[f64; L]], src: &[[f64; L]]) {
+        #[inline(always)]
+        fn sparse<const L: usize, const K: usize>(
+            dst: &mut [[f64; L]], r0: usize, m: &Matrix3<f64>, nz: &[(usize, usize); K], src: &[[f64; L]], c0: usize,
+        ) {
+            for &(r, c) in nz {
+                axpy(&mut dst[r0 + r], m[(r, c)], &src[c0 + c]);
+            }
+        }
+        sparse(dst, R, &self.rr, &NZ_RR, src, R);
+        for r in 0..3 {
+            axpy(&mut dst[R + r], self.rv, &src[V + r]);
+        }
+        sparse(dst, V, &self.vr, &NZ_VR, src, R);
+        sparse(dst, V, &self.vv, &NZ_VV, src, V);
+        sparse(dst, V, &self.vphi, &NZ_SKEW, src, PHI);
+        sparse(dst, PHI, &self.pr, &NZ_PR, src, R);
+        sparse(dst, PHI, &self.pv, &NZ_PV, src, V);
+        sparse(dst, PHI, &self.pp, &NZ_SKEW, src, PHI);
+        // sensor errors enter through C_nb only: combine bias and scale rows first
+        let mut ua = [[0.0f64; L]; 3];
+        let mut ug = [[0.0f64; L]; 3];
+        for c in 0..3 {
+            ua[c] = src[BA + c];
+            axpy(&mut ua[c], self.f_b[c], &src[SA + c]);
+            ug[c] = src[BG + c];
+            axpy(&mut ug[c], self.w_ib[c], &src[SG + c]);
+        }
+        for c in 0..3 {
+            for r in 0..3 {
+                axpy(&mut dst[V + r], self.cdt[(r, c)], &ua[c]);
+                axpy(&mut dst[PHI + r], -self.cdt[(r, c)], &ug[c]);
+            }
+        }
     }
 }
 
-trait AddAssignView {
-    fn add_assign(&mut self, m: &Matrix3<f64>);
-}
-
-impl<'a, S: nalgebra::StorageMut<f64, nalgebra::Const<3>, nalgebra::Const<3>>> AddAssignView
-    for nalgebra::Matrix<f64, nalgebra::Const<3>, nalgebra::Const<3>, S>
-{
-    #[inline]
-    fn add_assign(&mut self, m: &Matrix3<f64>) {
-        *self += m;
+#[inline(always)]
+fn axpy<const L: usize>(y: &mut [f64; L], a: f64, x: &[f64; L]) {
+    for i in 0..L {
+        y[i] += a * x[i];
     }
 }

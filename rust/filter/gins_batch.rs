@@ -165,6 +165,9 @@ pub fn run(cfg: &GinsConfig, inp: &Inputs) -> CoreResult<BatchOutput> {
             written += 1;
         }
     }
+    if !kf.healthy_full() {
+        return Err(CoreError::Numerical("filter diverged: non-finite covariance at the end of the run".into()));
+    }
     if written == 0 {
         return data_err(format!("imu: no samples after the start time t0={}", inp.t0));
     }
