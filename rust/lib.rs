@@ -5,6 +5,7 @@ pub mod error;
 pub mod geodesy;
 pub mod filter;
 pub mod ins;
+pub mod io;
 pub mod rotation;
 pub mod vision;
 
@@ -12,7 +13,9 @@ pub mod vision;
 mod py {
     use crate::error::CoreError;
     use crate::filter::config::{GinsConfig, ImuNoise};
+    use crate::filter::gins::GinsFilter;
     use crate::filter::gins_batch;
+    use crate::filter::sequencer::{Fix, Sequencer};
     use crate::filter::visual::{self, VisualConfig};
     use crate::geodesy::{earth, frames};
     use crate::ins::state::NavState;
@@ -438,14 +441,7 @@ mod py {
         d.set_item("nav", to_2d(py, out.nav, gins_batch::NAV_COLS))?;
         d.set_item("std", to_2d(py, out.std, gins_batch::STD_COLS))?;
         d.set_item("sensors", to_2d(py, out.sensors, 12))?;
-        let mut upd = Vec::with_capacity(out.updates.len() * 10);
-        for u in &out.updates {
-            upd.extend_from_slice(&[
-                u.t, u.kind as f64, u.accepted as u8 as f64, u.nis, u.innovation.x, u.innovation.y, u.innovation.z,
-                u.r_diag.x, u.r_diag.y, u.r_diag.z,
-            ]);
-        }
-        d.set_item("updates", to_2d(py, upd, 10))?;
+        d.set_item("updates", updates_array(py, &out.updates))?;
         d.set_item("fallbacks_pos", out.fallbacks_pos)?;
         d.set_item("fallbacks_vel", out.fallbacks_vel)?;
         d.set_item("gaps", out.gaps)?;
@@ -507,6 +503,122 @@ mod py {
             .collect()
     }
 
+    fn updates_array<'py>(py: Python<'py>, ups: &[crate::filter::gins::UpdateRecord]) -> Bound<'py, PyArray2<f64>> {
+        let mut upd = Vec::with_capacity(ups.len() * 10);
+        for u in ups {
+            upd.extend_from_slice(&[
+                u.t, u.kind as f64, u.accepted as u8 as f64, u.nis, u.innovation.x, u.innovation.y, u.innovation.z,
+                u.r_diag.x, u.r_diag.y, u.r_diag.z,
+            ]);
+        }
+        to_2d(py, upd, 10)
+    }
+
+    /// The GNSS/INS filter fed sample by sample (real time, or logs too large to hold):
+    /// push IMU rows and GNSS fixes in any chunk sizes, pull the state. Fixes must be pushed
+    /// before the IMU data that passes their time; a fix for a time already passed is counted
+    /// in `late` and not applied. Same arithmetic as `gins_run`.
+    #[pyclass(module = "givnav._core")]
+    struct GinsStream {
+        seq: Sequencer,
+    }
+
+    #[pymethods]
+    impl GinsStream {
+        #[new]
+        #[pyo3(signature = (t0, init, config, nominal_dt=None))]
+        fn new(t0: f64, init: Vec<f64>, config: &Bound<'_, PyDict>, nominal_dt: Option<f64>) -> PyResult<Self> {
+            let cfg = gins_config(config)?;
+            let kf = GinsFilter::new(cfg, nav_init(&init)?, t0).map_err(to_py)?;
+            if let Some(d) = nominal_dt {
+                if !(d.is_finite() && d > 0.0) {
+                    return Err(DataError::new_err(format!("nominal_dt must be > 0 s, got {d}")));
+                }
+            }
+            Ok(GinsStream { seq: Sequencer::new(kf, t0, nominal_dt) })
+        }
+
+        /// IMU rows (N,7) [t, dtheta xyz rad, dvel xyz m/s] in body FRD; returns the navigation
+        /// rows (K,10) [t, lat, lon, h, vN, vE, vD, roll, pitch, yaw] of the samples processed.
+        fn push_imu<'py>(&mut self, py: Python<'py>, rows: PyReadonlyArray2<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+            let data = flat("imu", &rows, gins_batch::IMU_COLS)?;
+            let seq = &mut self.seq;
+            let out = py.allow_threads(|| -> CoreResult<Vec<f64>> {
+                let mut out = gins_batch::BatchOutput::default();
+                for (k, r) in data.chunks_exact(gins_batch::IMU_COLS).enumerate() {
+                    if seq.push_imu(r)? {
+                        seq.check(k)?;
+                        gins_batch::write_epoch(&mut out, &seq.kf);
+                    }
+                }
+                Ok(out.nav)
+            }).map_err(to_py)?;
+            Ok(to_2d(py, out, gins_batch::NAV_COLS))
+        }
+
+        /// Position fixes (M,7) [t, lat, lon rad, h m, std N E D m].
+        fn push_gnss(&mut self, rows: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
+            for (i, r) in flat("gnss", &rows, 7)?.chunks_exact(7).enumerate() {
+                self.seq.push_position(Fix::from_row("gnss", i, r).map_err(to_py)?).map_err(to_py)?;
+            }
+            Ok(())
+        }
+
+        /// Velocity fixes (M,7) [t, vN, vE, vD m/s, std N E D m/s].
+        fn push_gnss_vel(&mut self, rows: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
+            for (i, r) in flat("gnss_vel", &rows, 7)?.chunks_exact(7).enumerate() {
+                self.seq.push_velocity(Fix::from_row("gnss_vel", i, r).map_err(to_py)?).map_err(to_py)?;
+            }
+            Ok(())
+        }
+
+        /// The current state: t, llh, v_ned, rpy, std (21), sensors (12), covariance (21,21).
+        fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+            let kf = &self.seq.kf;
+            let d = PyDict::new(py);
+            d.set_item("t", kf.t)?;
+            d.set_item("llh", kf.nav.llh.as_slice().to_vec())?;
+            d.set_item("v_ned", kf.nav.v_ned.as_slice().to_vec())?;
+            d.set_item("rpy", kf.nav.euler().as_slice().to_vec())?;
+            d.set_item("std", kf.std().as_slice().to_vec())?;
+            let sensors: Vec<f64> = kf.bg.iter().chain(kf.ba.iter()).chain(kf.sg.iter()).chain(kf.sa.iter()).copied().collect();
+            d.set_item("sensors", sensors)?;
+            // P is symmetric, so its column-major storage reads as row-major
+            d.set_item("cov", to_2d(py, kf.p.as_slice().to_vec(), 21))?;
+            Ok(d)
+        }
+
+        /// The update records (K,10) since the last call, as in `gins_run`'s "updates".
+        fn take_updates<'py>(&mut self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+            let ups = std::mem::take(&mut self.seq.updates);
+            updates_array(py, &ups)
+        }
+
+        /// Counters: imu_used, gaps, late, pending_gnss, pending_vel, fallbacks_pos, fallbacks_vel.
+        fn counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+            let d = PyDict::new(py);
+            let (pp, pv) = self.seq.pending();
+            let (fp, fv) = self.seq.kf.adaptive_fallbacks();
+            d.set_item("imu_used", self.seq.imu_used)?;
+            d.set_item("gaps", self.seq.gaps)?;
+            d.set_item("late", self.seq.late)?;
+            d.set_item("pending_gnss", pp)?;
+            d.set_item("pending_vel", pv)?;
+            d.set_item("fallbacks_pos", fp)?;
+            d.set_item("fallbacks_vel", fv)?;
+            Ok(d)
+        }
+    }
+
+    /// Formats a (N, C) array as text lines with `decimals[c]` decimals per column (negative:
+    /// integer), GIL released; returns the bytes to write.
+    #[pyfunction]
+    fn format_table<'py>(py: Python<'py>, rows: PyReadonlyArray2<'py, f64>, decimals: Vec<i32>) -> PyResult<Bound<'py, pyo3::types::PyBytes>> {
+        let data = flat("rows", &rows, decimals.len())?;
+        let text = py.allow_threads(|| crate::io::table::format_table(data, &decimals)).map_err(to_py)?;
+        Ok(pyo3::types::PyBytes::new(py, text.as_bytes()))
+    }
+
     #[pymodule]
     fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         let py = m.py();
@@ -525,6 +637,8 @@ mod py {
         m.add_function(wrap_pyfunction!(radii, m)?)?;
         m.add_function(wrap_pyfunction!(gins_run, m)?)?;
         m.add_function(wrap_pyfunction!(gins_run_many, m)?)?;
+        m.add_class::<GinsStream>()?;
+        m.add_function(wrap_pyfunction!(format_table, m)?)?;
         m.add_function(wrap_pyfunction!(pnp_refine, m)?)?;
         m.add_function(wrap_pyfunction!(visual_run, m)?)?;
         m.add_function(wrap_pyfunction!(pnp_refine_batch, m)?)?;

@@ -173,3 +173,71 @@ def test_demo_writes_tables_and_metrics(tmp_path):
     # the GNSS/IMU filter must beat the raw fixes on average in both groups (measured, not assumed)
     for g in m["groups"].values():
         assert g["gnss_imu"]["rmse_m"]["h"] < g["spp"]["rmse_m"]["h"]
+
+
+def test_streaming_in_chunks_matches_the_batch_run():
+    """Issue 4: the streaming API (push IMU/GNSS, pull state) is the batch filter fed in
+    pieces; on the comma2k19 log, chunks of 37 IMU samples give the batch trajectory to
+    rounding (the same arithmetic in the same order)."""
+    imu, ub, _ = _comma()
+    fixes = GnssFixes.from_trajectory(ub, default_std_m=(2.0, 2.0, 30.0), default_vel_std_mps=0.2)
+    cfg = GinsConfig()
+    batch = gins.run(imu, fixes, cfg)
+    al = batch.alignment
+    s = gins.GinsStream(al, cfg, nominal_dt_s=float(np.median(np.diff(imu.t))))
+    s.push_fixes(fixes.select(fixes.t > al.t0))
+    rows = []
+    for i in range(0, imu.t.size, 37):
+        sl = slice(i, i + 37)
+        rows.append(s.push_imu(gins.ImuLog(imu.t[sl], imu.dtheta[sl], imu.dvel[sl])))
+    nav = np.vstack(rows)
+    assert nav.shape[0] == batch.t.size
+    assert np.max(np.abs(nav[:, 1:3] - batch.llh[:, :2])) * 6.4e6 < 1e-6  # metres
+    st = s.state()
+    assert st.t == batch.t[-1] and np.allclose(st.std, batch.std[-1], rtol=1e-9)
+    assert np.allclose(st.cov, st.cov.T) and np.all(np.linalg.eigvalsh(st.cov) > -1e-12)
+    ups = s.take_updates()
+    assert ups.shape == batch.updates.shape and s.counters["late"] == 0
+    # a fix for a time already passed is counted, not applied
+    s.push_fixes(fixes.select(np.arange(fixes.t.size) == 3))
+    assert s.counters["late"] == 2  # the position fix and its velocity
+
+
+def _drive_errors(d, r):
+    from givnav import geodesy
+
+    ref = d.llh[0]
+    est = geodesy.ecef_to_enu(geodesy.llh_to_ecef(r.llh), ref)
+    tru = geodesy.ecef_to_enu(geodesy.llh_to_ecef(d.llh), ref)
+    return est - np.column_stack([np.interp(r.t, d.t, tru[:, i]) for i in range(3)])
+
+
+def test_noise_free_vehicle_drive_navigates_back():
+    """The 6-DoF synthesis (turns, hills, roll/pitch, 10-22 m/s) against the mechanization:
+    pure INS over 300 s at 200 Hz stays within 1 mm (measured 0.04 mm)."""
+    from givnav.gins.config import ImuSpec
+    from givnav.sim.drive import DriveScenario, simulate_drive
+
+    d = simulate_drive(DriveScenario(duration_s=300.0, imu=ImuSpec("noise-free", 0, 0, 0, 0, 0, 0)), seed=1)
+    al = gins.Alignment(d.t[0], d.llh[0], d.v_ned[0], d.rpy[0], "given")
+    no_fixes = GnssFixes(np.array([d.t[-1] + 1.0]), d.llh[-1:], np.ones((1, 3)))
+    r = gins.run(d.imu, no_fixes, GinsConfig(), alignment=al)
+    assert r.t[-1] - r.t[0] >= 299.0
+    assert np.abs(_drive_errors(d, r)).max() < 1e-3
+
+
+def test_tactical_drive_with_rtk_reaches_centimetres():
+    """Issue 4 accuracy: tactical-grade IMU (1 deg/h, 0.1 mg), 1 Hz RTK fixes with 1 cm noise,
+    lever arm 1.2 m, the plain EKF as KF-GINS runs it: measured 1.05 cm horizontal RMSE over
+    10 minutes (the fixes' own noise is 1.4 cm horizontal). 2 cm allows other seeds."""
+    from givnav.gins.config import TACTICAL
+    from givnav.sim.drive import DriveScenario, simulate_drive
+
+    d = simulate_drive(DriveScenario(duration_s=600.0), seed=1)
+    al = gins.Alignment(d.t[0], d.llh[0], d.v_ned[0], d.rpy[0], "given")
+    cfg = GinsConfig(imu=TACTICAL, adaptive=False, gate_chi2=0.0, lever_arm_m=d.scenario.lever_arm_m,
+                     init_pos_std_m=(0.05, 0.05, 0.1), init_vel_std_mps=(0.05,) * 3, init_att_std_deg=(0.1, 0.1, 0.5))
+    r = gins.run(d.imu, d.fixes, cfg, alignment=al)
+    err = _drive_errors(d, r)
+    assert np.sqrt(np.mean(err[:, 0] ** 2 + err[:, 1] ** 2)) < 0.02
+    assert np.sqrt(np.mean(err[:, 2] ** 2)) < 0.03

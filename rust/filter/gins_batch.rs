@@ -4,10 +4,9 @@
 
 use super::config::GinsConfig;
 use super::gins::{GinsFilter, UpdateRecord};
+use super::sequencer::{Fix, Sequencer};
 use crate::error::{data_err, ensure_finite, ensure_increasing, CoreError, CoreResult};
-use crate::ins::imu::ImuSample;
 use crate::ins::state::NavState;
-use nalgebra::{Matrix3, Vector3};
 
 pub const IMU_COLS: usize = 7; // t, dtheta xyz [rad], dvel xyz [m/s] (body FRD)
 pub const GNSS_COLS: usize = 7; // t, lat rad, lon rad, h m, std N E D [m]
@@ -71,108 +70,60 @@ pub fn validate(inp: &Inputs) -> CoreResult<()> {
     Ok(())
 }
 
+/// Appends the output row of the filter's current epoch.
+pub fn write_epoch(out: &mut BatchOutput, kf: &GinsFilter) {
+    let e = kf.nav.euler();
+    out.nav.extend_from_slice(&[
+        kf.t, kf.nav.llh.x, kf.nav.llh.y, kf.nav.llh.z, kf.nav.v_ned.x, kf.nav.v_ned.y, kf.nav.v_ned.z, e.x, e.y, e.z,
+    ]);
+    out.std.extend_from_slice(kf.std().as_slice());
+    out.sensors.extend(kf.bg.iter().chain(kf.ba.iter()).chain(kf.sg.iter()).chain(kf.sa.iter()).copied());
+}
+
 pub fn run(cfg: &GinsConfig, inp: &Inputs) -> CoreResult<BatchOutput> {
     validate(inp)?;
-    let mut kf = GinsFilter::new(cfg.clone(), inp.init, inp.t0)?;
+    let kf = GinsFilter::new(cfg.clone(), inp.init, inp.t0)?;
     let stride = inp.output_stride.max(1);
-    let imu: Vec<&[f64]> = inp.imu.chunks_exact(IMU_COLS).collect();
-    let gnss: Vec<&[f64]> = inp.gnss.chunks_exact(GNSS_COLS).collect();
-    let gvel: Vec<&[f64]> = inp.gnss_vel.chunks_exact(GNSS_VEL_COLS).collect();
-    let mut dts: Vec<f64> = imu.windows(2).map(|w| w[1][0] - w[0][0]).collect();
-    dts.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    let median_dt = dts[dts.len() / 2];
+    let mut dts: Vec<f64> = inp.imu.chunks_exact(IMU_COLS).collect::<Vec<_>>().windows(2).map(|w| w[1][0] - w[0][0]).collect();
+    dts.sort_by(|a, b| a.total_cmp(b));
+    let mut seq = Sequencer::new(kf, inp.t0, Some(dts[dts.len() / 2]));
+    for (i, r) in inp.gnss.chunks_exact(GNSS_COLS).enumerate() {
+        seq.push_position(Fix::from_row("gnss", i, r)?)?;
+    }
+    for (i, r) in inp.gnss_vel.chunks_exact(GNSS_VEL_COLS).enumerate() {
+        seq.push_velocity(Fix::from_row("gnss_vel", i, r)?)?;
+    }
+    // fixes at or before t0 are not errors in a batch run: the filter starts after them
+    seq.late = 0;
 
+    let n_imu = inp.imu.len() / IMU_COLS;
     let mut out = BatchOutput::default();
-    let n_out = imu.len() / stride + 1;
+    let n_out = n_imu / stride + 1;
     out.nav.reserve(n_out * NAV_COLS);
     out.std.reserve(n_out * STD_COLS);
     out.sensors.reserve(n_out * 12);
-    let (mut gi, mut vi) = (0usize, 0usize);
-    while gi < gnss.len() && gnss[gi][0] <= inp.t0 {
-        gi += 1;
-    }
-    while vi < gvel.len() && gvel[vi][0] <= inp.t0 {
-        vi += 1;
-    }
     let mut written = 0usize;
-    for k in 0..imu.len() {
-        // row k is the interval ending at its time; the first one has the median length
-        let t_cur = imu[k][0];
-        let t_prev = if k == 0 { t_cur - median_dt } else { imu[k - 1][0] };
-        if t_cur <= inp.t0 {
+    for (k, r) in inp.imu.chunks_exact(IMU_COLS).enumerate() {
+        if !seq.push_imu(r)? {
             continue;
         }
-        let dt_full = t_cur - t_prev;
-        if dt_full > 5.0 * median_dt {
-            out.gaps += 1;
-        }
-        let r = imu[k];
-        let mut sample = ImuSample {
-            t: t_cur,
-            dt: dt_full,
-            dtheta: Vector3::new(r[1], r[2], r[3]),
-            dvel: Vector3::new(r[4], r[5], r[6]),
-        };
-        if t_prev < inp.t0 {
-            sample = sample.split(inp.t0).1;
-        }
-        // updates inside this interval, in time order (position before velocity at a tie)
-        loop {
-            let tg = if gi < gnss.len() { gnss[gi][0] } else { f64::INFINITY };
-            let tv = if cfg.use_velocity && vi < gvel.len() { gvel[vi][0] } else { f64::INFINITY };
-            let tu = tg.min(tv);
-            if tu > sample.t {
-                break;
-            }
-            if tu < sample.t {
-                let (first, second) = sample.split(tu);
-                kf.propagate(&first);
-                sample = second;
-            }
-            if tg <= tv {
-                let g = gnss[gi];
-                let rn = Matrix3::from_diagonal(&Vector3::new(g[4] * g[4], g[5] * g[5], g[6] * g[6]));
-                out.updates.push(kf.update_position(&Vector3::new(g[1], g[2], g[3]), &rn));
-                gi += 1;
-            } else {
-                let g = gvel[vi];
-                let rn = Matrix3::from_diagonal(&Vector3::new(g[4] * g[4], g[5] * g[5], g[6] * g[6]));
-                out.updates.push(kf.update_velocity(&Vector3::new(g[1], g[2], g[3]), &rn));
-                vi += 1;
-            }
-            if !cfg.use_velocity {
-                while vi < gvel.len() && gvel[vi][0] <= sample.t {
-                    vi += 1;
-                }
-            }
-        }
-        if sample.dt > 0.0 {
-            kf.propagate(&sample);
-        }
-        out.imu_used += 1;
-        if out.imu_used % stride == 1 || stride == 1 || k == imu.len() - 1 {
-            if !kf.healthy() {
-                return Err(CoreError::Numerical(format!(
-                    "filter diverged at t={t_cur:.3} (IMU row {k}): non-finite state or covariance"
-                )));
-            }
-            let e = kf.nav.euler();
-            out.nav.extend_from_slice(&[
-                kf.t, kf.nav.llh.x, kf.nav.llh.y, kf.nav.llh.z, kf.nav.v_ned.x, kf.nav.v_ned.y, kf.nav.v_ned.z, e.x, e.y, e.z,
-            ]);
-            out.std.extend_from_slice(kf.std().as_slice());
-            out.sensors.extend(kf.bg.iter().chain(kf.ba.iter()).chain(kf.sg.iter()).chain(kf.sa.iter()).copied());
+        if seq.imu_used % stride == 1 || stride == 1 || k == n_imu - 1 {
+            seq.check(k)?;
+            write_epoch(&mut out, &seq.kf);
             written += 1;
         }
     }
-    if !kf.healthy_full() {
+    if !seq.kf.healthy_full() {
         return Err(CoreError::Numerical("filter diverged: non-finite covariance at the end of the run".into()));
     }
     if written == 0 {
         return data_err(format!("imu: no samples after the start time t0={}", inp.t0));
     }
-    let (fp, fv) = kf.adaptive_fallbacks();
+    let (fp, fv) = seq.kf.adaptive_fallbacks();
     out.fallbacks_pos = fp;
     out.fallbacks_vel = fv;
+    out.gaps = seq.gaps;
+    out.imu_used = seq.imu_used;
+    out.updates = std::mem::take(&mut seq.updates);
     Ok(out)
 }

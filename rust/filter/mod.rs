@@ -5,4 +5,5 @@ pub mod adaptive;
 pub mod config;
 pub mod gins;
 pub mod gins_batch;
+pub mod sequencer;
 pub mod visual;

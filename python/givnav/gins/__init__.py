@@ -5,5 +5,6 @@ from givnav.gins.alignment import Alignment, align
 from givnav.gins.config import GinsConfig, ImuSpec
 from givnav.gins.engine import GinsResult, GnssFixes, run, run_many
 from givnav.gins.imu import ImuLog
+from givnav.gins.stream import GinsStream, StreamState
 
-__all__ = ["GinsConfig", "ImuSpec", "ImuLog", "GnssFixes", "GinsResult", "Alignment", "align", "run", "run_many"]
+__all__ = ["GinsConfig", "ImuSpec", "ImuLog", "GnssFixes", "GinsResult", "Alignment", "align", "run", "run_many", "GinsStream", "StreamState"]

@@ -1,0 +1,79 @@
+"""The GNSS/IMU filter fed as data arrives: push IMU chunks and GNSS fixes, pull the state.
+The Rust core runs the same sequencing as the batch `run`, so a log pushed in pieces gives
+the same trajectory as the whole log at once."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from givnav import _core, geodesy
+from givnav.gins.alignment import Alignment
+from givnav.gins.config import GinsConfig
+from givnav.gins.engine import GnssFixes, _gnss_arrays
+from givnav.gins.imu import ImuLog
+
+
+@dataclass
+class StreamState:
+    """The filter's current estimate: t [s], llh (rad, rad, m), v_ned [m/s], rpy [rad],
+    std (21,) of the error states (dr NED m, dv m/s, phi rad, bg, ba, sg, sa),
+    sensors (12,) bg rad/s, ba m/s^2, sg, sa, cov (21,21)."""
+
+    t: float
+    llh: np.ndarray
+    v_ned: np.ndarray
+    rpy: np.ndarray
+    std: np.ndarray
+    sensors: np.ndarray
+    cov: np.ndarray
+
+
+class GinsStream:
+    """Streaming GNSS/IMU filter. Push GNSS fixes before the IMU data that passes their time
+    (a fix for a time already passed is counted as late, see `counters`, and not applied).
+
+    >>> s = GinsStream(alignment, GinsConfig())
+    >>> s.push_fixes(fixes_for_next_second)
+    >>> nav = s.push_imu(imu_chunk)      # (K,10) rows t, lat, lon, h, vN, vE, vD, roll, pitch, yaw
+    >>> s.state().llh
+    """
+
+    def __init__(self, alignment: Alignment, config: GinsConfig | None = None, nominal_dt_s: float | None = None):
+        self.config = config or GinsConfig()
+        self._c_bs = (geodesy.euler_to_dcm(np.radians([self.config.mounting_rpy_deg]))[0]
+                      if np.any(self.config.mounting_rpy_deg) else None)
+        self.alignment = alignment
+        self._core = _core.GinsStream(float(alignment.t0), alignment.as_init(), self.config.to_core(), nominal_dt_s)
+
+    def push_imu(self, imu: ImuLog) -> np.ndarray:
+        """Processes IMU increments (sensor frame; the config's mounting takes them to body)
+        and returns the navigation rows of the samples after the start time."""
+        body = imu.rotated(self._c_bs) if self._c_bs is not None else imu
+        return self._core.push_imu(body.as_array())
+
+    def push_fixes(self, fixes: GnssFixes):
+        """Queues position fixes and, where present and enabled, their velocities."""
+        pos, vel = _gnss_arrays(fixes, self.config)
+        self._core.push_gnss(pos)
+        if len(vel):
+            self._core.push_gnss_vel(vel)
+
+    def push_velocity(self, rows: np.ndarray):
+        """Extra NED velocity observations (K,7) [t, vN, vE, vD, std N, E, D] (e.g. VO)."""
+        self._core.push_gnss_vel(np.ascontiguousarray(np.asarray(rows, dtype=float).reshape(-1, 7)))
+
+    def state(self) -> StreamState:
+        d = self._core.state()
+        return StreamState(d["t"], np.array(d["llh"]), np.array(d["v_ned"]), np.array(d["rpy"]), np.array(d["std"]),
+                           np.array(d["sensors"]), d["cov"])
+
+    def take_updates(self) -> np.ndarray:
+        """Update records since the last call (K,10): t, kind (0 pos, 1 vel), accepted, NIS,
+        innovation xyz, R diagonal."""
+        return self._core.take_updates()
+
+    @property
+    def counters(self) -> dict:
+        """imu_used, gaps, late, pending_gnss, pending_vel, fallbacks_pos, fallbacks_vel."""
+        return self._core.counters()
