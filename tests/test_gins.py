@@ -241,3 +241,71 @@ def test_tactical_drive_with_rtk_reaches_centimetres():
     err = _drive_errors(d, r)
     assert np.sqrt(np.mean(err[:, 0] ** 2 + err[:, 1] ** 2)) < 0.02
     assert np.sqrt(np.mean(err[:, 2] ** 2)) < 0.03
+
+
+def test_kfgins_yaml_runs_as_is_and_writes_nav(tmp_path):
+    """Issue 4: `givnav gins --kfgins CONFIG.yaml` on a KF-GINS-format data set (a simulated
+    10-minute tactical drive written as KF-GINS files): every IMU epoch in the .nav, centimetre
+    accuracy against the truth .nav (measured 1.0 cm horizontal on the full 56-minute run)."""
+    from givnav import geodesy
+    from givnav.cli import main
+    from givnav.gins.kfgins_run import write_dataset
+    from givnav.io.kfgins import read_nav
+    from givnav.sim.drive import DriveScenario, simulate_drive
+
+    d = simulate_drive(DriveScenario(duration_s=600.0), seed=2)
+    yaml_path = write_dataset(d, tmp_path)
+    out = tmp_path / "out.nav"
+    assert main(["gins", "--kfgins", str(yaml_path), "-o", str(out)]) == 0
+    est, tru = read_nav(out), read_nav(tmp_path / "drive_truth.nav")
+    assert len(est) == d.imu.t.size  # every IMU epoch after the start
+    assert np.all(est.extra["week"] == 0)
+    ref = tru.pos[0]
+    e = geodesy.ecef_to_enu(geodesy.llh_to_ecef(est.pos), ref)
+    t = geodesy.ecef_to_enu(geodesy.llh_to_ecef(tru.pos), ref)
+    err = np.column_stack([np.interp(tru.t, est.t, e[:, i]) for i in range(3)]) - t
+    assert np.sqrt(np.mean(err[:, 0] ** 2 + err[:, 1] ** 2)) < 0.02
+    # the same files through --imu/--gnss with a TOML config give the same filter
+    toml = tmp_path / "g.toml"
+    toml.write_text('[gins]\nimu = "tactical"\nadaptive = false\ngate_chi2 = 0.0\nlever_arm_m = [0.2, -0.1, -1.2]\n')
+    out2 = tmp_path / "out2.csv"
+    assert main(["gins", "--imu", str(tmp_path / "drive_imu.txt"), "--gnss", str(tmp_path / "drive_gnss.txt"),
+                 "--config", str(toml), "--every-imu-epoch", "-o", str(out2)]) == 0
+    from givnav.io import load
+
+    e2 = geodesy.ecef_to_enu(load(out2).to_ecef().pos, ref)  # at the GNSS epochs, course-aligned start
+    err2 = np.column_stack([np.interp(tru.t, load(out2).t, e2[:, i]) for i in range(3)]) - t
+    late = tru.t > tru.t[0] + 60.0
+    assert np.sqrt(np.mean(err2[late, 0] ** 2 + err2[late, 1] ** 2)) < 0.05
+
+
+def test_kfgins_readers_on_kfgins_matlab_dataset2():
+    """The 13-column KF-GINS-Matlab GNSS file (positions in degrees despite its README) and the
+    truth .nav of dataset 2: 203 fixes on whole seconds (with gaps), 3,882 truth rows, fixes
+    within a metre of the truth."""
+    from givnav import geodesy
+    from givnav.io import kfgins
+
+    root = data_path("gins", "kfgins_matlab_ds2")
+    g = kfgins.read_gnss(root / "GNSS-POSVEL.txt")
+    tru = kfgins.read_nav(root / "truth.nav")
+    assert len(g.t) == 203 and g.vel_ned is not None and len(tru) == 3882
+    assert np.all(np.diff(g.t) >= 1.0) and np.allclose(g.t, np.round(g.t))
+    ref = tru.pos[0]
+    e = geodesy.ecef_to_enu(geodesy.llh_to_ecef(g.llh), ref)
+    t = geodesy.ecef_to_enu(geodesy.llh_to_ecef(tru.pos), ref)
+    m = (g.t >= tru.t[0]) & (g.t <= tru.t[-1])
+    d = e[m] - np.column_stack([np.interp(g.t[m], tru.t, t[:, i]) for i in range(3)])
+    assert np.median(np.hypot(d[:, 0], d[:, 1])) < 1.0
+
+
+def test_kfgins_config_errors_name_the_key(tmp_path):
+    from givnav.io import kfgins
+
+    p = tmp_path / "bad.yaml"
+    p.write_text('imupath: "a.txt"\ngnsspath: "b.txt"\ninitpos: [30, 114]\n')
+    with pytest.raises(givnav.GivnavError, match="imunoise"):
+        kfgins.read_config(p)
+    p.write_text("imupath: [unclosed\n")
+    with pytest.raises(givnav.GivnavError, match="bad.yaml"):
+        kfgins.read_config(p)

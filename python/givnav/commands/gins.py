@@ -1,55 +1,124 @@
-"""`givnav gins --imu IMU.csv --gnss FIXES.pos -o nav.csv`: the loosely coupled GNSS/IMU
-adaptive filter (eq. 7-11) over whole logs, written at the GNSS epochs (or every IMU epoch)."""
+"""`givnav gins`: the loosely coupled GNSS/IMU adaptive filter (eq. 7-11) over whole logs.
+
+    givnav gins --imu IMU --gnss FIXES [--config FILE.toml] -o OUT
+    givnav gins --kfgins kf-gins.yaml [-o OUT.nav]
+    givnav gins --comma2k19 SEGMENT -o OUT
+
+IMU: givnav CSV (t, gx, gy, gz [rad/s], ax, ay, az [m/s^2], one header line) or KF-GINS text
+increments (sow, dtheta xyz, dvel xyz; recognised by its whitespace columns). GNSS: RTKLIB
+.pos, the SPP CSV of `givnav spp`, KF-GINS .nav, or KF-GINS GNSS text (.txt). Output: .nav
+(KF-GINS columns, every IMU epoch), or .csv/.kml/.gpx/.tum at the GNSS epochs (every IMU
+epoch with --every-imu-epoch)."""
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import numpy as np
 
 from givnav import gins
 from givnav.errors import ConfigError
 from givnav.gins import GinsConfig, GnssFixes, ImuLog
-from givnav.io import load, save
+from givnav.io import kfgins, load, save
 
 
 def configure(p):
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--imu", help="IMU CSV: t [GPS s], gx, gy, gz [rad/s], ax, ay, az [m/s^2] (header line skipped)")
+    src.add_argument("--imu", help="IMU file: givnav CSV of rates or KF-GINS text of increments")
+    src.add_argument("--kfgins", metavar="CONFIG.yaml", help="run a KF-GINS YAML configuration as is")
     src.add_argument("--comma2k19", metavar="SEGMENT", help="a comma2k19 segment: its IMU and u-blox fixes")
-    p.add_argument("--gnss", help="GNSS positions: RTKLIB .pos, givnav CSV or KF-GINS .nav (required with --imu)")
-    p.add_argument("-o", "--output", required=True, help="output trajectory (.csv, .kml, .gpx, .tum)")
-    p.add_argument("--preset", default="bmi260", help="IMU error preset: bmi260 (paper), adis16465, tactical")
-    p.add_argument("--fading-b", type=float, default=0.97, help="fading factor b of eq. (11) (0.9-0.999)")
+    p.add_argument("--gnss", help="GNSS fixes: RTKLIB .pos, givnav SPP .csv, KF-GINS .nav or KF-GINS GNSS .txt")
+    p.add_argument("-o", "--output", help="output (.nav, .csv, .kml, .gpx, .tum); with --kfgins defaults to "
+                                          "<outputpath>/KF_GINS_Navresult.nav")
+    p.add_argument("--config", metavar="FILE.toml", help="GNSS/IMU settings: the [gins] table of a givnav TOML "
+                                                        "(any GinsConfig key; imu = preset name or table)")
+    p.add_argument("--preset", default=None, help="IMU error preset: bmi260 (paper, default), adis16465, tactical")
+    p.add_argument("--fading-b", type=float, default=None, help="fading factor b of eq. (11) (0.9-0.999; default 0.97)")
     p.add_argument("--ekf", action="store_true", help="plain EKF: no adaptive R")
     p.add_argument("--gnss-std", type=float, nargs=3, default=(3.0, 3.0, 6.0), metavar=("N", "E", "D"),
                    help="position std [m] where the fixes carry none (default 3 3 6)")
     p.add_argument("--every-imu-epoch", action="store_true", help="write every IMU epoch, not only the GNSS epochs")
 
 
+def _config(args) -> GinsConfig:
+    d = {}
+    if args.config:
+        from givnav.pipeline import load_config
+
+        table, _ = load_config(args.config)
+        if "gins" not in table:
+            raise ConfigError(f"{args.config}: no [gins] table")
+        d = dict(table["gins"])
+    if args.preset:
+        d["imu"] = args.preset
+    if args.fading_b is not None:
+        d["fading_b"] = args.fading_b
+    if args.ekf:
+        d["adaptive"] = False
+    return GinsConfig.from_dict(d)
+
+
+def _is_kfgins_text(path) -> bool:
+    with open(path) as f:
+        for line in f:
+            s = line.strip()
+            if s and s[0] not in "#%":
+                return "," not in s and len(s.split()) >= 7
+    return False
+
+
+def _read_imu(path) -> ImuLog:
+    if _is_kfgins_text(path):
+        return kfgins.read_imu(path)
+    try:
+        arr = np.loadtxt(path, delimiter=",", comments="#", skiprows=1, ndmin=2)
+    except (OSError, ValueError) as e:
+        raise ConfigError(f"--imu {path}: {e}") from None
+    if arr.shape[1] < 7:
+        raise ConfigError(f"--imu {path}: expected 7 columns t, gx, gy, gz, ax, ay, az; got shape {arr.shape}")
+    return ImuLog.from_rates(arr[:, 0], arr[:, 1:4], arr[:, 4:7], name=Path(path).stem)
+
+
+def _read_gnss(path, default_std) -> GnssFixes:
+    if Path(path).suffix.lower() == ".txt":
+        return kfgins.read_gnss(path)
+    return GnssFixes.from_trajectory(load(path), default_std_m=tuple(default_std))
+
+
+def _write(res, path, at):
+    if Path(path).suffix.lower() == ".nav":
+        kfgins.write_nav(path, res.t, res.llh, res.v_ned, res.rpy)
+    else:
+        save(res.trajectory(at=at), path)
+
+
 def run(args) -> int:
+    if args.kfgins:
+        from givnav.gins.kfgins_run import run_config
+
+        rep = run_config(args.kfgins, args.output)
+        print(f"gins: {rep.summary()}", file=sys.stderr)
+        for n in rep.result.notes:
+            print(f"gins: {n}", file=sys.stderr)
+        print(f"wrote {rep.output}", file=sys.stderr)
+        return 0
+    if not args.output:
+        raise ConfigError("-o/--output is required with --imu and --comma2k19")
     if args.comma2k19:
         from givnav.io import comma2k19
 
         t, g, a = comma2k19.read_imu(args.comma2k19)
         imu = ImuLog.from_rates(t, g, a, name="comma2k19")
-        fixes_tr = comma2k19.read_ublox(args.comma2k19)
+        fixes = GnssFixes.from_trajectory(comma2k19.read_ublox(args.comma2k19), default_std_m=tuple(args.gnss_std))
     else:
         if not args.gnss:
             raise ConfigError("--gnss is required with --imu")
-        try:
-            arr = np.loadtxt(args.imu, delimiter=",", comments="#", skiprows=1)
-        except (OSError, ValueError) as e:
-            raise ConfigError(f"--imu {args.imu}: {e}") from None
-        if arr.ndim != 2 or arr.shape[1] < 7:
-            raise ConfigError(f"--imu {args.imu}: expected 7 columns t, gx, gy, gz, ax, ay, az; got shape {arr.shape}")
-        imu = ImuLog.from_rates(arr[:, 0], arr[:, 1:4], arr[:, 4:7], name="imu")
-        fixes_tr = load(args.gnss)
-    fixes = GnssFixes.from_trajectory(fixes_tr, default_std_m=tuple(args.gnss_std))
-    cfg = GinsConfig.from_dict({"imu": args.preset, "fading_b": args.fading_b, "adaptive": not args.ekf})
-    res = gins.run(imu, fixes, cfg)
+        imu = _read_imu(args.imu)
+        fixes = _read_gnss(args.gnss, args.gnss_std)
+    res = gins.run(imu, fixes, _config(args))
     print(f"gins: {res.summary()}", file=sys.stderr)
     for n in res.notes:
         print(f"gins: {n}", file=sys.stderr)
-    save(res.trajectory(at=None if args.every_imu_epoch else fixes.t), args.output)
+    _write(res, args.output, None if args.every_imu_epoch else fixes.t)
     print(f"wrote {args.output}", file=sys.stderr)
     return 0

@@ -50,8 +50,10 @@ def align(imu: ImuLog, gnss, min_speed_mps: float = 2.0, yaw_rad: float | None =
         v = gnss.vel_ned[i] if gnss.vel_ned is not None else np.zeros(3)
         r, p = level(imu, t0, static_window_s)
         return Alignment(t0, gnss.llh[i].copy(), v, np.array([r, p, yaw_rad]), "given heading")
-    if gnss.vel_ned is None:
-        raise DataError("heading alignment needs GNSS velocity (Doppler or differenced fixes) or a given yaw")
+    vel = gnss.vel_ned if gnss.vel_ned is not None else differenced_velocity(gnss.t, gnss.llh)
+    if vel is None:
+        raise DataError("heading alignment needs GNSS velocity (Doppler or two fixes at most 2 s apart) or a given yaw")
+    gnss = type(gnss)(gnss.t, gnss.llh, gnss.std_ned, vel, gnss.vel_std_ned)
     speed = np.hypot(gnss.vel_ned[:, 0], gnss.vel_ned[:, 1])
     ok = (speed >= min_speed_mps) & (gnss.t >= t_ok[0]) & (gnss.t < imu.t[-1])
     if not ok.any():
@@ -62,3 +64,23 @@ def align(imu: ImuLog, gnss, min_speed_mps: float = 2.0, yaw_rad: float | None =
     v = gnss.vel_ned[i]
     yaw = np.arctan2(v[1], v[0])
     return Alignment(t0, gnss.llh[i].copy(), v.copy(), np.array([r, p, yaw]), "level + GNSS course")
+
+
+def differenced_velocity(t, llh, max_dt_s: float = 2.0):
+    """NED velocity [m/s] from central differences of consecutive fixes (NaN where fixes are
+    further apart than ``max_dt_s``); None with fewer than two fixes. For the heading of the
+    alignment only, never as an observation."""
+    if len(t) < 2:
+        return None
+    from givnav import _core
+
+    rm, rn = _core.radii(float(llh[0, 0]))
+    d = np.diff(llh, axis=0)
+    dt = np.diff(t)
+    v = np.column_stack([d[:, 0] * (rm + llh[1:, 2]), d[:, 1] * (rn + llh[1:, 2]) * np.cos(llh[1:, 0]), -d[:, 2]]) / dt[:, None]
+    v[dt > max_dt_s] = np.nan
+    out = np.full((len(t), 3), np.nan)
+    out[1:] = v  # the velocity over the interval ending at each fix
+    both = np.isfinite(out[1:-1, 0]) & np.isfinite(v[1:, 0])
+    out[1:-1][both] = 0.5 * (v[:-1][both] + v[1:][both])
+    return out
