@@ -309,3 +309,22 @@ def test_kfgins_config_errors_name_the_key(tmp_path):
     p.write_text("imupath: [unclosed\n")
     with pytest.raises(givnav.GivnavError, match="bad.yaml"):
         kfgins.read_config(p)
+
+
+def test_rtkx_drive_outage_drift_report(tmp_path):
+    """Issue 4: rtkx_drive0708 (ICM-45686 consumer IMU + RTK, no independent truth): 15 s
+    outages every 60 s, drift per outage against the withheld RTK fixes, BMI260-class noise
+    model, no ZUPT/NHC. Measured, drift at the end of the 8 outages: adaptive filter mean
+    6.25 m, median 6.37 m, max 13.1 m; plain EKF 9.68 / 9.62 / 14.1 m."""
+    from givnav.cli import main
+
+    root = data_path("gins", "rtkx_drive0708")
+    out = tmp_path / "rtkx.csv"
+    assert main(["gins", "--imu", str(root / "imu_1934.csv"), "--gnss", str(root / "gnss_1934_sf.pos"),
+                 "--preset", "bmi260", "--mounting", "179.71", "-6.6", "185.35", "--lever", "0", "-0.05", "0",
+                 "--outages", "60:15", "-o", str(out)]) == 0
+    text = out.with_suffix(".outages.md").read_text()
+    rows = [l for l in text.splitlines() if l.startswith("| ") and l[2].isdigit()]
+    assert len(rows) == 8
+    drift = np.array([float(r.split("|")[4]) for r in rows])
+    assert np.all(np.isfinite(drift)) and np.median(drift) < 10.0 and drift.max() < 25.0

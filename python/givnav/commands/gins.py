@@ -4,8 +4,9 @@
     givnav gins --kfgins kf-gins.yaml [-o OUT.nav]
     givnav gins --comma2k19 SEGMENT -o OUT
 
-IMU: givnav CSV (t, gx, gy, gz [rad/s], ax, ay, az [m/s^2], one header line) or KF-GINS text
-increments (sow, dtheta xyz, dvel xyz; recognised by its whitespace columns). GNSS: RTKLIB
+IMU: givnav CSV (t, gx, gy, gz [rad/s], ax, ay, az [m/s^2], one header line), KF-GINS text
+increments (sow, dtheta xyz, dvel xyz; recognised by its whitespace columns), or an RTKLIB
+demo5 IMU log (ax ay az [g], gx gy gz [deg/s], ms; recognised by the .tag file beside it). GNSS: RTKLIB
 .pos, the SPP CSV of `givnav spp`, KF-GINS .nav, or KF-GINS GNSS text (.txt). Output: .nav
 (KF-GINS columns, every IMU epoch), or .csv/.kml/.gpx/.tum at the GNSS epochs (every IMU
 epoch with --every-imu-epoch)."""
@@ -38,6 +39,12 @@ def configure(p):
     p.add_argument("--gnss-std", type=float, nargs=3, default=(3.0, 3.0, 6.0), metavar=("N", "E", "D"),
                    help="position std [m] where the fixes carry none (default 3 3 6)")
     p.add_argument("--every-imu-epoch", action="store_true", help="write every IMU epoch, not only the GNSS epochs")
+    p.add_argument("--mounting", type=float, nargs=3, metavar=("ROLL", "PITCH", "YAW"),
+                   help="rotation of the IMU axes into the body FRD frame [deg]")
+    p.add_argument("--lever", type=float, nargs=3, metavar=("F", "R", "D"), help="GNSS antenna in the body frame [m]")
+    p.add_argument("--imu-delay", type=float, default=-0.125, help="seconds added to RTKLIB IMU log times (default -0.125)")
+    p.add_argument("--outages", metavar="EVERY:LENGTH", help="simulate GNSS outages (e.g. 60:15 s) and report the drift "
+                                                           "of each against the withheld fixes (written beside -o as .outages.md)")
 
 
 def _config(args) -> GinsConfig:
@@ -55,6 +62,10 @@ def _config(args) -> GinsConfig:
         d["fading_b"] = args.fading_b
     if args.ekf:
         d["adaptive"] = False
+    if args.mounting:
+        d["mounting_rpy_deg"] = list(args.mounting)
+    if args.lever:
+        d["lever_arm_m"] = list(args.lever)
     return GinsConfig.from_dict(d)
 
 
@@ -67,7 +78,14 @@ def _is_kfgins_text(path) -> bool:
     return False
 
 
-def _read_imu(path) -> ImuLog:
+def _read_imu(path, delay_s: float) -> ImuLog:
+    if not Path(path).is_file():
+        raise ConfigError(f"--imu {path}: file does not exist")
+    tag = Path(str(path) + ".tag")
+    if tag.exists():
+        from givnav.io import rtklib_imu
+
+        return rtklib_imu.read_imu(path, tag, delay_s=delay_s)
     if _is_kfgins_text(path):
         return kfgins.read_imu(path)
     try:
@@ -113,12 +131,32 @@ def run(args) -> int:
     else:
         if not args.gnss:
             raise ConfigError("--gnss is required with --imu")
-        imu = _read_imu(args.imu)
+        imu = _read_imu(args.imu, args.imu_delay)
         fixes = _read_gnss(args.gnss, args.gnss_std)
-    res = gins.run(imu, fixes, _config(args))
+    cfg = _config(args)
+    if args.outages:
+        return _outages(args, imu, fixes, cfg)
+    res = gins.run(imu, fixes, cfg)
     print(f"gins: {res.summary()}", file=sys.stderr)
     for n in res.notes:
         print(f"gins: {n}", file=sys.stderr)
     _write(res, args.output, None if args.every_imu_epoch else fixes.t)
     print(f"wrote {args.output}", file=sys.stderr)
+    return 0
+
+
+def _outages(args, imu, fixes, cfg) -> int:
+    from givnav.gins.outages import run_with_outages
+
+    try:
+        every, length = (float(v) for v in args.outages.split(":"))
+    except ValueError:
+        raise ConfigError(f"--outages: expected EVERY:LENGTH in seconds (e.g. 60:15), got {args.outages!r}") from None
+    rep = run_with_outages(imu, fixes, cfg, every_s=every, length_s=length)
+    table = rep.table_markdown()
+    print(table)
+    out = Path(args.output)
+    out.with_suffix(".outages.md").write_text(f"# GNSS outages: drift against the withheld fixes\n\n{table}\n")
+    _write(rep.result, out, None if args.every_imu_epoch else fixes.t)
+    print(f"wrote {out} and {out.with_suffix('.outages.md')}", file=sys.stderr)
     return 0

@@ -17,6 +17,8 @@ class Alignment:
     v_ned: np.ndarray
     rpy: np.ndarray  # rad
     method: str
+    #: gyro bias [rad/s] (body) measured while standing still, if the log starts at rest
+    gyro_bias_rad_s: np.ndarray | None = None
 
     def as_init(self) -> list:
         return [*map(float, self.llh), *map(float, self.v_ned), *map(float, self.rpy)]
@@ -60,10 +62,69 @@ def align(imu: ImuLog, gnss, min_speed_mps: float = 2.0, yaw_rad: float | None =
         raise DataError(f"never faster than {min_speed_mps} m/s: heading cannot come from GNSS velocity; give a yaw")
     i = int(np.flatnonzero(ok)[0])
     t0 = gnss.t[i]
-    r, p = level(imu, t0, static_window_s)
     v = gnss.vel_ned[i]
     yaw = np.arctan2(v[1], v[0])
+    ts = static_end(imu, static_window_s)
+    if ts is not None:
+        # at rest means the GNSS says so too: a steady turn looks static to the IMU alone
+        m = (gnss.t >= imu.t[0]) & (gnss.t <= ts)
+        if not m.any() or np.nanmax(speed[m]) > 0.3:
+            ts = None
+    if ts is not None and ts + 0.5 < t0:
+        # level while standing still, carry roll/pitch to the moving start on the gyros:
+        # levelling in motion would read accelerations as tilt
+        r, p = carried_level(imu, ts, t0, gnss.llh[i], static_window_s)
+        # the mean rate at rest is bias plus Earth rate (15 deg/h): a phone-grade bias is far
+        # larger, so the mean is the bias estimate the filter starts from
+        m = imu.t <= ts
+        bias = imu.dtheta[m].sum(0) / (imu.t[m][-1] - imu.t[0] + np.median(np.diff(imu.t)))
+        return Alignment(t0, gnss.llh[i].copy(), v.copy(), np.array([r, p, yaw]),
+                         "static level + gyro carry + GNSS course", bias)
+    r, p = level(imu, t0, static_window_s)
     return Alignment(t0, gnss.llh[i].copy(), v.copy(), np.array([r, p, yaw]), "level + GNSS course")
+
+
+def static_end(imu: ImuLog, window_s: float = 1.0, max_rate_rad_s: float = 0.02, max_force_dev_mps2: float = 0.3):
+    """End time of the static period the log starts with (at least ``window_s`` long), or None:
+    the last sample before the angular rate or the specific-force magnitude (1 s means) leave
+    their at-rest bounds."""
+    dt = np.diff(imu.t, prepend=imu.t[0] - np.median(np.diff(imu.t)))
+    k = max(1, int(round(window_s / np.median(dt))))
+    if imu.t.size < 2 * k:
+        return None
+    # window means of the vectors, then their norms: vibration averages out, motion does not
+    csum = lambda a: np.cumsum(np.vstack([np.zeros((1, a.shape[1])), a]), axis=0)
+    span = np.convolve(dt, np.ones(k), mode="valid")
+    cth, cdv = csum(imu.dtheta), csum(imu.dvel)
+    rate_m = np.linalg.norm(cth[k:] - cth[:-k], axis=1) / span
+    force_m = np.linalg.norm(cdv[k:] - cdv[:-k], axis=1) / span
+    g = force_m[0]
+    # the rate test is against the start, so that a large gyro bias does not read as turning
+    rate_dev = np.linalg.norm((cth[k:] - cth[:-k]) / span[:, None] - (cth[k] - cth[0]) / span[0], axis=1)
+    moving = (rate_dev > max_rate_rad_s) | (np.abs(force_m - g) > max_force_dev_mps2)
+    del rate_m
+    if moving[0]:
+        return None
+    j = int(np.argmax(moving)) if moving.any() else rate_m.size - 1
+    end = imu.t[j + k - 1] if j > 0 else None
+    return end if end is not None and end - imu.t[0] >= window_s else None
+
+
+def carried_level(imu: ImuLog, t_static: float, t0: float, llh, window_s: float = 1.0):
+    """Roll and pitch at ``t0``: levelled at ``t_static`` and propagated on the gyros (the INS
+    from rest; position and velocity are discarded)."""
+    from givnav import _core
+    from givnav.gins.config import GinsConfig
+
+    r, p = level(imu, t_static, window_s)
+    m = (imu.t > t_static) & (imu.t <= t0 + 1e-9)
+    if m.sum() < 2:
+        return r, p
+    rows = np.column_stack([imu.t[m], imu.dtheta[m], imu.dvel[m]])
+    init = [float(llh[0]), float(llh[1]), float(llh[2]), 0.0, 0.0, 0.0, r, p, 0.0]
+    out = _core.gins_run(np.ascontiguousarray(rows), np.empty((0, 7)), np.empty((0, 7)), float(t_static), init,
+                         GinsConfig().to_core(), max(1, int(m.sum())))
+    return float(out["nav"][-1, 7]), float(out["nav"][-1, 8])
 
 
 def differenced_velocity(t, llh, max_dt_s: float = 2.0):

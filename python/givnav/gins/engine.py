@@ -115,6 +115,8 @@ def _prepare(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None, alignment:
     if len(gnss.t) == 0:
         raise DataError("no GNSS fixes")
     al = alignment or align(body, gnss)
+    if al.gyro_bias_rad_s is not None and not np.any(cfg.init_gyro_bias_deg_per_h):
+        cfg = cfg.with_(init_gyro_bias_deg_per_h=tuple(float(v) for v in np.degrees(al.gyro_bias_rad_s) * 3600.0))
     pos, vel = _gnss_arrays(gnss, cfg)
     if velocity_updates is not None and len(velocity_updates):
         extra = np.asarray(velocity_updates, dtype=np.float64).reshape(-1, 7)
