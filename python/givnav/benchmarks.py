@@ -46,7 +46,10 @@ def synthetic_drive(hours: float = 1.0, rate_hz: float = 200.0, seed: int = 0):
 
 def gins_suite(quick: bool = False):
     """Full mechanization + 21-state covariance propagation at every IMU epoch + 1 Hz updates:
-    Rust core vs the numpy reference of the same filter vs FilterPy's KalmanFilter predict/update."""
+    Rust core vs the numpy reference of the same filter vs FilterPy's KalmanFilter
+    predict/update; the streaming API against the batch call; a whole KF-GINS-format run
+    (read text, filter, write .nav at every epoch) against numpy reading and writing the same
+    files."""
     from givnav import _core
     from givnav.gins import GinsConfig
     from givnav.reference_gins import run_reference
@@ -57,34 +60,80 @@ def gins_suite(quick: bool = False):
     n = imu.shape[0]
     empty = np.empty((0, 7))
     peer_n = 2000 if quick else 6000
+    ref = lambda: run_reference(imu, gnss, init, cfg, peer_n)
     yield measure(
-        "gins.imu_epochs (1 core, stride 1)", n,
+        "gins.imu_epochs (1 core, 1 Hz output)", n,
+        lambda: _core.gins_run(imu, gnss, empty, float(imu[0, 0]), init, cfg, 200),
+        peer="numpy reference", peer_fn=ref, repeat=3, peer_repeat=1, peer_n=peer_n,
+    )
+    yield measure(
+        "gins.imu_epochs (1 core, every epoch out)", n,
         lambda: _core.gins_run(imu, gnss, empty, float(imu[0, 0]), init, cfg, 1),
-        peer="numpy reference", peer_fn=lambda: run_reference(imu, gnss, init, cfg, peer_n),
-        repeat=3, peer_repeat=1, peer_n=peer_n,
+        peer="numpy reference", peer_fn=ref, repeat=3, peer_repeat=1, peer_n=peer_n,
+    )
+
+    def stream():
+        s = _core.GinsStream(float(imu[0, 0]), init, cfg, 0.005)
+        s.push_gnss(np.ascontiguousarray(gnss))
+        for i in range(0, n, 200):
+            s.push_imu(imu[i:i + 200])
+
+    yield measure(
+        "gins.stream (push 200 samples a call)", n, stream,
+        peer="gins_run (batch, every epoch)", peer_fn=lambda: _core.gins_run(imu, gnss, empty, float(imu[0, 0]), init, cfg, 1),
+        repeat=3,
     )
     try:
         from filterpy.kalman import KalmanFilter
     except ImportError:
-        return
+        KalmanFilter = None
+    if KalmanFilter is not None:
+        def filterpy_run():
+            kf = KalmanFilter(dim_x=21, dim_z=3)
+            kf.F = np.eye(21) + np.eye(21, k=3) * 0.005
+            kf.Q = np.eye(21) * 1e-8
+            kf.H = np.eye(3, 21)
+            kf.R = np.eye(3)
+            z = np.zeros(3)
+            for k in range(peer_n):
+                kf.predict()
+                if k % 200 == 0:
+                    kf.update(z)
 
-    def filterpy_run():
-        kf = KalmanFilter(dim_x=21, dim_z=3)
-        kf.F = np.eye(21) + np.eye(21, k=3) * 0.005
-        kf.Q = np.eye(21) * 1e-8
-        kf.H = np.eye(3, 21)
-        kf.R = np.eye(3)
-        z = np.zeros(3)
-        for k in range(peer_n):
-            kf.predict()
-            if k % 200 == 0:
-                kf.update(z)
+        yield measure(
+            "gins.imu_epochs vs FilterPy (cov only)", n,
+            lambda: _core.gins_run(imu, gnss, empty, float(imu[0, 0]), init, cfg, 200),
+            peer="filterpy.KalmanFilter", peer_fn=filterpy_run, repeat=3, peer_repeat=1, peer_n=peer_n,
+        )
+    yield from kfgins_run_suite(quick)
 
-    yield measure(
-        "gins.imu_epochs vs FilterPy (cov only)", n,
-        lambda: _core.gins_run(imu, gnss, empty, float(imu[0, 0]), init, cfg, 1),
-        peer="filterpy.KalmanFilter", peer_fn=filterpy_run, repeat=3, peer_repeat=1, peer_n=peer_n,
-    )
+
+def kfgins_run_suite(quick: bool = False):
+    """`givnav gins --kfgins` on a simulated 56-minute tactical drive in KF-GINS files
+    (672,000 IMU epochs): read text, filter, write the .nav at every epoch."""
+    import tempfile
+
+    from givnav.gins.kfgins_run import run_config, write_dataset
+    from givnav.sim.drive import DriveScenario, simulate_drive
+
+    seconds = 336.0 if quick else 3360.0
+    with tempfile.TemporaryDirectory() as tmp:
+        y = write_dataset(simulate_drive(DriveScenario(duration_s=seconds), seed=2), tmp)
+        parts = {}
+
+        def ours():
+            rep = run_config(y)
+            parts.update(rep.seconds)
+
+        def numpy_io():
+            a = np.loadtxt(f"{tmp}/drive_imu.txt")
+            np.savetxt(f"{tmp}/numpy.nav", np.column_stack([a, a[:, :4]]), fmt="%.10f")
+
+        n = int(seconds * 200)
+        rec = measure("gins.kfgins_run (read+filter+write .nav)", n, ours, peer="numpy loadtxt+savetxt (I/O only)",
+                      peer_fn=numpy_io, repeat=2)
+        rec.update({f"{k}_s": round(v, 3) for k, v in parts.items()})
+        yield rec
 
 
 SUITES["gins"] = gins_suite
