@@ -48,9 +48,9 @@ def test_comma2k19_filter_no_worse_than_ublox():
     h_ekf = _h_rmse(ekf.trajectory(at=ub.t), truth)
     h_akf = _h_rmse(akf.trajectory(at=ub.t), truth)
     # measured here: u-blox 2.09 m (a ~2 m north offset to the camera reference dominates),
-    # EKF 2.02 m, AKF 2.13 m
+    # EKF 2.02 m, AKF 1.84 m (its position R kept above 0.1x the stated variance)
     assert h_ekf <= base
-    assert h_akf <= 1.05 * base
+    assert h_akf <= base
     assert np.isfinite(akf.llh).all() and np.all(akf.std[:, :9] > 0)
 
 

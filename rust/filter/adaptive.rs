@@ -17,11 +17,19 @@ pub struct AdaptiveR<const M: usize> {
     pub fallbacks: usize,
     /// smallest variance the estimate may hold [unit^2]
     pub floor: f64,
+    /// smallest variance as a fraction of the nominal one (a fix is never trusted more than
+    /// 1/sqrt(floor_rel) times its stated accuracy)
+    pub floor_rel: f64,
 }
 
 impl<const M: usize> AdaptiveR<M> {
     pub fn new(b: f64, floor: f64) -> Self {
-        AdaptiveR { b, beta: 1.0, r_hat: SMatrix::zeros(), initialized: false, fallbacks: 0, floor }
+        AdaptiveR { b, beta: 1.0, r_hat: SMatrix::zeros(), initialized: false, fallbacks: 0, floor, floor_rel: 0.0 }
+    }
+
+    pub fn with_relative_floor(mut self, floor_rel: f64) -> Self {
+        self.floor_rel = floor_rel;
+        self
     }
 
     /// The R to use for this update, given the innovation `z`, H P^- H^T and the nominal R.
@@ -34,7 +42,7 @@ impl<const M: usize> AdaptiveR<M> {
         let beta = self.beta / (self.beta + self.b); // eq. (11)
         let mut cand = (1.0 - beta) * self.r_hat + beta * (z * z.transpose() - hph); // eq. (10)
         cand = 0.5 * (cand + cand.transpose());
-        let diag_ok = (0..M).all(|i| cand[(i, i)] >= self.floor);
+        let diag_ok = (0..M).all(|i| cand[(i, i)] >= self.floor.max(self.floor_rel * r_nominal[(i, i)]));
         self.beta = beta;
         if diag_ok && cand.cholesky().is_some() {
             self.r_hat = cand;

@@ -42,6 +42,8 @@ pub struct GinsConfig {
     /// smallest adaptive position variance [m^2] / velocity variance [(m/s)^2]
     pub r_floor_pos: f64,
     pub r_floor_vel: f64,
+    /// smallest adaptive position variance as a fraction of the nominal variance
+    pub r_floor_rel: f64,
     /// chi-square gate on the normalised innovation squared (3 dof); 0 disables gating
     pub gate_chi2: f64,
     /// use GNSS (Doppler) velocity as a second observation where given

@@ -64,6 +64,9 @@ class GinsConfig:
     fading_b: float = 0.97  # eq. (11), paper range 0.9-0.999
     r_floor_pos_m2: float = 0.01
     r_floor_vel_m2s2: float = 1e-4
+    #: the adaptive position variance never drops below this fraction of the fix's stated
+    #: variance (a fix is not trusted beyond ~3x its stated accuracy)
+    r_floor_rel: float = 0.1
     gate_chi2: float = 16.27  # 3 dof, p = 0.999; 0 disables
     use_velocity: bool = True
     #: rotation of the sensor axes into the body FRD frame as roll, pitch, yaw [deg]
@@ -102,6 +105,7 @@ class GinsConfig:
             "fading_b": float(self.fading_b),
             "r_floor_pos_m2": float(self.r_floor_pos_m2),
             "r_floor_vel_m2s2": float(self.r_floor_vel_m2s2),
+            "r_floor_rel": float(self.r_floor_rel),
             "gate_chi2": float(self.gate_chi2),
             "use_velocity": float(self.use_velocity),
         }
