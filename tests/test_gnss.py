@@ -151,3 +151,89 @@ def test_spp_cli_writes_csv(tmp_path):
     for c in ("t_gps", "ecef_x", "ecef_y", "ecef_z", "lat_deg", "lon_deg", "h_m", "n_sat", "pdop", "std_e", "std_n", "std_u"):
         assert c in header, c
     assert len(tr) >= 110 and tr.frame.kind == "ecef"
+
+
+def test_pixel5_with_precise_orbits_reaches_the_target():
+    """Issue 3: Pixel 5 drive with the CODE MGEX SP3 (G+R+E; the broadcast file is GPS-only):
+    >= 97 % of epochs solved with horizontal RMSE <= 12 m. Measured 100 %, 6.21 m (median
+    4.3 m); RTKLIB 12.8 m on 71 %, gnss_lib_py 17.6 m."""
+    from givnav.gnss.sp3 import read_sp3
+
+    d = data_path("gnss", "gsdc2021_mtv1_pixel5")
+    obs = read_obs(d / "Pixel5_GnssLog.21o")
+    assert obs.glonass_slots["R05"] == 1 and len(obs.glonass_slots) == 6  # shifted header columns
+    sp3 = read_sp3(d / "COD0MGXFIN_20211180000_01D_05M_ORB.SP3")
+    res = solve_spp(obs, read_nav(d / "hour1180.21n"), SppConfig.smartphone(systems="GRE"), precise=sp3)
+    truth, llh = _pixel_truth_ecef(res.t)
+    ok = res.solved
+    assert ok.mean() >= 0.97
+    enu = np.einsum("nij,nj->ni", geodesy.enu_rotation(llh[ok]), res.ecef[ok] - truth[ok])
+    assert np.sqrt(np.mean(enu[:, 0] ** 2 + enu[:, 1] ** 2)) <= 12.0
+    assert set(res.systems) == set("GRE")
+
+
+def test_sp3_interpolation_and_agreement_with_broadcast():
+    """Lagrange interpolation reproduces the nodes exactly and a withheld node to millimetres
+    (measured 2.3 mm over a 10-minute gap); SP3 and broadcast GPS orbits agree to metres."""
+    from givnav.gnss import ephemeris
+    from givnav.gnss.sp3 import PreciseOrbits, read_sp3
+
+    d = data_path("gnss", "gsdc2021_mtv1_pixel5")
+    sp = read_sp3(d / "COD0MGXFIN_20211180000_01D_05M_ORB.SP3")
+    assert sp.t.size == 73 and sp.systems == "CEGJR"
+    j = sp.sats.index("G05")
+    p, _, v, _, ok = sp.state("G", np.array([5]), sp.t[30:31])
+    assert ok[0] and np.linalg.norm(p[0] - sp.pos[30, j]) < 1e-6 and 2500 < np.linalg.norm(v[0]) < 4500
+    keep = np.arange(sp.t.size) != 30
+    loo = PreciseOrbits(sp.path, sp.t[keep], sp.sats, sp.pos[keep], sp.clk[keep])
+    p2, *_ = loo.state("G", np.array([5]), sp.t[30:31])
+    assert np.linalg.norm(p2[0] - sp.pos[30, j]) < 0.01
+    tab = read_nav(d / "hour1180.21n").tables["G"]
+    tq = sp.t[20] + np.arange(0, 3000, 100.0)
+    prn = np.full(tq.size, 5)
+    idx, tb = ephemeris.select(tab, prn, tq)
+    pb, _ = ephemeris.sat_state(tb, idx, tq, prn)
+    ps, *_, ok = sp.state("G", prn, tq)
+    assert ok.all() and np.linalg.norm(pb - ps, axis=1).max() < 5.0
+    # outside the product's span: not usable, never extrapolated
+    *_, ok = sp.state("G", np.array([5]), np.array([sp.t[-1] + 600.0]))
+    assert not ok[0]
+
+
+def test_gnsslogger_raw_logs_to_observations_and_spp():
+    """Android GnssLogger `Raw,` lines -> the RINEX observation arrays: Google's 2016 static
+    demo logs (old header without utcTimeMillis, duty-cycled and not) solve against the
+    Charleston Park point to metres (measured 7.0 m and 10.1 m horizontal RMSE, GPS)."""
+    from givnav.gnss.gnsslogger import is_gnsslogger, read_gnsslogger
+
+    d = data_path("gnss", "gmt_demo_2016_static")
+    llh0 = np.array([[np.radians(37.422578), np.radians(-122.081678), -28.0]])
+    truth = geodesy.llh_to_ecef(llh0)[0]
+    rot = geodesy.enu_rotation(llh0)[0]
+    for log, nav in (("pseudoranges_log_2016_08_22_14_45_50.txt", "hour2350.16n"),
+                     ("pseudoranges_log_2016_06_30_21_26_07.txt", "hour1820.16n")):
+        assert is_gnsslogger(d / log)
+        obs = read_gnsslogger(d / log)
+        res = solve_spp(obs, read_nav(d / nav), SppConfig.smartphone(systems="G"))
+        assert res.solved.mean() >= 0.97
+        enu = (res.ecef[res.solved] - truth) @ rot.T
+        assert np.sqrt(np.mean(enu[:, 0] ** 2 + enu[:, 1] ** 2)) < 12.0
+    # a 2023 log (Pixel 7): G/R/E on L1 and L5, GLONASS channels from the carrier frequency,
+    # matching the channels GnssLogger wrote into its own RINEX header
+    p7 = data_path("gnss", "glp_android_fixtures", "pixel7_2023")
+    o = read_gnsslogger(p7 / "pixel6.txt")
+    assert set(o.blocks) >= set("GRE") and "C5Q" in o.blocks["G"].types
+    assert o.glonass_slots == read_obs(p7 / "pixel6.23o").glonass_slots
+    assert not np.allclose(o.t % 1.0, 0.0)
+
+
+def test_gnsslogger_bad_input(tmp_path):
+    from givnav.gnss.gnsslogger import read_gnsslogger
+
+    p = tmp_path / "log.txt"
+    p.write_text("# hello\nRaw,1,2,3\n")
+    with pytest.raises(givnav.FormatError, match=r"log.txt:2"):
+        read_gnsslogger(p)
+    p.write_text("# Fix,Provider\nFix,GPS,1,2\n")
+    with pytest.raises(givnav.FormatError, match="no 'Raw,'"):
+        read_gnsslogger(p)

@@ -186,6 +186,75 @@ def spp_suite(quick: bool = False):
         pass
     yield measure("spp.esbc parse+solve GEC (epochs)", holder["n"], ours, repeat=1,
                   peer="pyrtklib postpos (plain files)" if peer_fn else None, peer_fn=peer_fn)
+    yield from rinex_parse_suite(quick)
+    if not quick:
+        yield from gnss_lib_py_suite()
+
+
+def _shared_gnss():
+    import os
+    from pathlib import Path
+
+    root = Path(os.environ.get("GIVNAV_SHARED", Path(__file__).resolve().parents[2].parent / "shared"))
+    return root / "data" / "gnss"
+
+
+def rinex_parse_suite(quick: bool = False):
+    """RINEX observation parsing vs georinex.load (same files): the ESBC 2 h multi-GNSS file
+    and the Pixel 5 phone log."""
+    from givnav.gnss import read_obs
+
+    try:
+        import georinex
+    except ImportError:
+        return
+    g = _shared_gnss()
+    files = [g / "esbc00dnk_2020177" / "DERIVED_ESBC00DNK_20201770200-0400_30S_MO.rnx",
+             g / "gsdc2021_mtv1_pixel5" / "Pixel5_GnssLog.21o"]
+    for f in files[:1] if quick else files:
+        if not f.exists():
+            continue
+        n = read_obs(f).n_epochs
+        yield measure(f"rinex.parse {f.name[:24]} (epochs)", n, lambda f=f: read_obs(f), peer="georinex.load",
+                      peer_fn=lambda f=f: georinex.load(f), repeat=1)
+
+
+def gnss_lib_py_suite():
+    """Parse + GPS SPP of the Pixel 5 log against gnss_lib_py's RINEX flow (RinexObs,
+    add_sv_states_rinex, solve_wls) on the same files; its ephemeris folder is set up in a
+    temporary directory with the names it looks for (no download)."""
+    import tempfile
+    from pathlib import Path
+
+    from givnav.gnss import SppConfig, read_nav, read_obs, solve_spp
+
+    try:
+        import gnss_lib_py as glp
+    except ImportError:
+        return
+    d = _shared_gnss() / "gsdc2021_mtv1_pixel5"
+    obs_f, nav_f = d / "Pixel5_GnssLog.21o", d / "hour1180.21n"
+    if not obs_f.exists():
+        return
+    tmp = Path(tempfile.mkdtemp(prefix="givnav-glp-"))
+    eph = tmp / "rinex" / "nav"
+    eph.mkdir(parents=True)
+    (eph / "brdc1180.21n").symlink_to(nav_f.resolve())
+    (eph / "brdc1190.21n").symlink_to((d / "brdc1190.21n").resolve())
+
+    def ours():
+        solve_spp(read_obs(obs_f), read_nav(nav_f), SppConfig.smartphone(systems="G"))
+
+    def peer():
+        m = glp.RinexObs(str(obs_f)).where("gnss_id", "gps").where("signal_type", "l1")
+        st = glp.add_sv_states_rinex(m, ephemeris_path=str(tmp), constellations=["gps"])
+        st["corr_pr_m"] = st["raw_pr_m"] + st["b_sv_m"]
+        glp.solve_wls(st)
+
+    yield measure("spp.pixel5 parse+solve G (epochs)", read_obs(obs_f).n_epochs, ours, peer="gnss_lib_py 1.1 RINEX flow",
+                  peer_fn=peer, repeat=1)
+
+
 SUITES["spp"] = spp_suite
 
 

@@ -1,16 +1,23 @@
-"""`givnav spp OBS NAV [NAV...] -o out.csv`: single point positioning to a givnav CSV."""
+"""`givnav spp OBS NAV [NAV...] [--sp3 ORB.SP3] -o out.csv`: single point positioning to a
+givnav CSV. OBS may be a RINEX observation file or an Android GnssLogger log (`Raw,` lines);
+precise orbits (SP3, also recognised among the NAV arguments) replace broadcast orbits and
+clocks and add constellations the navigation files lack."""
 from __future__ import annotations
 
 import sys
 import time
 
+from pathlib import Path
+
 from givnav.gnss import SppConfig, read_nav, read_obs, solve_spp
+from givnav.gnss.sp3 import read_sp3
 from givnav.io import save
 
 
 def configure(p):
-    p.add_argument("obs", help="RINEX 2/3 observation file (plain, .gz, Hatanaka .crx)")
-    p.add_argument("nav", nargs="+", help="RINEX navigation file(s), merged")
+    p.add_argument("obs", help="RINEX 2/3 observation file (plain, .gz, Hatanaka .crx) or GnssLogger .txt")
+    p.add_argument("nav", nargs="+", help="RINEX navigation file(s), merged (an .sp3 here counts as --sp3)")
+    p.add_argument("--sp3", action="append", default=[], help="precise orbits and clocks (SP3-c/d, .gz)")
     p.add_argument("-o", "--output", required=True, help="output trajectory (.csv, .kml, .gpx, .tum)")
     p.add_argument("--systems", default="GRECJ", help="constellations to use (default GRECJ: all with nav data)")
     p.add_argument("--phone", action="store_true", help="smartphone noise model (C/N0 weighting)")
@@ -20,13 +27,31 @@ def configure(p):
 
 def run(args) -> int:
     t0 = time.perf_counter()
-    obs = read_obs(args.obs)
-    nav = read_nav(*args.nav)
-    print(f"read {obs.summary()}; nav {nav.summary()} ({time.perf_counter() - t0:.2f} s)", file=sys.stderr)
+    obs = _read_observations(args.obs)
+    is_sp3 = lambda p: ".sp3" in Path(p).name.lower()
+    sp3 = [*args.sp3, *[p for p in args.nav if is_sp3(p)]]
+    nav = read_nav(*[p for p in args.nav if not is_sp3(p)])
+    precise = _merge_sp3([read_sp3(p) for p in sp3]) if sp3 else None
+    extra = f"; precise {precise.systems} ({len(precise.sats)} satellites)" if precise else ""
+    print(f"read {obs.summary()}; nav {nav.summary()}{extra} ({time.perf_counter() - t0:.2f} s)", file=sys.stderr)
     cfg = (SppConfig.smartphone if args.phone else SppConfig)(systems=args.systems, elevation_mask_deg=args.mask)
     t1 = time.perf_counter()
-    res = solve_spp(obs, nav, cfg)
+    res = solve_spp(obs, nav, cfg, precise=precise)
     print(f"spp [{res.systems}]: {res.summary()} ({time.perf_counter() - t1:.2f} s)", file=sys.stderr)
     save(res.to_trajectory(include_unsolved=args.all_epochs), args.output)
     print(f"wrote {args.output}", file=sys.stderr)
     return 0 if res.solved.any() else 1
+
+
+def _read_observations(path):
+    from givnav.gnss.gnsslogger import is_gnsslogger, read_gnsslogger
+
+    return read_gnsslogger(path) if is_gnsslogger(path) else read_obs(path)
+
+
+def _merge_sp3(parts):
+    if len(parts) == 1:
+        return parts[0]
+    from givnav.errors import ConfigError
+
+    raise ConfigError("one SP3 file per run: merge consecutive days before (cat, keeping one header)")

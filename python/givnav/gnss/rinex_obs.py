@@ -88,9 +88,16 @@ def read_obs(path) -> ObsData:
         elif lab == b"MARKER NAME":
             obs.marker = l[:60].decode(errors="replace").strip()
         elif lab == b"GLONASS SLOT / FRQ #":
-            items = l[4:60].split()
+            # "I3,1X,8(A3,1X,I2,1X)", but some writers (Google's GNSSToRINEX) shift the
+            # satellites by a column: read tokens, not columns
+            items = l[:60].split()
+            if items and items[0].isdigit():
+                items = items[1:]
             for sv, k in zip(items[0::2], items[1::2]):
-                obs.glonass_slots[sv.decode()] = int(k)
+                try:
+                    obs.glonass_slots[sv.decode()] = int(k)
+                except ValueError:
+                    raise format_error(path, None, f"GLONASS SLOT / FRQ #: cannot read {sv!r} {k!r}") from None
     if version >= 3:
         _read_v3(path, header, body, body_line0, obs)
     else:

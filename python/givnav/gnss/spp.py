@@ -146,10 +146,12 @@ class _Obs:
     sys_factor: np.ndarray
 
 
-def _gather(obs: ObsData, nav: NavData, cfg: SppConfig):
-    systems = [s for s in "GRECJ" if s in cfg.systems and s in obs.blocks and s in nav.tables]
+def _gather(obs: ObsData, nav: NavData, cfg: SppConfig, precise=None):
+    have_orbits = lambda s: s in nav.tables or (precise is not None and precise.covers(s))
+    systems = [s for s in "GRECJ" if s in cfg.systems and s in obs.blocks and have_orbits(s)]
     if not systems:
-        have_o, have_n = "".join(obs.blocks), "".join(nav.tables)
+        have_o = "".join(obs.blocks)
+        have_n = "".join(nav.tables) + (f" + precise {precise.systems}" if precise is not None else "")
         raise DataError(f"no constellation in common: observations {have_o}, navigation {have_n}, requested {cfg.systems}")
     parts, missing = [], {}
     for si, s in enumerate(systems):
@@ -169,18 +171,41 @@ def _gather(obs: ObsData, nav: NavData, cfg: SppConfig):
         P, D, S = P[ok], D[ok], S[ok]
         t_rx = obs.t[ep]
         t_tx = t_rx - P / C_LIGHT
-        idx, tab = ephemeris.select(nav.tables[s], prn, t_tx)
-        have = idx >= 0
-        missing[s] = int(np.sum(~have))
-        ep, prn, P, D, S, t_tx, idx = ep[have], prn[have], P[have], D[have], S[have], t_tx[have], idx[have]
-        _, dts0 = ephemeris.sat_state(tab, idx, t_tx, prn)
-        t_tx = t_tx - dts0
-        rs, dts, vs, ddts = ephemeris.sat_state(tab, idx, t_tx, prn, velocity=True)
+        tab = None
+        if precise is not None and precise.covers(s):
+            _, dts0, _, _, have = precise.state(s, prn, t_tx)
+            t_tx = t_tx - np.where(have, dts0, 0.0)
+            rs, dts, vs, ddts, have2 = precise.state(s, prn, t_tx)
+            have &= have2
+            if s in nav.tables:  # the single-frequency group delay from the broadcast record
+                idx_b, tab = ephemeris.select(nav.tables[s], prn, t_tx)
+                gd = np.zeros(prn.shape)
+                gd[idx_b >= 0] = ephemeris.group_delay(tab, idx_b[idx_b >= 0])
+                dts = dts - gd
+            missing[s] = int(np.sum(~have))
+            ep, prn, P, D, S, t_tx = ep[have], prn[have], P[have], D[have], S[have], t_tx[have]
+            rs, dts, vs, ddts = rs[have], dts[have], vs[have], ddts[have]
+        else:
+            idx, tab = ephemeris.select(nav.tables[s], prn, t_tx)
+            have = idx >= 0
+            missing[s] = int(np.sum(~have))
+            ep, prn, P, D, S, t_tx, idx = ep[have], prn[have], P[have], D[have], S[have], t_tx[have], idx[have]
+            _, dts0 = ephemeris.sat_state(tab, idx, t_tx, prn)
+            t_tx = t_tx - dts0
+            rs, dts, vs, ddts = ephemeris.sat_state(tab, idx, t_tx, prn, velocity=True)
         if s == "R":
-            k = np.array([obs.glonass_slots.get(f"R{p:02d}", np.nan) for p in prn]) if obs.glonass_slots else None
-            if k is None or np.isnan(k).any():
+            slots = obs.glonass_slots or {}
+            k = np.array([slots.get(f"R{p:02d}", np.nan) for p in prn], dtype=float)
+            if np.isnan(k).any() and tab is not None and tab.system == "R":
                 kk = {int(p): f for p, f in zip(tab.prn, tab["freq"])}
-                k = np.array([kk.get(int(p), 0.0) for p in prn])
+                k = np.where(np.isnan(k), [kk.get(int(p), np.nan) for p in prn], k)
+            known = np.isfinite(k)
+            if not known.all():
+                # no frequency channel from the header or a GLONASS navigation record: these
+                # satellites cannot be used (counted with the missing navigation)
+                missing[s] = missing.get(s, 0) + int(np.sum(~known))
+                ep, prn, P, D, S, k = ep[known], prn[known], P[known], D[known], S[known], k[known]
+                rs, dts, vs, ddts = rs[known], dts[known], vs[known], ddts[known]
             freq = carrier_frequency("R", k)
         else:
             freq = np.full(P.shape, carrier_frequency(s))
@@ -206,11 +231,14 @@ def _normal(ep, E, H, w, r):
     return N, b
 
 
-def solve_spp(obs: ObsData, nav: NavData, config: SppConfig | None = None) -> SppResult:
-    """SPP for every epoch of ``obs``; unsolved epochs are kept with a reason."""
+def solve_spp(obs: ObsData, nav: NavData, config: SppConfig | None = None, precise=None) -> SppResult:
+    """SPP for every epoch of ``obs``; unsolved epochs are kept with a reason. ``precise``
+    (`gnss.sp3.PreciseOrbits`) replaces the broadcast orbits and clocks of the systems it
+    covers, and adds systems the navigation files lack; the broadcast file still gives the
+    ionosphere coefficients and group delays."""
     cfg = config or SppConfig()
     cfg.validate()
-    o, systems, missing = _gather(obs, nav, cfg)
+    o, systems, missing = _gather(obs, nav, cfg, precise)
     E = obs.n_epochs
     ns = len(systems)
     k = 3 + ns
