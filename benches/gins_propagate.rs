@@ -11,7 +11,7 @@ fn main() {
     let noise = ImuNoise { arw: 1e-3, vrw: 1e-3, gyro_bias_std: 1e-5, accel_bias_std: 1e-3, gyro_scale_std: 1e-3, accel_scale_std: 1e-3, corr_time: 3600.0 };
     let v3 = Vector3::new(1.0, 1.0, 1.0);
     let cfg = GinsConfig { noise, init_pos_std: v3, init_vel_std: v3, init_att_std: v3 * 0.01, init_bg: Vector3::zeros(), init_ba: Vector3::zeros(),
-        lever_arm: Vector3::zeros(), adaptive: true, fading_b: 0.97, r_floor_pos: 0.01, r_floor_vel: 1e-4, r_floor_rel: 0.1, gate_chi2: 0.0, use_velocity: true };
+        lever_arm: Vector3::zeros(), adaptive: true, fading_b: 0.97, r_floor_pos: 0.01, r_floor_vel: 1e-4, r_floor_rel: 0.1, adaptive_warmup: 30, gate_chi2: 0.0, use_velocity: true };
     let nav = NavState::new(Vector3::new(0.53, 1.99, 20.0), Vector3::new(10.0, 0.0, 0.0), Vector3::zeros());
     let mut best = f64::INFINITY;
     for _ in 0..7 {

@@ -206,6 +206,7 @@ mod py {
             r_floor_pos: cfg_f64(d, "r_floor_pos_m2")?,
             r_floor_vel: cfg_f64(d, "r_floor_vel_m2s2")?,
             r_floor_rel: cfg_f64(d, "r_floor_rel")?,
+            adaptive_warmup: cfg_f64(d, "adaptive_warmup").map(|v| v.max(0.0) as usize)?,
             gate_chi2: cfg_f64(d, "gate_chi2")?,
             use_velocity: cfg_f64(d, "use_velocity")? != 0.0,
         })

@@ -20,11 +20,20 @@ pub struct AdaptiveR<const M: usize> {
     /// smallest variance as a fraction of the nominal one (a fix is never trusted more than
     /// 1/sqrt(floor_rel) times its stated accuracy)
     pub floor_rel: f64,
+    /// updates at the start that use the nominal R and do not feed the estimate: the first
+    /// innovations measure the initial state error, not the measurement noise
+    pub warmup: usize,
+    seen: usize,
 }
 
 impl<const M: usize> AdaptiveR<M> {
     pub fn new(b: f64, floor: f64) -> Self {
-        AdaptiveR { b, beta: 1.0, r_hat: SMatrix::zeros(), initialized: false, fallbacks: 0, floor, floor_rel: 0.0 }
+        AdaptiveR { b, beta: 1.0, r_hat: SMatrix::zeros(), initialized: false, fallbacks: 0, floor, floor_rel: 0.0, warmup: 0, seen: 0 }
+    }
+
+    pub fn with_warmup(mut self, warmup: usize) -> Self {
+        self.warmup = warmup;
+        self
     }
 
     pub fn with_relative_floor(mut self, floor_rel: f64) -> Self {
@@ -34,6 +43,10 @@ impl<const M: usize> AdaptiveR<M> {
 
     /// The R to use for this update, given the innovation `z`, H P^- H^T and the nominal R.
     pub fn estimate(&mut self, z: &SMatrix<f64, M, 1>, hph: &SMatrix<f64, M, M>, r_nominal: &SMatrix<f64, M, M>) -> SMatrix<f64, M, M> {
+        if self.seen < self.warmup {
+            self.seen += 1;
+            return *r_nominal;
+        }
         if !self.initialized {
             self.r_hat = *r_nominal;
             self.initialized = true;

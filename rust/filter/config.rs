@@ -44,6 +44,8 @@ pub struct GinsConfig {
     pub r_floor_vel: f64,
     /// smallest adaptive position variance as a fraction of the nominal variance
     pub r_floor_rel: f64,
+    /// position/velocity updates with the nominal R before the adaptation starts
+    pub adaptive_warmup: usize,
     /// chi-square gate on the normalised innovation squared (3 dof); 0 disables gating
     pub gate_chi2: f64,
     /// use GNSS (Doppler) velocity as a second observation where given

@@ -93,8 +93,8 @@ impl GinsFilter {
         let g = normal_gravity(nav.llh.x, nav.llh.z);
         let (bg, ba) = (cfg.init_bg, cfg.init_ba);
         Ok(GinsFilter {
-            adapt_pos: AdaptiveR::new(cfg.fading_b, cfg.r_floor_pos).with_relative_floor(cfg.r_floor_rel),
-            adapt_vel: AdaptiveR::new(cfg.fading_b, cfg.r_floor_vel),
+            adapt_pos: AdaptiveR::new(cfg.fading_b, cfg.r_floor_pos).with_relative_floor(cfg.r_floor_rel).with_warmup(cfg.adaptive_warmup),
+            adapt_vel: AdaptiveR::new(cfg.fading_b, cfg.r_floor_vel).with_warmup(cfg.adaptive_warmup),
             cfg,
             nav,
             bg,

@@ -36,7 +36,7 @@ def level(imu: ImuLog, t0: float, window_s: float = 1.0):
     return roll, pitch
 
 
-def align(imu: ImuLog, gnss, min_speed_mps: float = 2.0, yaw_rad: float | None = None,
+def align(imu: ImuLog, gnss, min_speed_mps: float = 1.0, yaw_rad: float | None = None,
           static_window_s: float = 1.0) -> Alignment:
     """Chooses the start: the first GNSS fix with velocity faster than ``min_speed_mps``
     (heading from its course), or the first fix when ``yaw_rad`` is given. Roll/pitch level
@@ -60,10 +60,15 @@ def align(imu: ImuLog, gnss, min_speed_mps: float = 2.0, yaw_rad: float | None =
     ok = (speed >= min_speed_mps) & (gnss.t >= t_ok[0]) & (gnss.t < imu.t[-1])
     if not ok.any():
         raise DataError(f"never faster than {min_speed_mps} m/s: heading cannot come from GNSS velocity; give a yaw")
-    i = int(np.flatnonzero(ok)[0])
+    # the first of three consecutive fixes above the speed (one noisy Doppler fix of a
+    # pedestrian is not a course), course from their mean velocity
+    run3 = ok[:-2] & ok[1:-1] & ok[2:] if ok.size >= 3 else ok
+    cand = np.flatnonzero(run3) if run3.any() else np.flatnonzero(ok)
+    i = int(cand[0])
     t0 = gnss.t[i]
     v = gnss.vel_ned[i]
-    yaw = np.arctan2(v[1], v[0])
+    vm = np.nanmean(gnss.vel_ned[i : i + 3], axis=0)
+    yaw = np.arctan2(vm[1], vm[0])
     ts = static_end(imu, static_window_s)
     if ts is not None:
         # at rest means the GNSS says so too: a steady turn looks static to the IMU alone
@@ -81,7 +86,22 @@ def align(imu: ImuLog, gnss, min_speed_mps: float = 2.0, yaw_rad: float | None =
         return Alignment(t0, gnss.llh[i].copy(), v.copy(), np.array([r, p, yaw]),
                          "static level + gyro carry + GNSS course", bias)
     r, p = level(imu, t0, static_window_s)
-    return Alignment(t0, gnss.llh[i].copy(), v.copy(), np.array([r, p, yaw]), "level + GNSS course")
+    return Alignment(t0, start_position(gnss, i), v.copy(), np.array([r, p, yaw]), "level + GNSS course")
+
+
+def start_position(gnss, i: int, n: int = 5) -> np.ndarray:
+    """The position at fix ``i`` as the median of fixes i..i+n-1, each carried back to t_i by
+    its velocity: one SPP fix can be 10 m off, and the filter is slow to leave a bad start."""
+    j = np.arange(i, min(i + n, len(gnss.t)))
+    if j.size < 3 or gnss.vel_ned is None or not np.isfinite(gnss.vel_ned[j]).all():
+        return gnss.llh[i].copy()
+    from givnav import _core
+
+    rm, rn = _core.radii(float(gnss.llh[i, 0]))
+    h = gnss.llh[i, 2]
+    dt = (gnss.t[j] - gnss.t[i])[:, None]
+    back = gnss.llh[j] - dt * gnss.vel_ned[j] / np.array([rm + h, (rn + h) * np.cos(gnss.llh[i, 0]), -1.0])
+    return np.median(back, axis=0)
 
 
 def static_end(imu: ImuLog, window_s: float = 1.0, max_rate_rad_s: float = 0.02, max_force_dev_mps2: float = 0.3):

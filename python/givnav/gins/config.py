@@ -67,6 +67,9 @@ class GinsConfig:
     #: the adaptive position variance never drops below this fraction of the fix's stated
     #: variance (a fix is not trusted beyond ~3x its stated accuracy)
     r_floor_rel: float = 0.1
+    #: updates with the nominal R before the adaptive estimate starts (the first innovations
+    #: reflect the initial state error, not the measurement noise)
+    adaptive_warmup: int = 30
     gate_chi2: float = 16.27  # 3 dof, p = 0.999; 0 disables
     use_velocity: bool = True
     #: rotation of the sensor axes into the body FRD frame as roll, pitch, yaw [deg]
@@ -106,6 +109,7 @@ class GinsConfig:
             "r_floor_pos_m2": float(self.r_floor_pos_m2),
             "r_floor_vel_m2s2": float(self.r_floor_vel_m2s2),
             "r_floor_rel": float(self.r_floor_rel),
+            "adaptive_warmup": float(self.adaptive_warmup),
             "gate_chi2": float(self.gate_chi2),
             "use_velocity": float(self.use_velocity),
         }

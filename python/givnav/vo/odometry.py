@@ -26,6 +26,8 @@ class VoResult:
     notes: dict = field(default_factory=dict)  # frame index -> why it was lost / flagged
     n_map_points: int = 0
     seconds: float = 0.0
+    #: (F,) VO segment of each frame: poses of different segments are in different frames
+    segment: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.t)
@@ -43,7 +45,8 @@ class VoResult:
         return Trajectory(
             self.t[m], p[:, :3, 3].copy(), Frame.local("camera"), quat=rot_to_quat(p[:, :3, :3]),
             extra={"state": self.state[m].astype(float), "n_inliers": self.n_inliers[m].astype(float),
-                   "keyframe": self.keyframe[m].astype(float)},
+                   "keyframe": self.keyframe[m].astype(float),
+                   "segment": (self.segment[m] if self.segment is not None else np.zeros(int(m.sum()))).astype(float)},
             name="vo_keyframes" if keyframes_only else "vo",
         )
 
@@ -52,7 +55,8 @@ class VoResult:
         fps = len(self.t) / self.seconds if self.seconds > 0 else float("nan")
         inl = self.n_inliers[self.tracked]
         med = float(np.median(inl)) if inl.size else 0.0
-        return (f"{len(self.t)} frames ({', '.join(f'{k} {v}' for k, v in counts.items() if v)}), "
+        segs = 1 + int(self.segment.max()) if self.segment is not None and len(self.segment) else 1
+        return (f"{len(self.t)} frames ({', '.join(f'{k} {v}' for k, v in counts.items() if v)}), {segs} segment(s), "
                 f"{int(self.keyframe.sum())} keyframes, {self.n_map_points} map points, "
                 f"median inliers {med:.0f}, {fps:.1f} frames/s")
 
@@ -88,4 +92,5 @@ def run_vo(sequence, camera: Camera, config: VoConfig | None = None, progress=si
         notes={r.index: r.note for r in out if r.note},
         n_map_points=int(tracker.map.alive[: tracker.map.n].sum()),
         seconds=secs,
+        segment=np.array([r.segment for r in out], dtype=np.int64),
     )

@@ -54,6 +54,9 @@ class VoConfig:
     #: (object edges; and colour/depth misregistration as in 7-Scenes)
     depth_edge_ratio: float = 0.04
     chi2_outlier: float = 5.991
+    #: after this many frames lost in a row, start a new map (a new VO segment, with its own
+    #: start frame); 0 never gives up on relocalising
+    reinit_after_lost: int = 5
 
     @classmethod
     def from_dict(cls, d: dict) -> "VoConfig":
@@ -76,6 +79,8 @@ class FrameResult:
     n_inliers: int = 0
     keyframe: bool = False
     note: str = ""
+    #: the map (VO segment) the pose belongs to: 0, then +1 at every re-initialisation
+    segment: int = 0
 
 
 @dataclass
@@ -100,9 +105,24 @@ class Tracker:
         #: inliers of the first frame tracked after the newest keyframe: what "tracking well" means now
         self.ref_tracked: int | None = None
         self.edge_kernel = np.ones((5, 5), np.uint8)
+        self.segment = 0
+        self.lost_run = 0
 
     # -- public ------------------------------------------------------------------------------
     def track(self, frame: RgbdFrame) -> FrameResult:
+        res = self._track(frame)
+        self.lost_run = self.lost_run + 1 if res.state == TRACK_LOST else 0
+        if self.cfg.reinit_after_lost and self.lost_run >= self.cfg.reinit_after_lost and self.keyframes:
+            # relocalisation keeps failing (the camera has moved on): a fresh map and segment
+            self.keyframes.clear()
+            self.map = PointMap()
+            self.last_pose, self.velocity, self.ref_tracked = None, None, None
+            self.segment += 1
+            self.lost_run = 0
+        res.segment = self.segment
+        return res
+
+    def _track(self, frame: RgbdFrame) -> FrameResult:
         feats = self.extract(frame.gray)
         if not self.keyframes:
             return self._initialize(frame, feats)
@@ -140,7 +160,8 @@ class Tracker:
         """Records an unusable frame (unreadable, bad depth): the motion model is dropped."""
         self.velocity = None
         pose = self.last_pose if self.last_pose is not None else np.eye(4)
-        return FrameResult(index, t, TRACK_LOST, pose, note=reason)
+        self.lost_run += 1
+        return FrameResult(index, t, TRACK_LOST, pose, note=reason, segment=self.segment)
 
     # -- steps -------------------------------------------------------------------------------
     def _initialize(self, frame: RgbdFrame, feats: Features) -> FrameResult:
