@@ -621,6 +621,15 @@ mod py {
         Ok(pyo3::types::PyBytes::new(py, text.as_bytes()))
     }
 
+    /// IMU increments (N-1, 7) [t, dtheta xyz, dvel xyz] exactly consistent with the
+    /// mechanization, from truth rows (N, 10) [t, lat, lon, h, vN, vE, vD, roll, pitch, yaw].
+    #[pyfunction]
+    fn imu_from_truth<'py>(py: Python<'py>, truth: PyReadonlyArray2<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let data = flat("truth", &truth, crate::ins::synthesis::TRUTH_COLS)?;
+        let out = py.allow_threads(|| crate::ins::synthesis::synthesize(data)).map_err(to_py)?;
+        Ok(to_2d(py, out, 7))
+    }
+
     #[pymodule]
     fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         let py = m.py();
@@ -641,6 +650,7 @@ mod py {
         m.add_function(wrap_pyfunction!(gins_run_many, m)?)?;
         m.add_class::<GinsStream>()?;
         m.add_function(wrap_pyfunction!(format_table, m)?)?;
+        m.add_function(wrap_pyfunction!(imu_from_truth, m)?)?;
         m.add_function(wrap_pyfunction!(pnp_refine, m)?)?;
         m.add_function(wrap_pyfunction!(visual_run, m)?)?;
         m.add_function(wrap_pyfunction!(pnp_refine_batch, m)?)?;

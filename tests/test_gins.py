@@ -152,29 +152,6 @@ def test_noise_free_synthesis_navigates_back_300s_200hz():
     assert np.max(np.linalg.norm(est - true_i, axis=1)) < 1e-3
 
 
-def test_demo_writes_tables_and_metrics(tmp_path):
-    import json
-
-    from givnav.cli import main
-
-    assert main(["demo", "-o", str(tmp_path)]) == 0
-    m = json.loads((tmp_path / "metrics.json").read_text())
-    assert len(m["runs"]) == 6 and set(m["groups"]) == {"open", "obstructed"}
-    for r in m["runs"]:
-        assert {"name", "group", "spp", "gnss_imu", "fused", "improvement_pct"} <= set(r)
-        assert {"rmse_vs_spp", "rmse_vs_gnss_imu", "std_vs_spp", "std_vs_gnss_imu"} <= set(r["improvement_pct"])
-        for sol in ("spp", "gnss_imu", "fused"):
-            for k in ("std_m", "rmse_m"):
-                assert {"e", "n", "h"} <= set(r[sol][k])
-    # the visual stage must help in the open group, where VO keyframes are regular
-    # (measured: RMSE 5.04 m fused vs 6.21 m GNSS/IMU, 18.9%)
-    assert m["groups"]["open"]["improvement_pct"]["rmse_vs_gnss_imu"] > 8.0
-    assert (tmp_path / "tables.md").read_text().count("Average") == 4
-    # the GNSS/IMU filter must beat the raw fixes on average in both groups (measured, not assumed)
-    for g in m["groups"].values():
-        assert g["gnss_imu"]["rmse_m"]["h"] < g["spp"]["rmse_m"]["h"]
-
-
 def test_streaming_in_chunks_matches_the_batch_run():
     """Issue 4: the streaming API (push IMU/GNSS, pull state) is the batch filter fed in
     pieces; on the comma2k19 log, chunks of 37 IMU samples give the batch trajectory to

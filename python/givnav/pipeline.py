@@ -95,11 +95,18 @@ def _stage_gnss(cfg, base, res, progress):
         raise ConfigError("[gnss] nav: missing; expected a RINEX navigation file or a list of them")
     navs = [navs] if isinstance(navs, str) else list(navs)
     nav_paths = [_path(base, n, "gnss", "nav") for n in navs]
-    o = read_obs(obs)
+    from givnav.gnss.gnsslogger import is_gnsslogger, read_gnsslogger
+
+    o = read_gnsslogger(obs) if is_gnsslogger(obs) else read_obs(obs)
     n = read_nav(*nav_paths)
+    precise = None
+    if g.get("sp3"):
+        from givnav.gnss.sp3 import read_sp3
+
+        precise = read_sp3(_path(base, g["sp3"], "gnss", "sp3"))
     scfg = (SppConfig.smartphone if g.get("phone", False) else SppConfig)(
         systems=g.get("systems", "GRECJ"), elevation_mask_deg=float(g.get("elevation_mask_deg", 10.0)))
-    sol = solve_spp(o, n, scfg)
+    sol = solve_spp(o, n, scfg, precise=precise)
     res.notes.append(f"SPP [{sol.systems}]: {sol.summary()}")
     tr = sol.to_trajectory()
     tr.name = "spp"

@@ -4,3 +4,4 @@
 pub mod imu;
 pub mod mechanization;
 pub mod state;
+pub mod synthesis;

@@ -92,7 +92,21 @@ def kinematics(motion, t, ref_llh):
 
 def synthesize(motion, t, ref_llh) -> ImuLog:
     """Noise-free increments over the intervals (t[k-1], t[k]], k >= 1 (the first sample of
-    the log is t[1])."""
+    the log is t[1]), exactly consistent with the mechanization: the Rust core inverts its
+    strapdown step against the true velocity and attitude at every sample, so coning and
+    sculling truncation does not appear as drift (the physical integrals of `integrate` differ
+    from these by that truncation: centimetres in 300 s for a swaying hand-held phone)."""
+    from givnav import _core
+
+    t = np.asarray(t, dtype=float)
+    llh, v, rpy, _, _ = kinematics(motion, t, ref_llh)
+    out = _core.imu_from_truth(np.ascontiguousarray(np.column_stack([t, llh, v, rpy])))
+    return ImuLog(out[:, 0], out[:, 1:4], out[:, 4:7], name="synthetic")
+
+
+def integrate(motion, t, ref_llh) -> ImuLog:
+    """The physical increments: w_ib^b and f^b integrated over each interval by 3-point
+    Gauss-Legendre quadrature (what an ideal sensor measures)."""
     t = np.asarray(t, dtype=float)
     t0, t1 = t[:-1], t[1:]
     mid, half = 0.5 * (t0 + t1), 0.5 * (t1 - t0)
