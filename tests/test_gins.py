@@ -305,3 +305,21 @@ def test_rtkx_drive_outage_drift_report(tmp_path):
     assert len(rows) == 8
     drift = np.array([float(r.split("|")[4]) for r in rows])
     assert np.all(np.isfinite(drift)) and np.median(drift) < 10.0 and drift.max() < 25.0
+
+
+def test_stream_bad_input_raises_and_keeps_the_filter():
+    """Streaming bad input: NaN samples and times that go backwards raise DataError naming
+    the time; the stream stays usable for the next good sample."""
+    t = 1e9 + np.arange(0, 2, 0.01)
+    imu = ImuLog(t, np.zeros((t.size, 3)), np.tile([0.0, 0.0, -9.8 * 0.01], (t.size, 1)))
+    al = gins.Alignment(t[0], np.array([0.5, 1.0, 10.0]), np.zeros(3), np.zeros(3), "given")
+    s = gins.GinsStream(al, GinsConfig(), nominal_dt_s=0.01)
+    s.push_imu(ImuLog(t[:50], imu.dtheta[:50], imu.dvel[:50]))
+    bad = imu.dvel[50:51].copy()
+    bad[0, 1] = np.nan
+    with pytest.raises(givnav.DataError, match="non-finite"):
+        s.push_imu(ImuLog(t[50:51], imu.dtheta[50:51], bad))
+    with pytest.raises(givnav.DataError, match="increase"):
+        s.push_imu(ImuLog(t[10:11], imu.dtheta[10:11], imu.dvel[10:11]))
+    rows = s.push_imu(ImuLog(t[50:60], imu.dtheta[50:60], imu.dvel[50:60]))
+    assert rows.shape == (10, 10) and np.isfinite(rows).all()
