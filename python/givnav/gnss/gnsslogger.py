@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from givnav.errors import format_error
+from givnav.errors import format_error, read_lines
 from givnav.gnss.constants import C_LIGHT
 from givnav.gnss.rinex_obs import ObsBlock, ObsData
 
@@ -59,10 +59,7 @@ def read_gnsslogger(path, min_cn0_dbhz: float = 0.0) -> ObsData:
     """Reads the `Raw,` measurements of a GnssLogger text log into `ObsData` (epochs on the
     receiver's unsteered GPS time, fractional seconds kept)."""
     path = Path(path)
-    try:
-        lines = path.read_text(errors="replace").splitlines()
-    except OSError as e:
-        raise format_error(path, None, f"cannot read: {e}") from None
+    lines = read_lines(path)
     names = None
     rows, line_no = [], []
     for i, ln in enumerate(lines, 1):

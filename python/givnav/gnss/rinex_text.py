@@ -5,16 +5,13 @@ from pathlib import Path
 
 import numpy as np
 
-from givnav.errors import format_error
+from givnav.errors import format_error, read_bytes
 
 
 def read_rinex_bytes(path) -> bytes:
     """The plain RINEX text of ``path``: gzip/Z/bz2/zip and Hatanaka (.crx, .##d) undone."""
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as e:
-        raise format_error(path, None, f"cannot read: {e}") from None
+    raw = read_bytes(path)
     if raw[:2] == b"\x1f\x8b" or raw[:2] == b"\x1f\x9d" or raw[:3] == b"BZh" or raw[:4] == b"PK\x03\x04" or b"CRINEX" in raw[:200] or b"COMPACT RINEX" in raw[:200]:
         import hatanaka
 

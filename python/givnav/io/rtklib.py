@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from givnav.errors import format_error
+from givnav.errors import format_error, read_lines
 from givnav.timeutil import gps_from_calendar, gps_from_utc, gps_from_week_tow
 from givnav.trajectory import Frame, Trajectory
 
@@ -35,10 +35,7 @@ def _time(parts, utc: bool, path, line):
 
 def read_pos(path) -> Trajectory:
     path = Path(path)
-    try:
-        lines = path.read_text(errors="replace").splitlines()
-    except OSError as e:
-        raise format_error(path, None, f"cannot read: {e}") from None
+    lines = read_lines(path)
     utc = False
     cols = None
     rows, q, ns = [], [], []

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from givnav.errors import format_error
+from givnav.errors import format_error, read_bytes, read_lines
 from givnav.gins.imu import ImuLog
 
 G0 = 9.80665
@@ -24,10 +24,7 @@ GPS_MINUS_UNIX = 315964800.0  # 1980-01-06 in Unix seconds (no leap seconds: the
 def read_timetag(path) -> tuple:
     """(start [GPS s], span [s] = last tick / 1000) of an RTKLIB time-tag file."""
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as e:
-        raise format_error(path, None, f"cannot read: {e}") from None
+    raw = read_bytes(path)
     if len(raw) < 76 + 8 or not raw[:7] == b"TIMETAG":
         raise format_error(path, None, "not an RTKLIB time-tag file (expected a 'TIMETAG' header and records)")
     _, t_int = struct.unpack_from("<II", raw, 60)
@@ -42,10 +39,7 @@ def read_imu(path, tag_path=None, delay_s: float = -0.125) -> ImuLog:
     The first and last lines are dropped when incomplete (the logger cuts them)."""
     path = Path(path)
     tag_path = Path(tag_path) if tag_path else path.with_name(path.name + ".tag")
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as e:
-        raise format_error(path, None, f"cannot read: {e}") from None
+    lines = read_lines(path)
     first, last = 0, len(lines)
     rows = []
     for i in range(first, last):
