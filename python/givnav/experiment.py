@@ -59,8 +59,10 @@ def process(sim, out: Path, name: str, fading_b: float = 0.97, plots: bool = Tru
     t0 = clock()
     truth = load(run_dir / "truth.csv")
     ref = tuple(truth.to_llh().pos[0])
-    vo_enu, fits, _ = align_segments(vo, gi, ref_llh=ref)
-    fused = fuse(gi, vo_enu, VisualFusionConfig(fading_b=fading_b)).fused
+    # VO aligned to ENU with the GNSS fixes over the whole segment (the paper's §3.3): their
+    # errors average out there, where the filtered GNSS/IMU keeps a slowly varying bias
+    vo_enu, fits, _ = align_segments(vo, spp, ref_llh=ref)
+    fused = fuse(gi, vo_enu, VisualFusionConfig.rgbd_local_map(fading_b)).fused
     vv = gins.run(imu, fixes, cfg, velocity_updates=vo_velocity_updates(vo_enu))
     fused_v = vv.trajectory(at=spp.t)
     secs["fusion"] = clock() - t0
