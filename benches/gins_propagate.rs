@@ -9,9 +9,8 @@ use std::time::Instant;
 fn main() {
     mech_only();
     let noise = ImuNoise { arw: 1e-3, vrw: 1e-3, gyro_bias_std: 1e-5, accel_bias_std: 1e-3, gyro_scale_std: 1e-3, accel_scale_std: 1e-3, corr_time: 3600.0 };
-    let v3 = Vector3::new(1.0, 1.0, 1.0);
-    let cfg = GinsConfig { noise, init_pos_std: v3, init_vel_std: v3, init_att_std: v3 * 0.01, init_bg: Vector3::zeros(), init_ba: Vector3::zeros(),
-        lever_arm: Vector3::zeros(), adaptive: true, fading_b: 0.97, r_floor_pos: 0.01, r_floor_vel: 1e-4, r_floor_rel: 0.1, adaptive_warmup: 30, gate_chi2: 0.0, use_velocity: true };
+    let mut cfg = GinsConfig::with_noise(noise);
+    cfg.gate.chi2 = 0.0;
     let nav = NavState::new(Vector3::new(0.53, 1.99, 20.0), Vector3::new(10.0, 0.0, 0.0), Vector3::zeros());
     let mut best = f64::INFINITY;
     for _ in 0..7 {
@@ -27,6 +26,22 @@ fn main() {
         std::hint::black_box(&kf.p);
     }
     println!("propagate {:.1} ns/epoch = {:.0} epochs/s", best * 1e9, 1.0 / best);
+    // the covariance once per 20 ms with the summed increments (GinsConfig.cov_interval_s)
+    cfg.cov_interval_s = 0.02;
+    let mut best = f64::INFINITY;
+    for _ in 0..7 {
+        let mut kf = GinsFilter::new(cfg.clone(), nav, 0.0).unwrap();
+        let n = 200_000;
+        let t0 = Instant::now();
+        for k in 1..=n {
+            let s = ImuSample { t: k as f64 * 0.005, dt: 0.005, dtheta: Vector3::new(1e-6, 2e-6, 5e-5), dvel: Vector3::new(0.0, 0.01, -0.049) };
+            kf.propagate(&s);
+        }
+        let el = t0.elapsed().as_secs_f64();
+        best = best.min(el / n as f64);
+        std::hint::black_box(&kf.p);
+    }
+    println!("propagate, covariance every 20 ms {:.1} ns/epoch = {:.0} epochs/s", best * 1e9, 1.0 / best);
 }
 #[allow(dead_code)]
 fn mech_only() {

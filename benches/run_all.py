@@ -1,4 +1,4 @@
-"""Runs every benchmark suite and prints one JSON line per measurement (see givnav/bench.py).
+"""Runs every benchmark suite and prints one JSON line per measurement (see givnav/bench/harness.py).
 
     python benches/run_all.py [--quick] [suite ...]
 
@@ -10,8 +10,8 @@ from __future__ import annotations
 import json
 import sys
 
-from givnav import bench
-from givnav.benchmarks import SUITES
+from givnav.bench import harness as bench
+from givnav.bench.suites import SUITES
 
 
 def main(argv) -> int:

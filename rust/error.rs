@@ -18,6 +18,17 @@ pub enum CoreError {
 
 pub type CoreResult<T> = Result<T, CoreError>;
 
+impl CoreError {
+    /// The same error with `prefix` before its message (e.g. which run of many failed).
+    pub fn prefixed(self, prefix: &str) -> CoreError {
+        match self {
+            CoreError::Data(m) => CoreError::Data(format!("{prefix}{m}")),
+            CoreError::Config(m) => CoreError::Config(format!("{prefix}{m}")),
+            CoreError::Numerical(m) => CoreError::Numerical(format!("{prefix}{m}")),
+        }
+    }
+}
+
 pub fn data_err<T>(msg: impl Into<String>) -> CoreResult<T> {
     Err(CoreError::Data(msg.into()))
 }

@@ -10,7 +10,7 @@ import pymap3d
 import pytest
 
 import givnav
-from givnav import geodesy, timeutil
+from givnav import geodesy, rotations, timeutil
 from givnav.io import read_csv, read_tum, write_csv, write_tum, write_kml, write_gpx
 from givnav.trajectory import Frame, Trajectory
 
@@ -74,14 +74,14 @@ def test_gravity_and_radii():
 def test_rotations_round_trip_and_agree():
     rng = np.random.default_rng(2)
     rpy = np.column_stack([rng.uniform(-3, 3, 500), rng.uniform(-1.5, 1.5, 500), rng.uniform(-3, 3, 500)])
-    c = geodesy.euler_to_dcm(rpy)
+    c = rotations.euler_to_dcm(rpy)
     assert np.max(np.abs(np.einsum("nji,njk->nik", c, c) - np.eye(3))) < 1e-12
-    assert np.max(np.abs(geodesy.dcm_to_euler(c) - rpy)) < 1e-9
+    assert np.max(np.abs(rotations.dcm_to_euler(c) - rpy)) < 1e-9
     phi = rng.normal(0, 1, (500, 3))
-    r = geodesy.so3_exp(phi)
-    assert np.max(np.abs(geodesy.so3_log(r) - phi * np.where(np.linalg.norm(phi, axis=1) > np.pi, np.nan, 1)[:, None]), initial=0, where=np.linalg.norm(phi, axis=1)[:, None] < 3.1) < 1e-9
-    q = geodesy.dcm_to_quat(c)
-    assert np.max(np.abs(geodesy.quat_to_dcm(q) - c)) < 1e-12
+    r = rotations.so3_exp(phi)
+    assert np.max(np.abs(rotations.so3_log(r) - phi * np.where(np.linalg.norm(phi, axis=1) > np.pi, np.nan, 1)[:, None]), initial=0, where=np.linalg.norm(phi, axis=1)[:, None] < 3.1) < 1e-9
+    q = rotations.dcm_to_quat(c)
+    assert np.max(np.abs(rotations.quat_to_dcm(q) - c)) < 1e-12
 
 
 def _sample_traj(frame: Frame, n: int = 50) -> Trajectory:

@@ -9,7 +9,7 @@ import pytest
 from conftest import comma_toml, data_path
 from givnav import ConfigError, DataError
 from givnav.fusion import VisualFusionConfig, align_vo, fuse, interpolate
-from givnav.geometry import quat_to_rot, rot_to_quat
+from givnav.rotations import dcm_to_quat, quat_to_dcm
 from givnav.trajectory import Frame, Trajectory
 
 REF = (np.radians(34.75), np.radians(113.65), 110.0)
@@ -23,9 +23,9 @@ def _enu_loop(n=300, dt=1.0):
 
 def test_align_recovers_transform_and_trims_outliers():
     truth = _enu_loop()
-    r = quat_to_rot(np.array([0.8, 0.1, -0.5, 0.3]))
+    r = quat_to_dcm(np.array([0.8, 0.1, -0.5, 0.3]))
     vo_pos = (truth.pos - [3.0, -2.0, 1.0]) @ r  # vo = R^T (enu - t)
-    vo = Trajectory(truth.t, vo_pos, Frame.local("camera"), quat=rot_to_quat(np.broadcast_to(r.T, (len(truth), 3, 3))))
+    vo = Trajectory(truth.t, vo_pos, Frame.local("camera"), quat=dcm_to_quat(np.broadcast_to(r.T, (len(truth), 3, 3))))
     ref = Trajectory(truth.t, truth.pos.copy(), Frame.enu(REF), name="gnss")
     ref.pos[::25] += 40.0  # gross outliers among the fixes
     al = align_vo(vo, ref, mode="se3", ref_llh=REF)

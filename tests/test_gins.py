@@ -30,7 +30,7 @@ def _h_rmse(tr, truth):
 
 
 def test_bmi260_preset_units():
-    core = GinsConfig(imu=BMI260).to_core()
+    core = GinsConfig(imu=BMI260).to_core().as_dict()
     # 0.008 dps/sqrt(Hz) = 1.396e-4 rad/sqrt(s); 160 ug/sqrt(Hz) = 1.569e-3 m/s/sqrt(s)
     assert core["arw_rad_per_sqrt_s"] == pytest.approx(np.radians(0.008), rel=1e-9)
     assert core["vrw_mps_per_sqrt_s"] == pytest.approx(160e-6 * 9.80665, rel=1e-9)
@@ -90,15 +90,16 @@ def test_bad_input_raises_givnav_errors(defect):
 
 
 def test_bad_config_raises_config_error():
-    imu, gnss, vel, t0, init = _tiny_inputs()
-    cfg = GinsConfig().to_core()
-    cfg["fading_b"] = 1.5
+    si = GinsConfig().to_core().as_dict()
+    noise = {k: si[k] for k in ("arw_rad_per_sqrt_s", "vrw_mps_per_sqrt_s", "gyro_bias_std_rad_s", "accel_bias_std_mps2",
+                                "gyro_scale_std", "accel_scale_std")}
     with pytest.raises(givnav.ConfigError, match="fading factor"):
-        _core.gins_run(imu, gnss, vel, t0, init, cfg)
-    del cfg["corr_time_s"]
-    with pytest.raises(givnav.ConfigError, match="corr_time_s"):
-        _core.gins_run(imu, gnss, vel, t0, init, cfg)
-    with pytest.raises(givnav.ConfigError, match="unknown"):
+        _core.GinsCoreConfig(**noise, fading_b=1.5)
+    with pytest.raises(givnav.ConfigError, match="corr_time"):
+        _core.GinsCoreConfig(**noise, corr_time_s=-1.0)
+    with pytest.raises(givnav.ConfigError, match="adaptive"):
+        _core.GinsCoreConfig(**noise, adaptive="sage-husa")
+    with pytest.raises(givnav.ConfigError, match="unknown.*'fading'.*did you mean 'fading_b'"):
         GinsConfig.from_dict({"fading": 0.9})
 
 
@@ -142,8 +143,8 @@ def test_noise_free_synthesis_navigates_back_300s_200hz():
     tr = d.truth
     v = tr.vel[0]
     init = [*tr.pos[0], v[1], v[0], -v[2], 0.0, 0.0, np.pi / 2 - np.arctan2(v[1], v[0])]
-    out = _core.gins_run(d.imu.as_array(), np.empty((0, 7)), np.empty((0, 7)), tr.t[0], init, GinsConfig().to_core(), 1)
-    nav = out["nav"]
+    out = _core.gins_run(d.imu.as_array(), np.empty((0, 7)), np.empty((0, 7)), tr.t[0], init, GinsConfig(zupt=False).to_core(), 1)
+    nav = out.nav
     assert nav[-1, 0] - tr.t[0] >= 300.0
     ref = tr.pos[0]
     est = geodesy.ecef_to_enu(geodesy.llh_to_ecef(nav[:, 1:4]), ref)

@@ -38,7 +38,8 @@ def test_noise_free_pedestrian_imu_navigates_back():
     imu = synthesize(p.motion, t, ref)
     llh, v, rpy, _, _ = kinematics(p.motion, t, ref)
     al = gins.Alignment(t[0], llh[0], v[0], rpy[0], "given")
-    r = gins.run(imu, GnssFixes(np.array([t[-1] + 5]), llh[-1:], np.ones((1, 3))), GinsConfig(), alignment=al)
+    # pure INS: the synthesis against the mechanization (no zero-velocity updates at the stops)
+    r = gins.run(imu, GnssFixes(np.array([t[-1] + 5]), llh[-1:], np.ones((1, 3))), GinsConfig(zupt=False), alignment=al)
     err = geodesy.ecef_to_enu(geodesy.llh_to_ecef(r.llh), llh[0]) - geodesy.ecef_to_enu(geodesy.llh_to_ecef(llh[1:]), llh[0])
     assert np.abs(err).max() < 1e-3
     m = p.motion(t)

@@ -79,9 +79,9 @@ def test_pnp_batch_equals_single_calls():
     b = pnp.refine_batch(pts, uvs, off, K, seeds)
     for i, f in enumerate(frames):
         s = pnp.refine(f[0], f[1], K, seeds[i])
-        assert np.allclose(b["poses"][i], s.pose_cw, atol=1e-12)
-        assert b["n_inliers"][i] == s.n_inliers
-    assert b["inliers"].shape == (len(pts),)
+        assert np.allclose(b.poses[i], s.pose_cw, atol=1e-12)
+        assert b.n_inliers[i] == s.n_inliers
+    assert b.inliers.shape == (len(pts),)
 
 
 def test_pnp_bad_input_raises_or_flags_never_nan():

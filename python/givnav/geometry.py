@@ -1,6 +1,6 @@
-"""Rigid-body helpers shared by VO, alignment and evaluation: rotation <-> quaternion (Hamilton,
-[w, x, y, z]), pose inversion, SLERP, and Umeyama's closed-form alignment of point sets
-(SE(3), Sim(3) and a yaw-plus-translation variant for level motion)."""
+"""Rigid-body helpers shared by VO, alignment and evaluation: pose inversion and Umeyama's
+closed-form alignment of point sets (SE(3), Sim(3) and a yaw-plus-translation variant for
+level motion). Rotations themselves live in `givnav.rotations`."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -8,58 +8,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from givnav.errors import DataError
-
-
-def rot_to_quat(r: np.ndarray) -> np.ndarray:
-    """(N,3,3) or (3,3) rotation matrices -> [w,x,y,z] with w >= 0 (Shepperd's method)."""
-    r = np.asarray(r, dtype=np.float64)
-    single = r.ndim == 2
-    r = r.reshape(-1, 3, 3)
-    tr = np.trace(r, axis1=1, axis2=2)
-    cand = np.stack([tr, r[:, 0, 0], r[:, 1, 1], r[:, 2, 2]], axis=1)
-    k = np.argmax(cand, axis=1)
-    q = np.empty((len(r), 4))
-    for case in range(4):
-        m = k == case
-        if not m.any():
-            continue
-        rr = r[m]
-        if case == 0:
-            s = 2.0 * np.sqrt(1.0 + tr[m])
-            q[m] = np.column_stack([0.25 * s, (rr[:, 2, 1] - rr[:, 1, 2]) / s, (rr[:, 0, 2] - rr[:, 2, 0]) / s, (rr[:, 1, 0] - rr[:, 0, 1]) / s])
-        else:
-            i = case - 1
-            j, l = (i + 1) % 3, (i + 2) % 3
-            s = 2.0 * np.sqrt(1.0 + rr[:, i, i] - rr[:, j, j] - rr[:, l, l])
-            qq = np.empty((m.sum(), 4))
-            qq[:, 0] = (rr[:, l, j] - rr[:, j, l]) / s
-            qq[:, 1 + i] = 0.25 * s
-            qq[:, 1 + j] = (rr[:, j, i] + rr[:, i, j]) / s
-            qq[:, 1 + l] = (rr[:, l, i] + rr[:, i, l]) / s
-            q[m] = qq
-    q *= np.where(q[:, :1] < 0, -1.0, 1.0)
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    return q[0] if single else q
-
-
-def quat_to_rot(q: np.ndarray) -> np.ndarray:
-    """[w,x,y,z] (N,4) or (4,) -> rotation matrices."""
-    q = np.asarray(q, dtype=np.float64)
-    single = q.ndim == 1
-    q = q.reshape(-1, 4)
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    r = np.empty((len(q), 3, 3))
-    r[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    r[:, 0, 1] = 2 * (x * y - w * z)
-    r[:, 0, 2] = 2 * (x * z + w * y)
-    r[:, 1, 0] = 2 * (x * y + w * z)
-    r[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    r[:, 1, 2] = 2 * (y * z - w * x)
-    r[:, 2, 0] = 2 * (x * z - w * y)
-    r[:, 2, 1] = 2 * (y * z + w * x)
-    r[:, 2, 2] = 1 - 2 * (x * x + y * y)
-    return r[0] if single else r
 
 
 def inv_pose(t: np.ndarray) -> np.ndarray:
@@ -71,23 +19,6 @@ def inv_pose(t: np.ndarray) -> np.ndarray:
     out[..., :3, 3] = -np.einsum("...ij,...j->...i", rt, t[..., :3, 3])
     out[..., 3, 3] = 1.0
     return out
-
-
-def slerp(q0: np.ndarray, q1: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """Row-wise SLERP between [w,x,y,z] quaternions (N,4) at fractions f (N,)."""
-    q0 = np.asarray(q0, float)
-    q1 = np.asarray(q1, float).copy()
-    f = np.asarray(f, float)[:, None]
-    d = np.sum(q0 * q1, axis=1, keepdims=True)
-    q1 = np.where(d < 0, -q1, q1)
-    d = np.abs(d)
-    th = np.arccos(np.clip(d, -1.0, 1.0))
-    s = np.sin(th)
-    small = s < 1e-9
-    a = np.where(small, 1 - f, np.sin((1 - f) * th) / np.where(small, 1, s))
-    b = np.where(small, f, np.sin(f * th) / np.where(small, 1, s))
-    q = a * q0 + b * q1
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
 @dataclass

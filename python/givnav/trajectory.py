@@ -138,7 +138,7 @@ class Trajectory:
 
     # -- frames ------------------------------------------------------------------------------
     def to_ecef(self) -> "Trajectory":
-        from givnav import geodesy
+        from givnav import geodesy, rotations
 
         if self.frame.kind == "ecef":
             return self
@@ -183,9 +183,9 @@ class Trajectory:
         if quat is not None and not (
             {self.frame.kind, frame.kind} <= {"llh", "enu"}
         ):
-            from givnav import geodesy
+            from givnav import rotations
 
-            quat = geodesy.rotate_quat(r, quat)
+            quat = rotations.rotate_quat(r, quat)
         return replace(self, pos=pos, frame=frame, vel=vel, cov=cov, quat=quat)
 
     def horizontal_std(self) -> Optional[np.ndarray]:

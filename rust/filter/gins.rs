@@ -1,48 +1,117 @@
 //! The 21-state loosely coupled GNSS/INS error-state filter of paper eq. (7)-(9):
 //! x = [dr (NED, m), dv (NED, m/s), phi (rad), b_g, b_a, s_g, s_a], closed-loop feedback and
-//! reset after every update, Joseph-form covariance update, adaptive R (eq. 10-11),
-//! chi-square innovation gating, GNSS lever arm, optional GNSS velocity observation.
+//! reset after every update, Joseph-form covariance update, adaptive R (eq. 10-11), an
+//! innovation gate that cannot lock the filter out, GNSS lever arm, optional GNSS velocity,
+//! and the vehicle constraints of `constraints.rs`.
 //!
-//! Covariance propagation exploits the block structure of F: the 12 sensor-error states are
-//! diagonal Gauss-Markov processes and feed only velocity and attitude, so
-//! P = [Paa Pab; Pab^T Pbb] propagates by rows: Phi = I + A is never formed, A is applied
-//! through its non-zero entries only (see `TransitionRows`).
+//! Conventions (KF-GINS): dr = r_est - r_true, dv = v_est - v_true, C_nb,est = (I - phi x) C_nb,true,
+//! and the sensor states are the corrections to add to the estimates (b_true - b_est).
 
-use super::adaptive::AdaptiveR;
-use super::config::GinsConfig;
+use super::adaptive::{AdaptiveCounts, AdaptiveR};
+use super::config::{AdaptiveMode, GinsConfig};
+pub use super::transition::{Mat21, Vec21, BA, BG, N, PHI, R, SA, SG, V};
+use super::transition::TransitionRows;
 use crate::error::{CoreError, CoreResult};
-use crate::geodesy::earth::{earth_rate_ned, meridian_radius, normal_gravity, prime_vertical_radius, transport_rate_ned, OMEGA_E};
+use crate::geodesy::earth::{meridian_radius, normal_gravity, prime_vertical_radius};
 use crate::ins::imu::ImuSample;
 use crate::ins::mechanization;
 use crate::ins::state::NavState;
 use crate::rotation::{quat_from_rotvec, skew};
-use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
+use std::collections::VecDeque;
 
-pub const N: usize = 21;
-pub type Mat21 = SMatrix<f64, N, N>;
-pub type Vec21 = SVector<f64, N>;
-type Mat3x21 = SMatrix<f64, 3, N>;
+/// Kinds of measurement update (the `kind` column of the update records).
+pub mod kind {
+    pub const POSITION: u8 = 0;
+    pub const VELOCITY: u8 = 1;
+    pub const ZUPT: u8 = 2;
+    pub const ZARU: u8 = 3;
+    pub const NHC: u8 = 4;
+    pub const NAMES: [&str; 5] = ["position", "velocity", "zupt", "zaru", "nhc"];
+}
 
-const R: usize = 0;
-const V: usize = 3;
-const PHI: usize = 6;
-const BG: usize = 9;
-const BA: usize = 12;
-const SG: usize = 15;
-const SA: usize = 18;
+/// What became of an update (the `status` column).
+pub mod status {
+    pub const REJECTED: u8 = 0;
+    pub const ACCEPTED: u8 = 1;
+    /// accepted after a run of rejections that agreed with each other: the covariance was
+    /// inflated to take it
+    pub const RECOVERED: u8 = 2;
+    /// beyond the gate but within the rejection bound: accepted with its R scaled up
+    pub const DOWNWEIGHTED: u8 = 3;
+    pub const NAMES: [&str; 4] = ["rejected", "accepted", "recovered", "downweighted"];
+}
 
 /// Outcome of one measurement update.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct UpdateRecord {
     pub t: f64,
-    /// 0 position, 1 velocity
     pub kind: u8,
-    pub accepted: bool,
+    pub status: u8,
     /// normalised innovation squared z^T S^-1 z
     pub nis: f64,
+    /// innovation (first M components; the rest 0)
     pub innovation: Vector3<f64>,
     /// diagonal of the R used (adaptive or nominal)
     pub r_diag: Vector3<f64>,
+}
+
+impl UpdateRecord {
+    pub fn accepted(&self) -> bool {
+        self.status != status::REJECTED
+    }
+}
+
+/// Interventions the filter made on its own, counted for the run summary.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Events {
+    /// runs of consistent rejected fixes that made the filter inflate P and take them
+    pub recoveries: usize,
+    /// windows of inconsistent innovations (mean NIS too high) that inflated P
+    pub nis_resets: usize,
+    /// heading set from the GNSS course once moving
+    pub heading_resets: usize,
+}
+
+/// Rejected fixes in a row, for the lock-out recovery.
+#[derive(Clone, Debug, Default)]
+struct GateTrack {
+    run: VecDeque<(f64, Vector3<f64>, Vector3<f64>)>, // t, innovation, nominal variance
+}
+
+impl GateTrack {
+    /// The rejected innovations agree with each other: a straight line in time fits each
+    /// axis to within the fixes' own noise (or a quarter of the innovation), which a filter
+    /// that has drifted off consistent fixes produces and scattered outliers do not.
+    /// Returns (innovation now, its rate) from that line.
+    fn consistent(&self) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let n = self.run.len() as f64;
+        if n < 3.0 {
+            return None;
+        }
+        let tm = self.run.iter().map(|r| r.0).sum::<f64>() / n;
+        let stt = self.run.iter().map(|r| (r.0 - tm).powi(2)).sum::<f64>();
+        let zm = self.run.iter().fold(Vector3::zeros(), |a, r| a + r.1) / n;
+        let slope = if stt > 0.0 { self.run.iter().fold(Vector3::zeros(), |a, r| a + r.1 * (r.0 - tm)) / stt } else { Vector3::zeros() };
+        let mut ok = true;
+        for ax in 0..3 {
+            let var_nom = self.run.iter().map(|r| r.2[ax]).sum::<f64>() / n;
+            let res = self.run.iter().map(|r| (r.1[ax] - zm[ax] - slope[ax] * (r.0 - tm)).powi(2)).sum::<f64>() / n;
+            let tol = (3.0 * var_nom.sqrt()).max(0.25 * zm[ax].abs());
+            ok &= res.sqrt() <= tol;
+        }
+        let last = self.run.back().map_or(tm, |r| r.0);
+        if ok { Some((zm + slope * (last - tm), slope)) } else { None }
+    }
+}
+
+/// IMU intervals whose covariance propagation is pending (`cov_interval_s` > 0).
+#[derive(Clone, Copy, Debug)]
+struct CovBlock {
+    dt: f64,
+    dtheta: Vector3<f64>,
+    dvel: Vector3<f64>,
+    mid: NavState,
 }
 
 #[derive(Clone, Debug)]
@@ -55,13 +124,27 @@ pub struct GinsFilter {
     pub sa: Vector3<f64>,
     pub p: Mat21,
     pub t: f64,
-    prev: ImuSample,
+    /// the last compensated interval (coning/sculling history of the next step)
+    pub prev: ImuSample,
     /// last compensated angular rate and specific force [rad/s, m/s^2] (for F and lever arm)
-    w_ib: Vector3<f64>,
-    f_b: Vector3<f64>,
+    pub w_ib: Vector3<f64>,
+    pub f_b: Vector3<f64>,
     adapt_pos: AdaptiveR<3>,
     adapt_vel: AdaptiveR<3>,
     q_white: [f64; 6],
+    block: Option<CovBlock>,
+    gates: [GateTrack; 2],
+    nis_window: VecDeque<f64>,
+    pub events: Events,
+    /// the transition accumulated since it was last reset (smoother nodes), when tracked
+    pub phi_acc: Option<Box<[[f64; N]; N]>>,
+    /// the sum of the corrections fed back since it was last taken (smoother nodes)
+    pub dx_acc: Vec21,
+    /// covariance the filter added on its own (recovery, inflation) since it was last taken:
+    /// process noise for the smoother
+    pub p_added: Mat21,
+    /// every covariance transition applied, when recorded (the smoother's re-run)
+    pub record_transitions: Option<Vec<TransitionRows>>,
 }
 
 impl GinsFilter {
@@ -72,12 +155,14 @@ impl GinsFilter {
         }
         let n = cfg.noise;
         let mut p = Mat21::zeros();
+        let bg0 = if cfg.init_bg_std > 0.0 { cfg.init_bg_std } else { n.gyro_bias_std };
+        let ba0 = if cfg.init_ba_std > 0.0 { cfg.init_ba_std } else { n.accel_bias_std };
         for i in 0..3 {
             p[(R + i, R + i)] = cfg.init_pos_std[i].powi(2);
             p[(V + i, V + i)] = cfg.init_vel_std[i].powi(2);
             p[(PHI + i, PHI + i)] = cfg.init_att_std[i].powi(2);
-            p[(BG + i, BG + i)] = n.gyro_bias_std.powi(2).max(1e-30);
-            p[(BA + i, BA + i)] = n.accel_bias_std.powi(2).max(1e-30);
+            p[(BG + i, BG + i)] = bg0.powi(2).max(1e-30);
+            p[(BA + i, BA + i)] = ba0.powi(2).max(1e-30);
             p[(SG + i, SG + i)] = n.gyro_scale_std.powi(2).max(1e-30);
             p[(SA + i, SA + i)] = n.accel_scale_std.powi(2).max(1e-30);
         }
@@ -93,8 +178,14 @@ impl GinsFilter {
         let g = normal_gravity(nav.llh.x, nav.llh.z);
         let (bg, ba) = (cfg.init_bg, cfg.init_ba);
         Ok(GinsFilter {
-            adapt_pos: AdaptiveR::new(cfg.fading_b, cfg.r_floor_pos).with_relative_floor(cfg.r_floor_rel).with_warmup(cfg.adaptive_warmup),
-            adapt_vel: AdaptiveR::new(cfg.fading_b, cfg.r_floor_vel).with_warmup(cfg.adaptive_warmup),
+            adapt_pos: AdaptiveR::new(cfg.adaptive, cfg.fading_b, cfg.r_floor_pos)
+                .with_relative_floor(cfg.r_floor_rel)
+                .with_relative_cap(cfg.r_cap_rel)
+                .with_warmup(cfg.adaptive_warmup),
+            adapt_vel: AdaptiveR::new(cfg.adaptive, cfg.fading_b, cfg.r_floor_vel)
+                .with_relative_floor(cfg.r_floor_rel)
+                .with_relative_cap(cfg.r_cap_rel)
+                .with_warmup(cfg.adaptive_warmup),
             cfg,
             nav,
             bg,
@@ -107,14 +198,32 @@ impl GinsFilter {
             w_ib: Vector3::zeros(),
             f_b: Vector3::new(0.0, 0.0, -g),
             q_white,
+            block: None,
+            gates: [GateTrack::default(), GateTrack::default()],
+            nis_window: VecDeque::new(),
+            events: Events::default(),
+            phi_acc: None,
+            dx_acc: Vec21::zeros(),
+            p_added: Mat21::zeros(),
+            record_transitions: None,
         })
+    }
+
+    /// What the position and velocity R estimators did.
+    pub fn adaptive_counts(&self) -> [AdaptiveCounts; 2] {
+        [self.adapt_pos.counts(), self.adapt_vel.counts()]
     }
 
     pub fn adaptive_fallbacks(&self) -> (usize, usize) {
         (self.adapt_pos.fallbacks, self.adapt_vel.fallbacks)
     }
 
-    /// Propagates state and covariance over one raw IMU interval ending at `imu.t`.
+    pub fn q_white(&self) -> &[f64; 6] {
+        &self.q_white
+    }
+
+    /// Propagates the state over one raw IMU interval ending at `imu.t`; the covariance
+    /// follows at once or, with `cov_interval_s`, once per block of intervals.
     pub fn propagate(&mut self, imu: &ImuSample) {
         let dt = imu.dt;
         if dt <= 0.0 {
@@ -128,114 +237,51 @@ impl GinsFilter {
         self.w_ib = c.dtheta / dt;
         self.f_b = c.dvel / dt;
         self.t = imu.t;
-        self.propagate_cov(&before, dt);
+        let interval = self.cfg.cov_interval_s;
+        if interval <= 0.0 {
+            let a = TransitionRows::new(&before, dt, &self.w_ib, &self.f_b, self.cfg.noise.corr_time);
+            self.apply_transition(&a);
+            return;
+        }
+        let b = self.block.get_or_insert(CovBlock { dt: 0.0, dtheta: Vector3::zeros(), dvel: Vector3::zeros(), mid: before });
+        if b.dt < 0.5 * interval && b.dt + dt >= 0.5 * interval {
+            b.mid = before;
+        }
+        b.dt += dt;
+        b.dtheta += c.dtheta;
+        b.dvel += c.dvel;
+        if b.dt >= interval * (1.0 - 1e-9) {
+            self.flush_cov();
+        }
     }
 
-    /// P <- Phi P Phi^T + Q dt with Phi = I + F dt, in blocks (see module doc).
-    fn propagate_cov(&mut self, s: &NavState, dt: f64) {
-        let lat = s.llh.x;
-        let h = s.llh.z;
-        let v = s.v_ned;
-        let rm = meridian_radius(lat);
-        let rn = prime_vertical_radius(lat);
-        let rmh = rm + h;
-        let rnh = rn + h;
-        let g = normal_gravity(lat, h);
-        let (sl, cl) = lat.sin_cos();
-        let tl = sl / cl;
-        let sec2 = 1.0 / (cl * cl);
-        let we = OMEGA_E;
-        let c_nb = s.c_nb();
-        let wie = earth_rate_ned(lat);
-        let wen = transport_rate_ned(lat, h, &v);
-        let (vn, ve, vd) = (v.x, v.y, v.z);
+    /// Brings the covariance up to the filter's time (before an update or a snapshot).
+    pub fn flush_cov(&mut self) {
+        if let Some(b) = self.block.take() {
+            if b.dt > 0.0 {
+                let a = TransitionRows::new(&b.mid, b.dt, &(b.dtheta / b.dt), &(b.dvel / b.dt), self.cfg.noise.corr_time);
+                self.apply_transition(&a);
+            }
+        }
+    }
 
-        let f_rr = Matrix3::new(
-            -vd / rmh, 0.0, vn / rmh,
-            ve * tl / rnh, -(vd + vn * tl) / rnh, ve / rnh,
-            0.0, 0.0, 0.0,
-        );
-        let f_vr = Matrix3::new(
-            -2.0 * ve * we * cl / rmh - ve * ve * sec2 / (rmh * rnh), 0.0, vn * vd / (rmh * rmh) - ve * ve * tl / (rnh * rnh),
-            2.0 * we * (vn * cl - vd * sl) / rmh + vn * ve * sec2 / (rmh * rnh), 0.0, (ve * vd + vn * ve * tl) / (rnh * rnh),
-            2.0 * we * ve * sl / rmh, 0.0, -ve * ve / (rnh * rnh) - vn * vn / (rmh * rmh) + 2.0 * g / ((rm * rn).sqrt() + h),
-        );
-        let f_vv = Matrix3::new(
-            vd / rmh, -2.0 * (we * sl + ve * tl / rnh), vn / rmh,
-            2.0 * we * sl + ve * tl / rnh, (vd + vn * tl) / rnh, 2.0 * we * cl + ve / rnh,
-            -2.0 * vn / rmh, -2.0 * (we * cl + ve / rnh), 0.0,
-        );
-        let f_pr = Matrix3::new(
-            -we * sl / rmh, 0.0, ve / (rnh * rnh),
-            0.0, 0.0, -vn / (rmh * rmh),
-            -we * cl / rmh - ve * sec2 / (rmh * rnh), 0.0, -ve * tl / (rnh * rnh),
-        );
-        let f_pv = Matrix3::new(0.0, 1.0 / rnh, 0.0, -1.0 / rmh, 0.0, 0.0, 0.0, -tl / rnh, 0.0);
-        let f_vphi = skew(&(c_nb * self.f_b));
-        let f_pp = -skew(&(wie + wen));
+    fn apply_transition(&mut self, a: &TransitionRows) {
+        a.propagate(&mut self.p, &self.q_white);
+        if let Some(phi) = self.phi_acc.as_mut() {
+            a.premultiply(phi);
+        }
+        if let Some(v) = self.record_transitions.as_mut() {
+            v.push(*a);
+        }
+    }
 
-        let a = TransitionRows {
-            rr: f_rr * dt,
-            rv: dt,
-            vr: f_vr * dt,
-            vv: f_vv * dt,
-            vphi: f_vphi * dt,
-            pr: f_pr * dt,
-            pv: f_pv * dt,
-            pp: f_pp * dt,
-            cdt: c_nb * dt,
-            f_b: self.f_b,
-            w_ib: self.w_ib,
-        };
-        let d = 1.0 - dt / self.cfg.noise.corr_time;
-
-        // P <- Phi P Phi^T without forming Phi: the rows of W = Phi P are P's rows plus A times
-        // them (P is symmetric, so its rows are its contiguous columns); then N_aa = W_a Phi_a^T
-        // the same way on the columns of W_a. A's element sparsity cuts the work of the dense
-        // block product by half, and every inner loop is a fixed-length axpy.
-        let pc: &[[f64; N]; N] = &self.p.data.0;
-        let mut w = [[0.0f64; N]; 9]; // rows 0..9 of W
-        w.copy_from_slice(&pc[..9]);
-        a.add_times(&mut w, pc);
-        let mut wt = [[0.0f64; 9]; N]; // wt[j] = column j of W_a
-        for (i, row) in w.iter().enumerate() {
-            for (j, v) in row.iter().enumerate() {
-                wt[j][i] = *v;
-            }
-        }
-        let mut ncols = [[0.0f64; 9]; 9]; // columns of N_aa
-        ncols.copy_from_slice(&wt[..9]);
-        a.add_times(&mut ncols, &wt);
-        // write back in place: P_aa = sym(N_aa) + Q_aa, P_ab = d W_ab, P_bb = d^2 P_bb + Q_bb.
-        // The white noise on dv and phi is isotropic, so rotating it to n leaves it q I.
-        let q = &self.q_white;
-        for c in 0..3 {
-            ncols[V + c][V + c] += q[0] * dt;
-            ncols[PHI + c][PHI + c] += q[1] * dt;
-        }
-        let pm = &mut self.p.data.0;
-        for k in 0..9 {
-            for i in 0..=k {
-                let v = 0.5 * (ncols[k][i] + ncols[i][k]);
-                pm[k][i] = v;
-                pm[i][k] = v;
-            }
-        }
-        for c in 9..N {
-            for i in 0..9 {
-                let v = d * wt[c][i];
-                pm[c][i] = v;
-                pm[i][c] = v;
-            }
-            for i in 9..N {
-                pm[c][i] *= d * d;
-            }
-        }
+    /// Sets the 12 sensor-error estimates [bg rad/s, ba m/s^2, sg, sa].
+    pub fn set_sensors(&mut self, s: &[f64; 12]) {
         for i in 0..3 {
-            pm[BG + i][BG + i] += q[2] * dt;
-            pm[BA + i][BA + i] += q[3] * dt;
-            pm[SG + i][SG + i] += q[4] * dt;
-            pm[SA + i][SA + i] += q[5] * dt;
+            self.bg[i] = s[i];
+            self.ba[i] = s[3 + i];
+            self.sg[i] = s[6 + i];
+            self.sa[i] = s[9 + i];
         }
     }
 
@@ -250,11 +296,10 @@ impl GinsFilter {
         let lever_n = c_nb * self.cfg.lever_arm;
         let d = self.nav.llh - llh_gnss;
         let z = Vector3::new(d.x * rmh, d.y * rnh * lat.cos(), -d.z) + lever_n;
-        let mut hm = Mat3x21::zeros();
+        let mut hm = SMatrix::<f64, 3, N>::zeros();
         hm.fixed_view_mut::<3, 3>(0, R).copy_from(&Matrix3::identity());
         hm.fixed_view_mut::<3, 3>(0, PHI).copy_from(&skew(&lever_n));
-        let rec = self.update(z, &hm, r_ned, 0);
-        rec
+        self.update(z, &hm, r_ned, kind::POSITION)
     }
 
     /// Velocity update: z = v_INS(antenna) - v_GNSS (NED, m/s).
@@ -262,74 +307,185 @@ impl GinsFilter {
         let c_nb = self.nav.c_nb();
         let l = self.cfg.lever_arm;
         let lat = self.nav.llh.x;
-        let win = earth_rate_ned(lat) + transport_rate_ned(lat, self.nav.llh.z, &self.nav.v_ned);
+        let win = crate::geodesy::earth::earth_rate_ned(lat) + crate::geodesy::earth::transport_rate_ned(lat, self.nav.llh.z, &self.nav.v_ned);
         let lever_v = c_nb * self.w_ib.cross(&l) - win.cross(&(c_nb * l));
         let z = self.nav.v_ned + lever_v - v_gnss;
-        let mut hm = Mat3x21::zeros();
+        let mut hm = SMatrix::<f64, 3, N>::zeros();
         hm.fixed_view_mut::<3, 3>(0, V).copy_from(&Matrix3::identity());
         let h_phi = -skew(&win) * skew(&(c_nb * l)) - skew(&(c_nb * l.cross(&self.w_ib)));
         hm.fixed_view_mut::<3, 3>(0, PHI).copy_from(&h_phi);
         hm.fixed_view_mut::<3, 3>(0, BG).copy_from(&(-c_nb * skew(&l)));
         hm.fixed_view_mut::<3, 3>(0, SG).copy_from(&(-c_nb * skew(&l) * Matrix3::from_diagonal(&self.w_ib)));
-        self.update(z, &hm, r_ned, 1)
+        self.update(z, &hm, r_ned, kind::VELOCITY)
     }
 
-    fn update(&mut self, z: Vector3<f64>, hm: &Mat3x21, r_nom: &Matrix3<f64>, kind: u8) -> UpdateRecord {
-        let pht = self.p * hm.transpose(); // 21x3
+    /// A GNSS update (position or velocity, M = 3): adaptive R, the gate, and the recovery
+    /// from a lock-out.
+    fn update(&mut self, z: Vector3<f64>, hm: &SMatrix<f64, 3, N>, r_nom: &Matrix3<f64>, k: u8) -> UpdateRecord {
+        self.flush_cov();
+        let pht = self.p * hm.transpose();
         let hph = hm * pht;
-        let r = if self.cfg.adaptive {
-            let ad = if kind == 0 { &mut self.adapt_pos } else { &mut self.adapt_vel };
-            ad.estimate(&z, &hph, r_nom)
-        } else {
-            *r_nom
+        let r = match k {
+            kind::POSITION => self.adapt_pos.before_update(&z, &hph, r_nom),
+            _ => self.adapt_vel.before_update(&z, &hph, r_nom),
         };
+        let mut rec = UpdateRecord { t: self.t, kind: k, status: status::REJECTED, nis: f64::NAN, innovation: z, r_diag: r.diagonal() };
         let s = hph + r;
-        let mut rec = UpdateRecord { t: self.t, kind, accepted: false, nis: f64::NAN, innovation: z, r_diag: r.diagonal() };
-        let s_inv = match s.try_inverse() {
-            Some(v) => v,
-            None => return rec,
-        };
+        let Some(s_inv) = s.try_inverse() else { return rec };
         let nis = (z.transpose() * s_inv * z)[(0, 0)];
         rec.nis = nis;
-        if !nis.is_finite() || (self.cfg.gate_chi2 > 0.0 && nis > self.cfg.gate_chi2) {
+        if !nis.is_finite() {
             return rec;
         }
-        let k = pht * s_inv; // 21x3
-        let dx: Vec21 = k * z;
-        // Joseph form: P = (I - K H) P (I - K H)^T + K R K^T
-        let ikh = Mat21::identity() - k * hm;
-        let mut p = ikh * self.p * ikh.transpose() + k * r * k.transpose();
+        let gi = k as usize;
+        let gate = self.cfg.gate;
+        if gate.chi2 > 0.0 && nis > gate.chi2 && nis <= gate.reject_chi2 {
+            // larger than the model expects but not absurd: the fix is taken with its R scaled
+            // so that its NIS is the gate's (IGG-III-style down-weighting), not thrown away
+            self.gates[gi].run.clear();
+            let r_dw = r * (nis / gate.chi2);
+            let rec = self.apply_update(&z, hm, &r_dw, r_nom, k);
+            // the record keeps the NIS the fix had before its R was scaled
+            return UpdateRecord { status: if rec.accepted() { status::DOWNWEIGHTED } else { rec.status }, nis, ..rec };
+        }
+        if gate.chi2 > 0.0 && nis > gate.chi2 {
+            let tr = &mut self.gates[gi];
+            tr.run.push_back((self.t, z, r_nom.diagonal()));
+            let keep = gate.recover_after.max(3);
+            while tr.run.len() > keep {
+                tr.run.pop_front();
+            }
+            if gate.recover_after == 0 || tr.run.len() < gate.recover_after {
+                return rec;
+            }
+            let Some((z_now, rate)) = tr.consistent() else { return rec };
+            // the fixes agree with each other, not with the filter: the filter has drifted
+            // off them. Widen its position (or velocity) uncertainty to what the fixes say.
+            let b0 = if k == kind::POSITION { R } else { V };
+            for i in 0..3 {
+                let add = z_now[i] * z_now[i];
+                self.p[(b0 + i, b0 + i)] += add;
+                self.p_added[(b0 + i, b0 + i)] += add;
+                if k == kind::POSITION {
+                    self.p[(V + i, V + i)] += rate[i] * rate[i];
+                    self.p_added[(V + i, V + i)] += rate[i] * rate[i];
+                }
+            }
+            tr.run.clear();
+            self.events.recoveries += 1;
+            self.nis_window.clear();
+            let rec2 = self.apply_update(&z, hm, &r, r_nom, k);
+            return UpdateRecord { status: status::RECOVERED, ..rec2 };
+        }
+        self.gates[gi].run.clear();
+        let rec = self.apply_update(&z, hm, &r, r_nom, k);
+        if k == kind::POSITION && gate.nis_reset > 0.0 {
+            self.nis_window.push_back(rec.nis / 3.0);
+            if self.nis_window.len() > gate.nis_window {
+                self.nis_window.pop_front();
+            }
+            if self.nis_window.len() == gate.nis_window {
+                let mean = self.nis_window.iter().sum::<f64>() / gate.nis_window as f64;
+                if mean > gate.nis_reset {
+                    // innovations persistently larger than the filter expects: its navigation
+                    // covariance is too small; scale it by the excess (a fading-memory step)
+                    for i in 0..9 {
+                        for j in 0..N {
+                            self.p[(i, j)] *= mean.sqrt();
+                            self.p[(j, i)] *= mean.sqrt();
+                        }
+                    }
+                    self.nis_window.clear();
+                    self.events.nis_resets += 1;
+                }
+            }
+        }
+        rec
+    }
+
+    /// The Kalman update itself (Joseph form, feedback, reset), with the given R; feeds the
+    /// residual form of the adaptive R.
+    fn apply_update<const M: usize>(&mut self, z: &SVector<f64, M>, hm: &SMatrix<f64, M, N>, r: &SMatrix<f64, M, M>, r_nom: &SMatrix<f64, M, M>, k: u8) -> UpdateRecord {
+        self.flush_cov();
+        let pht = self.p * hm.transpose();
+        let hph = hm * pht;
+        let s = hph + r;
+        let mut rec = UpdateRecord { t: self.t, kind: k, status: status::REJECTED, nis: f64::NAN, innovation: pad3(z), r_diag: pad3(&r.diagonal()) };
+        let Some(s_inv) = s.try_inverse() else { return rec };
+        rec.nis = (z.transpose() * s_inv * z)[(0, 0)];
+        if !rec.nis.is_finite() {
+            return rec;
+        }
+        let kg = pht * s_inv;
+        let dx: Vec21 = kg * z;
+        let ikh = Mat21::identity() - kg * hm;
+        let mut p = ikh * self.p * ikh.transpose() + kg * r * kg.transpose();
         p = 0.5 * (p + p.transpose());
+        if self.cfg.adaptive == AdaptiveMode::Residual && M == 3 && (k == kind::POSITION || k == kind::VELOCITY) {
+            let e = z - hm * dx;
+            let hph_post = hm * p * hm.transpose();
+            let (e3, h3, r3) = (to3(&e), to33(&hph_post), to33(r_nom));
+            if k == kind::POSITION {
+                self.adapt_pos.after_update(&e3, &h3, &r3);
+            } else {
+                self.adapt_vel.after_update(&e3, &h3, &r3);
+            }
+        }
         self.p = p;
         self.feedback(&dx);
-        rec.accepted = true;
+        rec.status = status::ACCEPTED;
         rec
+    }
+
+    /// An update that is not gated or adapted (the vehicle constraints).
+    pub fn update_constraint<const M: usize>(&mut self, z: &SVector<f64, M>, hm: &SMatrix<f64, M, N>, r: &SMatrix<f64, M, M>, k: u8) -> UpdateRecord {
+        self.apply_update(z, hm, r, r, k)
     }
 
     /// Closed-loop correction of the navigation state and sensor errors; the error state is
     /// then zero again (reset).
-    fn feedback(&mut self, dx: &Vec21) {
-        let lat = self.nav.llh.x;
-        let h = self.nav.llh.z;
-        let rmh = meridian_radius(lat) + h;
-        let rnh = prime_vertical_radius(lat) + h;
-        let dr = dx.fixed_rows::<3>(R);
-        self.nav.llh.x -= dr[0] / rmh;
-        self.nav.llh.y -= dr[1] / (rnh * lat.cos());
-        self.nav.llh.z += dr[2];
-        self.nav.v_ned -= dx.fixed_rows::<3>(V).into_owned();
-        let phi: Vector3<f64> = dx.fixed_rows::<3>(PHI).into_owned();
-        self.nav.q_nb = quat_from_rotvec(&phi) * self.nav.q_nb;
-        self.nav.q_nb.renormalize();
+    pub fn feedback(&mut self, dx: &Vec21) {
+        self.dx_acc += dx;
+        self.nav = corrected(&self.nav, dx);
         self.bg += dx.fixed_rows::<3>(BG).into_owned();
         self.ba += dx.fixed_rows::<3>(BA).into_owned();
         self.sg += dx.fixed_rows::<3>(SG).into_owned();
         self.sa += dx.fixed_rows::<3>(SA).into_owned();
     }
 
+    /// Sets the heading [rad] (e.g. from the GNSS course once moving), turning the velocity
+    /// with it, and restarts the heading's uncertainty at `std` [rad] with no correlations.
+    pub fn reset_heading(&mut self, yaw: f64, std: f64) {
+        self.flush_cov();
+        let e = self.nav.euler();
+        let dpsi = yaw - e.z;
+        let rz = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), dpsi);
+        self.nav.q_nb = rz * self.nav.q_nb;
+        self.nav.v_ned = rz * self.nav.v_ned;
+        let i = PHI + 2;
+        for j in 0..N {
+            self.p[(i, j)] = 0.0;
+            self.p[(j, i)] = 0.0;
+        }
+        self.p[(i, i)] = std * std;
+        self.events.heading_resets += 1;
+    }
+
     /// Standard deviations of the 21 error states.
     pub fn std(&self) -> Vec21 {
         Vec21::from_iterator((0..N).map(|i| self.p[(i, i)].max(0.0).sqrt()))
+    }
+
+    /// The 12 sensor-error estimates [bg rad/s, ba m/s^2, sg, sa].
+    pub fn sensors(&self) -> [f64; 12] {
+        let mut s = [0.0; 12];
+        for i in 0..3 {
+            s[i] = self.bg[i];
+            s[3 + i] = self.ba[i];
+            s[6 + i] = self.sg[i];
+            s[9 + i] = self.sa[i];
+        }
+        s
     }
 
     /// Cheap per-epoch check: a non-finite entry anywhere in P reaches its diagonal within one
@@ -345,74 +501,174 @@ impl GinsFilter {
     }
 }
 
-/// The dr, dv, phi rows of A = Phi - I = F dt, by blocks. `add_times` knows which entries
-/// of each block are structurally zero (e.g. F_rr, F_pv) and skips them.
-struct TransitionRows {
-    rr: Matrix3<f64>,
-    rv: f64, // dt I
-    vr: Matrix3<f64>,
-    vv: Matrix3<f64>,
-    vphi: Matrix3<f64>, // skew
-    pr: Matrix3<f64>,
-    pv: Matrix3<f64>,
-    pp: Matrix3<f64>, // skew
-    /// C_nb dt: dv <- b_a + diag(f) s_a, phi <- -(b_g + diag(w) s_g)
-    cdt: Matrix3<f64>,
-    f_b: Vector3<f64>,
-    w_ib: Vector3<f64>,
+/// The navigation state corrected by an error-state estimate (dr, dv, phi of `dx`).
+pub fn corrected(nav: &NavState, dx: &Vec21) -> NavState {
+    let lat = nav.llh.x;
+    let h = nav.llh.z;
+    let rmh = meridian_radius(lat) + h;
+    let rnh = prime_vertical_radius(lat) + h;
+    let mut out = *nav;
+    out.llh.x -= dx[R] / rmh;
+    out.llh.y -= dx[R + 1] / (rnh * lat.cos());
+    out.llh.z += dx[R + 2];
+    out.v_ned -= dx.fixed_rows::<3>(V).into_owned();
+    let phi: Vector3<f64> = dx.fixed_rows::<3>(PHI).into_owned();
+    out.q_nb = quat_from_rotvec(&phi) * out.q_nb;
+    out.q_nb.renormalize();
+    out
 }
 
-const NZ_RR: [(usize, usize); 5] = [(0, 0), (0, 2), (1, 0), (1, 1), (1, 2)];
-const NZ_VR: [(usize, usize); 6] = [(0, 0), (0, 2), (1, 0), (1, 2), (2, 0), (2, 2)];
-const NZ_VV: [(usize, usize); 8] = [(0, 0), (0, 1), (0, 2), (1, 0), (1, 1), (1, 2), (2, 0), (2, 1)];
-const NZ_SKEW: [(usize, usize); 6] = [(0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1)];
-const NZ_PR: [(usize, usize); 5] = [(0, 0), (0, 2), (1, 2), (2, 0), (2, 2)];
-const NZ_PV: [(usize, usize); 3] = [(0, 1), (1, 0), (2, 1)];
+fn pad3<const M: usize>(v: &SVector<f64, M>) -> Vector3<f64> {
+    let mut o = Vector3::zeros();
+    for i in 0..M.min(3) {
+        o[i] = v[i];
+    }
+    o
+}
 
-impl TransitionRows {
-    /// dst[k] += sum_j A[k][j] src[j] for the nine rows k of dr, dv, phi; `src` holds the 21
-    /// rows j (each of length L) that A multiplies.
-    #[inline(always)]
-    fn add_times<const L: usize>(&self, dst: &mut [[f64; L]], src: &[[f64; L]]) {
-        #[inline(always)]
-        fn sparse<const L: usize, const K: usize>(
-            dst: &mut [[f64; L]], r0: usize, m: &Matrix3<f64>, nz: &[(usize, usize); K], src: &[[f64; L]], c0: usize,
-        ) {
-            for &(r, c) in nz {
-                axpy(&mut dst[r0 + r], m[(r, c)], &src[c0 + c]);
-            }
-        }
-        sparse(dst, R, &self.rr, &NZ_RR, src, R);
-        for r in 0..3 {
-            axpy(&mut dst[R + r], self.rv, &src[V + r]);
-        }
-        sparse(dst, V, &self.vr, &NZ_VR, src, R);
-        sparse(dst, V, &self.vv, &NZ_VV, src, V);
-        sparse(dst, V, &self.vphi, &NZ_SKEW, src, PHI);
-        sparse(dst, PHI, &self.pr, &NZ_PR, src, R);
-        sparse(dst, PHI, &self.pv, &NZ_PV, src, V);
-        sparse(dst, PHI, &self.pp, &NZ_SKEW, src, PHI);
-        // sensor errors enter through C_nb only: combine bias and scale rows first
-        let mut ua = [[0.0f64; L]; 3];
-        let mut ug = [[0.0f64; L]; 3];
-        for c in 0..3 {
-            ua[c] = src[BA + c];
-            axpy(&mut ua[c], self.f_b[c], &src[SA + c]);
-            ug[c] = src[BG + c];
-            axpy(&mut ug[c], self.w_ib[c], &src[SG + c]);
-        }
-        for c in 0..3 {
-            for r in 0..3 {
-                axpy(&mut dst[V + r], self.cdt[(r, c)], &ua[c]);
-                axpy(&mut dst[PHI + r], -self.cdt[(r, c)], &ug[c]);
-            }
+fn to3<const M: usize>(v: &SVector<f64, M>) -> Vector3<f64> {
+    pad3(v)
+}
+
+fn to33<const M: usize>(m: &SMatrix<f64, M, M>) -> Matrix3<f64> {
+    let mut o = Matrix3::zeros();
+    for i in 0..M.min(3) {
+        for j in 0..M.min(3) {
+            o[(i, j)] = m[(i, j)];
         }
     }
+    o
 }
 
-#[inline(always)]
-fn axpy<const L: usize>(y: &mut [f64; L], a: f64, x: &[f64; L]) {
-    for i in 0..L {
-        y[i] += a * x[i];
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::filter::config::ImuNoise;
+
+    fn noise() -> ImuNoise {
+        ImuNoise { arw: 1e-4, vrw: 1e-3, gyro_bias_std: 1e-4, accel_bias_std: 1e-2, gyro_scale_std: 1e-3, accel_scale_std: 1e-3, corr_time: 3600.0 }
+    }
+
+    fn at_rest(cfg: GinsConfig) -> GinsFilter {
+        let nav = NavState::new(Vector3::new(0.6, 1.9, 50.0), Vector3::zeros(), Vector3::zeros());
+        GinsFilter::new(cfg, nav, 0.0).unwrap()
+    }
+
+    fn step(kf: &mut GinsFilter, n: usize) {
+        let g = normal_gravity(kf.nav.llh.x, kf.nav.llh.z);
+        for _ in 0..n {
+            let t = kf.t + 0.01;
+            kf.propagate(&ImuSample { t, dt: 0.01, dtheta: Vector3::zeros(), dvel: Vector3::new(0.0, 0.0, -g * 0.01) });
+        }
+    }
+
+    #[test]
+    fn joseph_update_keeps_p_symmetric_positive_definite() {
+        let mut kf = at_rest(GinsConfig::with_noise(noise()));
+        step(&mut kf, 100);
+        let fix = kf.nav.llh + Vector3::new(1e-7, -2e-7, 0.5);
+        let rec = kf.update_position(&fix, &Matrix3::identity());
+        assert!(rec.accepted());
+        assert_eq!((kf.p - kf.p.transpose()).abs().max(), 0.0);
+        assert!(kf.p.cholesky().is_some());
+    }
+
+    #[test]
+    fn gate_rejects_an_outlier_and_recovers_from_a_lock_out() {
+        let mut cfg = GinsConfig::with_noise(noise());
+        cfg.adaptive = AdaptiveMode::Off;
+        cfg.gate.reject_chi2 = cfg.gate.chi2; // reject everything beyond the gate
+        cfg.init_pos_std = Vector3::new(0.01, 0.01, 0.01);
+        cfg.init_vel_std = Vector3::new(0.01, 0.01, 0.01);
+        let mut kf = at_rest(cfg);
+        let r = Matrix3::identity() * 1e-4;
+        step(&mut kf, 10);
+        let truth = kf.nav.llh;
+        // one 5 m outlier: rejected, the filter keeps its state
+        let rec = kf.update_position(&(truth + Vector3::new(5.0 / 6.37e6, 0.0, 0.0)), &r);
+        assert_eq!(rec.status, status::REJECTED);
+        // the fixes jump 2 m and stay there (the filter was wrong): after a run of consistent
+        // rejections the filter inflates and takes them
+        let moved = truth + Vector3::new(2.0 / 6.37e6, 0.0, 0.0);
+        let mut statuses = vec![];
+        for _ in 0..8 {
+            step(&mut kf, 25);
+            statuses.push(kf.update_position(&moved, &r).status);
+        }
+        assert_eq!(&statuses[..4], &[status::REJECTED; 4]);
+        assert_eq!(statuses[4], status::RECOVERED);
+        assert!(statuses[5..].iter().all(|s| *s == status::ACCEPTED), "{statuses:?}");
+        assert_eq!(kf.events.recoveries, 1);
+        assert!(((kf.nav.llh.x - moved.x) * 6.37e6).abs() < 0.05);
+    }
+
+    #[test]
+    fn fixes_a_little_beyond_the_gate_are_down_weighted_not_rejected() {
+        let mut cfg = GinsConfig::with_noise(noise());
+        cfg.adaptive = AdaptiveMode::Off;
+        cfg.init_pos_std = Vector3::new(0.01, 0.01, 0.01);
+        cfg.init_vel_std = Vector3::new(0.01, 0.01, 0.01);
+        let mut kf = at_rest(cfg);
+        let r = Matrix3::identity() * 1e-4;
+        let truth = kf.nav.llh;
+        // 8 cm against ~1.4 cm of innovation std: NIS ~ 32, beyond 16.27, within 162.7
+        let rec = kf.update_position(&(truth + Vector3::new(0.08 / 6.37e6, 0.0, 0.0)), &r);
+        assert_eq!(rec.status, status::DOWNWEIGHTED);
+        assert!((rec.r_diag.x - 1e-4 * rec.nis / 16.27).abs() < 1e-9, "R scaled by NIS/gate");
+        // 50 cm is an outlier
+        let rec = kf.update_position(&(truth + Vector3::new(0.5 / 6.37e6, 0.0, 0.0)), &r);
+        assert_eq!(rec.status, status::REJECTED);
+    }
+
+    #[test]
+    fn scattered_outliers_do_not_trigger_a_recovery() {
+        let mut cfg = GinsConfig::with_noise(noise());
+        cfg.adaptive = AdaptiveMode::Off;
+        cfg.gate.reject_chi2 = cfg.gate.chi2;
+        cfg.init_pos_std = Vector3::new(0.01, 0.01, 0.01);
+        cfg.init_vel_std = Vector3::new(0.01, 0.01, 0.01);
+        let mut kf = at_rest(cfg);
+        let r = Matrix3::identity() * 1e-4;
+        let truth = kf.nav.llh;
+        for i in 0..10 {
+            step(&mut kf, 25);
+            let jump = if i % 2 == 0 { 8.0 } else { -6.0 };
+            assert_eq!(kf.update_position(&(truth + Vector3::new(jump / 6.37e6, 0.0, 0.0)), &r).status, status::REJECTED);
+        }
+        assert_eq!(kf.events.recoveries, 0);
+    }
+
+    #[test]
+    fn heading_reset_turns_attitude_and_velocity_and_clears_correlations() {
+        let mut kf = at_rest(GinsConfig::with_noise(noise()));
+        kf.nav.v_ned = Vector3::new(1.0, 0.0, 0.0);
+        kf.p[(PHI + 2, V)] = 0.1;
+        kf.p[(V, PHI + 2)] = 0.1;
+        kf.reset_heading(std::f64::consts::FRAC_PI_2, 0.2);
+        assert!((kf.nav.euler().z - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        assert!((kf.nav.v_ned - Vector3::new(0.0, 1.0, 0.0)).norm() < 1e-12);
+        assert_eq!(kf.p[(PHI + 2, V)], 0.0);
+        assert!((kf.p[(PHI + 2, PHI + 2)] - 0.04).abs() < 1e-15);
+    }
+
+    #[test]
+    fn block_covariance_propagation_is_close_to_per_sample() {
+        let mut a = at_rest(GinsConfig::with_noise(noise()));
+        let mut cfg = GinsConfig::with_noise(noise());
+        cfg.cov_interval_s = 0.05;
+        let mut b = at_rest(cfg);
+        for kf in [&mut a, &mut b] {
+            kf.nav.v_ned = Vector3::new(10.0, 2.0, 0.0);
+            let g = normal_gravity(kf.nav.llh.x, kf.nav.llh.z);
+            for k in 0..500 {
+                let t = kf.t + 0.01;
+                let turn = 0.2 * (k as f64 * 0.01).sin();
+                kf.propagate(&ImuSample { t, dt: 0.01, dtheta: Vector3::new(0.0, 0.0, turn * 0.01), dvel: Vector3::new(0.5 * 0.01, turn * 10.0 * 0.01, -g * 0.01) });
+            }
+            kf.flush_cov();
+        }
+        let rel = (0..9).map(|i| ((a.p[(i, i)] - b.p[(i, i)]) / a.p[(i, i)]).abs()).fold(0.0, f64::max);
+        assert!(rel < 0.02, "largest relative difference of the nav variances {rel}");
+        assert_eq!(a.nav, b.nav, "the mechanization does not depend on the covariance interval");
     }
 }

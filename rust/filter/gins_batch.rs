@@ -1,31 +1,84 @@
 //! Whole-log GNSS/INS processing: IMU increments and GNSS fixes in as flat arrays, the
-//! trajectory, its uncertainty and every update's record out. GNSS epochs that fall inside an
-//! IMU interval split it, so each update happens at the fix's own time.
+//! trajectory, its uncertainty and every update's record out; optionally the RTS-smoothed
+//! trajectory at the same epochs. GNSS epochs that fall inside an IMU interval split it, so
+//! each update happens at the fix's own time.
 
 use super::config::GinsConfig;
-use super::gins::{GinsFilter, UpdateRecord};
-use super::sequencer::{Fix, Sequencer};
+use super::gins::{Events, GinsFilter, UpdateRecord};
+use super::sequencer::{ConstraintCounts, Fix, Sequencer};
+use super::smoother::{self, NodeStore, SmoothedEpoch};
 use crate::error::{data_err, ensure_finite, ensure_increasing, CoreError, CoreResult};
 use crate::ins::state::NavState;
+use std::path::PathBuf;
 
 pub const IMU_COLS: usize = 7; // t, dtheta xyz [rad], dvel xyz [m/s] (body FRD)
 pub const GNSS_COLS: usize = 7; // t, lat rad, lon rad, h m, std N E D [m]
 pub const GNSS_VEL_COLS: usize = 7; // t, vN vE vD [m/s], std N E D [m/s]
 pub const NAV_COLS: usize = 10; // t, lat, lon, h, vN, vE, vD, roll, pitch, yaw
 pub const STD_COLS: usize = 21;
+pub const SENSOR_COLS: usize = 12; // bg xyz rad/s, ba xyz m/s^2, sg xyz, sa xyz
+pub const UPDATE_COLS: usize = 10; // t, kind, status, nis, innovation xyz, R diagonal xyz
+
+/// Rows of navigation, error-state std and sensor estimates at the output epochs.
+#[derive(Clone, Debug, Default)]
+pub struct Track {
+    pub nav: Vec<f64>,
+    pub std: Vec<f64>,
+    pub sensors: Vec<f64>,
+}
+
+impl Track {
+    fn reserve(&mut self, n: usize) {
+        self.nav.reserve(n * NAV_COLS);
+        self.std.reserve(n * STD_COLS);
+        self.sensors.reserve(n * SENSOR_COLS);
+    }
+
+    fn push(&mut self, t: f64, nav: &NavState, std: &[f64], sensors: &[f64; 12]) {
+        let e = nav.euler();
+        self.nav.extend_from_slice(&[t, nav.llh.x, nav.llh.y, nav.llh.z, nav.v_ned.x, nav.v_ned.y, nav.v_ned.z, e.x, e.y, e.z]);
+        self.std.extend_from_slice(std);
+        self.sensors.extend_from_slice(sensors);
+    }
+
+    fn push_smoothed(&mut self, s: &SmoothedEpoch) {
+        self.push(s.t, &s.nav, s.std.as_slice(), &s.sensors);
+    }
+
+    pub fn len(&self) -> usize {
+        self.nav.len() / NAV_COLS
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.nav.is_empty()
+    }
+}
 
 #[derive(Clone, Debug, Default)]
 pub struct BatchOutput {
-    pub nav: Vec<f64>,
-    pub std: Vec<f64>,
-    /// [bg xyz rad/s, ba xyz m/s^2, sg xyz, sa xyz] per output epoch
-    pub sensors: Vec<f64>,
+    pub forward: Track,
+    /// the RTS-smoothed solution at the same epochs (when asked for)
+    pub smoothed: Option<Track>,
+    /// the smoothed solution at every update epoch (when smoothing)
+    pub smoothed_nodes: Option<Track>,
     pub updates: Vec<UpdateRecord>,
-    pub fallbacks_pos: usize,
-    pub fallbacks_vel: usize,
+    /// what the adaptive R did, position and velocity
+    pub adaptive: [super::adaptive::AdaptiveCounts; 2],
     /// IMU intervals longer than 5x the median (propagated through, counted)
     pub gaps: usize,
     pub imu_used: usize,
+    pub events: Events,
+    pub constraints: ConstraintCounts,
+    pub nodes_spilled: usize,
+}
+
+/// How a whole-log run smooths.
+#[derive(Clone, Debug)]
+pub struct SmoothOptions {
+    /// nodes kept in memory before the older ones are spilled to a file
+    pub max_nodes_in_memory: usize,
+    /// folder of the spill file (default: the system's temporary folder)
+    pub spill_dir: Option<PathBuf>,
 }
 
 pub struct Inputs<'a> {
@@ -35,6 +88,9 @@ pub struct Inputs<'a> {
     pub t0: f64,
     pub init: NavState,
     pub output_stride: usize,
+    /// (t, yaw rad, std rad): set the heading at t (GNSS course once moving)
+    pub heading_reset: Option<(f64, f64, f64)>,
+    pub smooth: Option<SmoothOptions>,
 }
 
 fn column(a: &[f64], cols: usize, c: usize) -> Vec<f64> {
@@ -50,6 +106,9 @@ pub fn validate(inp: &Inputs) -> CoreResult<()> {
     }
     if inp.imu.len() < 2 * IMU_COLS {
         return data_err("imu: need at least two samples");
+    }
+    if !inp.t0.is_finite() {
+        return data_err(format!("t0 must be finite, got {}", inp.t0));
     }
     ensure_finite("imu", inp.imu, IMU_COLS)?;
     ensure_finite("gnss", inp.gnss, GNSS_COLS)?;
@@ -67,26 +126,32 @@ pub fn validate(inp: &Inputs) -> CoreResult<()> {
             return data_err(format!("gnss_vel: standard deviations must be > 0 (row {i})"));
         }
     }
+    if let Some((t, yaw, std)) = inp.heading_reset {
+        if !(t.is_finite() && yaw.is_finite() && std.is_finite() && std > 0.0) {
+            return data_err("heading_reset: expected a finite time, yaw and std > 0");
+        }
+    }
     Ok(())
 }
 
 /// Appends the output row of the filter's current epoch.
-pub fn write_epoch(out: &mut BatchOutput, kf: &GinsFilter) {
-    let e = kf.nav.euler();
-    out.nav.extend_from_slice(&[
-        kf.t, kf.nav.llh.x, kf.nav.llh.y, kf.nav.llh.z, kf.nav.v_ned.x, kf.nav.v_ned.y, kf.nav.v_ned.z, e.x, e.y, e.z,
-    ]);
-    out.std.extend_from_slice(kf.std().as_slice());
-    out.sensors.extend(kf.bg.iter().chain(kf.ba.iter()).chain(kf.sg.iter()).chain(kf.sa.iter()).copied());
+pub fn write_epoch(out: &mut Track, kf: &GinsFilter) {
+    out.push(kf.t, &kf.nav, kf.std().as_slice(), &kf.sensors());
+}
+
+/// The median IMU interval of a whole log [s].
+pub fn median_dt(imu: &[f64]) -> f64 {
+    let mut dts: Vec<f64> = imu.chunks_exact(IMU_COLS).collect::<Vec<_>>().windows(2).map(|w| w[1][0] - w[0][0]).collect();
+    dts.sort_by(|a, b| a.total_cmp(b));
+    dts[dts.len() / 2]
 }
 
 pub fn run(cfg: &GinsConfig, inp: &Inputs) -> CoreResult<BatchOutput> {
     validate(inp)?;
     let kf = GinsFilter::new(cfg.clone(), inp.init, inp.t0)?;
+    let template = kf.clone();
     let stride = inp.output_stride.max(1);
-    let mut dts: Vec<f64> = inp.imu.chunks_exact(IMU_COLS).collect::<Vec<_>>().windows(2).map(|w| w[1][0] - w[0][0]).collect();
-    dts.sort_by(|a, b| a.total_cmp(b));
-    let mut seq = Sequencer::new(kf, inp.t0, Some(dts[dts.len() / 2]));
+    let mut seq = Sequencer::new(kf, inp.t0, Some(median_dt(inp.imu)));
     for (i, r) in inp.gnss.chunks_exact(GNSS_COLS).enumerate() {
         seq.push_position(Fix::from_row("gnss", i, r)?)?;
     }
@@ -95,35 +160,194 @@ pub fn run(cfg: &GinsConfig, inp: &Inputs) -> CoreResult<BatchOutput> {
     }
     // fixes at or before t0 are not errors in a batch run: the filter starts after them
     seq.late = 0;
+    if let Some((t, yaw, std)) = inp.heading_reset {
+        seq.schedule_heading_reset(t, yaw, std);
+    }
+    if let Some(o) = &inp.smooth {
+        seq.record_nodes(NodeStore::new(o.max_nodes_in_memory, o.spill_dir.clone()))?;
+    }
 
     let n_imu = inp.imu.len() / IMU_COLS;
     let mut out = BatchOutput::default();
-    let n_out = n_imu / stride + 1;
-    out.nav.reserve(n_out * NAV_COLS);
-    out.std.reserve(n_out * STD_COLS);
-    out.sensors.reserve(n_out * 12);
-    let mut written = 0usize;
+    out.forward.reserve(n_imu / stride + 1);
     for (k, r) in inp.imu.chunks_exact(IMU_COLS).enumerate() {
         if !seq.push_imu(r)? {
             continue;
         }
         if seq.imu_used % stride == 1 || stride == 1 || k == n_imu - 1 {
             seq.check(k)?;
-            write_epoch(&mut out, &seq.kf);
-            written += 1;
+            write_epoch(&mut out.forward, &seq.kf);
         }
     }
     if !seq.kf.healthy_full() {
         return Err(CoreError::Numerical("filter diverged: non-finite covariance at the end of the run".into()));
     }
-    if written == 0 {
+    if out.forward.is_empty() {
         return data_err(format!("imu: no samples after the start time t0={}", inp.t0));
     }
-    let (fp, fv) = seq.kf.adaptive_fallbacks();
-    out.fallbacks_pos = fp;
-    out.fallbacks_vel = fv;
+    out.adaptive = seq.kf.adaptive_counts();
     out.gaps = seq.gaps;
     out.imu_used = seq.imu_used;
+    out.events = seq.kf.events;
+    out.constraints = seq.constraints;
     out.updates = std::mem::take(&mut seq.updates);
+    if let Some(mut store) = seq.nodes.take() {
+        out.nodes_spilled = store.spilled();
+        let times: Vec<f64> = out.forward.nav.chunks_exact(NAV_COLS).map(|r| r[0]).collect();
+        let (smoothed, at_nodes) = smooth_track(&template, inp.imu, &mut store, &times)?;
+        out.smoothed = Some(smoothed);
+        out.smoothed_nodes = Some(at_nodes);
+    }
     Ok(out)
+}
+
+/// Many independent runs (one per log, or one log under a grid of configurations) across
+/// `threads` cores (None: all). Each result is that run's own; a failing run does not stop
+/// the others.
+pub fn run_many(cfgs: &[GinsConfig], inputs: &[Inputs], threads: Option<usize>) -> CoreResult<Vec<CoreResult<BatchOutput>>> {
+    if cfgs.len() != inputs.len() {
+        return data_err(format!("run_many: {} configurations for {} runs", cfgs.len(), inputs.len()));
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .map_err(|e| CoreError::Config(format!("threads: {e}")))?;
+    use rayon::prelude::*;
+    Ok(pool.install(|| (0..cfgs.len()).into_par_iter().map(|i| run(&cfgs[i], &inputs[i])).collect()))
+}
+
+/// The backward pass: the smoothed solution at the epochs `times` (the forward output epochs)
+/// and at every node.
+fn smooth_track(template: &GinsFilter, imu: &[f64], store: &mut NodeStore, times: &[f64]) -> CoreResult<(Track, Track)> {
+    let mut rev_epochs: Vec<SmoothedEpoch> = Vec::with_capacity(times.len());
+    let mut rev_nodes: Vec<SmoothedEpoch> = Vec::with_capacity(store.len());
+    let mut t_next = f64::INFINITY;
+    let mut hi = times.len(); // times[hi..] are done
+    smoother::backward(store, |step| {
+        let t_node = step.node.t;
+        let at = smoother::at_node(&step);
+        // epochs in [t_node, t_next): at the node itself, then between it and the next node
+        let lo = times[..hi].partition_point(|&t| t < t_node);
+        let mut between: Vec<f64> = Vec::new();
+        let mut exact = false;
+        for &t in &times[lo..hi] {
+            if t <= t_node + 1e-9 {
+                exact = true;
+            } else {
+                between.push(t);
+            }
+        }
+        if !between.is_empty() {
+            let mut eps = smoother::between(template, imu, &step, t_next, &between)?;
+            eps.reverse();
+            rev_epochs.extend(eps);
+        }
+        if exact {
+            rev_epochs.push(at.clone());
+        }
+        rev_nodes.push(at);
+        hi = lo;
+        t_next = t_node;
+        Ok(())
+    })?;
+    // epochs before the first node (none: the first node is the start) are left out
+    let mut track = Track::default();
+    track.reserve(rev_epochs.len());
+    for e in rev_epochs.iter().rev() {
+        track.push_smoothed(e);
+    }
+    let mut nodes = Track::default();
+    nodes.reserve(rev_nodes.len());
+    for e in rev_nodes.iter().rev() {
+        nodes.push_smoothed(e);
+    }
+    Ok((track, nodes))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::filter::config::{AdaptiveMode, ImuNoise};
+    use crate::geodesy::earth::normal_gravity;
+    use nalgebra::Vector3;
+
+    /// A level IMU moving north at a constant 10 m/s with a gyro bias, 1 Hz fixes that stop
+    /// for 20 s: the batch run, the sequencer's splitting, and the smoother.
+    fn drive(smooth: bool) -> (Vec<f64>, Vec<f64>, BatchOutput) {
+        let (lat, h) = (0.6, 50.0);
+        let g = normal_gravity(lat, h);
+        let dt = 0.01;
+        let n = 6000;
+        let mut imu = Vec::with_capacity(n * 7);
+        let we = crate::geodesy::earth::OMEGA_E;
+        let rm = crate::geodesy::earth::meridian_radius(lat) + h;
+        for k in 1..=n {
+            let t = k as f64 * dt;
+            // Earth + transport rate for level northward motion (v/R about -east), a 0.01 deg/s bias
+            let w = Vector3::new(we * lat.cos(), -10.0 / rm, -we * lat.sin()) + Vector3::new(0.0, 0.0, 1.7e-4);
+            // specific force of constant velocity: (2 w_ie + w_en) x v - g
+            let f = Vector3::new(0.0, -2.0 * we * lat.sin() * 10.0, -g + 100.0 / rm);
+            imu.extend_from_slice(&[t, w.x * dt, w.y * dt, w.z * dt, f.x * dt, f.y * dt, f.z * dt]);
+        }
+        let mut gnss = Vec::new();
+        for s in 1..60 {
+            let t = s as f64 + 0.005; // inside an IMU interval: the sequencer splits it
+            if (30.0..50.0).contains(&t) {
+                continue;
+            }
+            gnss.extend_from_slice(&[t, lat + 10.0 * t / rm, 1.0, h, 0.05, 0.05, 0.1]);
+        }
+        let noise = ImuNoise { arw: 2e-4, vrw: 2e-3, gyro_bias_std: 1e-3, accel_bias_std: 1e-2, gyro_scale_std: 1e-4, accel_scale_std: 1e-4, corr_time: 3600.0 };
+        let mut cfg = GinsConfig::with_noise(noise);
+        cfg.adaptive = AdaptiveMode::Off;
+        cfg.init_pos_std = Vector3::new(0.1, 0.1, 0.1);
+        cfg.init_vel_std = Vector3::new(0.05, 0.05, 0.05);
+        cfg.init_att_std = Vector3::new(0.01, 0.01, 0.02);
+        let init = NavState::new(Vector3::new(lat, 1.0, h), Vector3::new(10.0, 0.0, 0.0), Vector3::zeros());
+        let inp = Inputs {
+            imu: &imu,
+            gnss: &gnss,
+            gnss_vel: &[],
+            t0: 0.0,
+            init,
+            output_stride: 1,
+            heading_reset: None,
+            smooth: if smooth { Some(SmoothOptions { max_nodes_in_memory: 20, spill_dir: None }) } else { None },
+        };
+        let out = run(&cfg, &inp).unwrap();
+        (imu, gnss, out)
+    }
+
+    fn north_error(track: &Track, t_lo: f64, t_hi: f64) -> f64 {
+        let rm = crate::geodesy::earth::meridian_radius(0.6) + 50.0;
+        track.nav.chunks_exact(NAV_COLS).filter(|r| r[0] > t_lo && r[0] < t_hi)
+            .map(|r| ((r[1] - (0.6 + 10.0 * r[0] / rm)) * rm).abs()).fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn every_fix_is_applied_at_its_time_and_outputs_cover_the_log() {
+        let (imu, gnss, out) = drive(false);
+        assert_eq!(out.forward.len(), imu.len() / 7);
+        let pos: Vec<_> = out.updates.iter().filter(|u| u.kind == 0).collect();
+        assert_eq!(pos.len(), gnss.len() / 7);
+        assert!(pos.iter().zip(gnss.chunks_exact(7)).all(|(u, g)| (u.t - g[0]).abs() < 1e-12));
+        assert!(pos.iter().all(|u| u.accepted()));
+    }
+
+    #[test]
+    fn smoother_bridges_the_outage_better_than_the_forward_filter_and_spills() {
+        let (_, _, fwd) = drive(false);
+        let (_, _, sm) = drive(true);
+        let s = sm.smoothed.as_ref().unwrap();
+        assert_eq!(s.len(), fwd.forward.len());
+        assert!(sm.nodes_spilled > 0, "20 nodes in memory: the rest spill to a file");
+        let e_fwd = north_error(&fwd.forward, 30.0, 50.0);
+        let e_s = north_error(s, 30.0, 50.0);
+        assert!(e_s < 0.5 * e_fwd, "outage: smoothed {e_s} m vs forward {e_fwd} m");
+        // the smoothed std is below the forward std inside the outage
+        let k = 4000; // t = 40 s
+        assert!(s.std[k * STD_COLS] < fwd.forward.std[k * STD_COLS]);
+        // the forward part of a smoothing run is the forward run
+        assert_eq!(sm.forward.nav, fwd.forward.nav);
+    }
 }

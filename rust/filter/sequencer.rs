@@ -1,9 +1,14 @@
 //! Time ordering for the GNSS/INS filter: IMU intervals arrive in time order, GNSS position and
 //! velocity fixes are queued, and every fix is applied at its own time by splitting the IMU
-//! interval that contains it. The batch run and the streaming API both drive this one type, so
-//! a log pushed in chunks gives the same result as the whole log at once.
+//! interval that contains it. Standstill (ZUPT/ZARU) and the vehicle constraint (NHC) are
+//! applied between samples when the IMU says they hold, and a heading reset at its time. The
+//! batch run and the streaming API both drive this one type, so a log pushed in chunks gives
+//! the same result as the whole log at once. With smoothing on, every update epoch is recorded
+//! as a node for the backward pass.
 
-use super::gins::{GinsFilter, UpdateRecord};
+use super::detector::StaticDetector;
+use super::gins::{GinsFilter, Mat21, UpdateRecord, N};
+use super::smoother::{Node, NodeStore};
 use crate::error::{data_err, CoreError, CoreResult};
 use crate::ins::imu::ImuSample;
 use nalgebra::{Matrix3, Vector3};
@@ -37,7 +42,15 @@ impl Fix {
     }
 }
 
-#[derive(Clone, Debug)]
+/// Counts of the constraint updates applied.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ConstraintCounts {
+    pub static_epochs: usize,
+    pub zupt: usize,
+    pub zaru: usize,
+    pub nhc: usize,
+}
+
 pub struct Sequencer {
     pub kf: GinsFilter,
     t0: f64,
@@ -49,12 +62,29 @@ pub struct Sequencer {
     pub updates: Vec<UpdateRecord>,
     pub gaps: usize,
     pub imu_used: usize,
+    /// IMU rows pushed (the row index of the next one in a whole-log run)
+    pub rows_seen: usize,
     /// fixes pushed for a time the filter had already passed (not applied)
     pub late: usize,
+    detector: Option<StaticDetector>,
+    next_zupt: f64,
+    next_nhc: f64,
+    pub constraints: ConstraintCounts,
+    /// (time, yaw rad, std rad) of a pending heading reset
+    heading_reset: Option<(f64, f64, f64)>,
+    /// smoother nodes, when recording
+    pub nodes: Option<NodeStore>,
+    node_p_prior: Mat21,
+    /// the filter is at rest now (detector)
+    pub at_rest: bool,
+    /// since when the detector has said "at rest" without a break
+    rest_since: f64,
 }
 
 impl Sequencer {
     pub fn new(kf: GinsFilter, t0: f64, nominal_dt: Option<f64>) -> Self {
+        let z = kf.cfg.zupt;
+        let detector = if z.enabled { Some(StaticDetector::new(z.window_s, z.accel_std_max, z.gyro_rate_max)) } else { None };
         Sequencer {
             kf,
             t0,
@@ -65,8 +95,35 @@ impl Sequencer {
             updates: Vec::new(),
             gaps: 0,
             imu_used: 0,
+            rows_seen: 0,
             late: 0,
+            detector,
+            next_zupt: f64::NEG_INFINITY,
+            next_nhc: f64::NEG_INFINITY,
+            constraints: ConstraintCounts::default(),
+            heading_reset: None,
+            nodes: None,
+            node_p_prior: Mat21::zeros(),
+            at_rest: false,
+            rest_since: f64::INFINITY,
         }
+    }
+
+    /// Records smoother nodes from now on (a whole-log run); the first node is the start.
+    pub fn record_nodes(&mut self, store: NodeStore) -> CoreResult<()> {
+        self.nodes = Some(store);
+        let mut phi = Box::new([[0.0; N]; N]);
+        for (i, row) in phi.iter_mut().enumerate() {
+            row[i] = 1.0;
+        }
+        self.kf.phi_acc = Some(phi);
+        self.begin_node();
+        self.end_node(false)
+    }
+
+    /// Sets the heading to `yaw` [rad] with uncertainty `std` [rad] when the filter reaches `t`.
+    pub fn schedule_heading_reset(&mut self, t: f64, yaw: f64, std: f64) {
+        self.heading_reset = Some((t, yaw, std));
     }
 
     fn queue(q: &mut VecDeque<Fix>, fix: Fix, now: f64, late: &mut usize, name: &str) -> CoreResult<()> {
@@ -99,6 +156,37 @@ impl Sequencer {
         Self::queue(&mut self.vel, fix, now, &mut self.late, "gnss_vel")
     }
 
+    fn begin_node(&mut self) {
+        if self.nodes.is_some() {
+            self.kf.flush_cov();
+            self.node_p_prior = self.kf.p;
+            self.kf.dx_acc.fill(0.0);
+            self.kf.p_added.fill(0.0);
+        }
+    }
+
+    fn end_node(&mut self, barrier: bool) -> CoreResult<()> {
+        let Some(store) = self.nodes.as_mut() else { return Ok(()) };
+        let kf = &mut self.kf;
+        let mut ident = Box::new([[0.0; N]; N]);
+        for (i, row) in ident.iter_mut().enumerate() {
+            row[i] = 1.0;
+        }
+        let phi = kf.phi_acc.replace(ident).expect("tracked while recording");
+        store.push(Node {
+            t: kf.t,
+            phi,
+            p_prior: self.node_p_prior + kf.p_added,
+            p_post: kf.p,
+            dx: kf.dx_acc,
+            nav: kf.nav,
+            sensors: kf.sensors(),
+            prev: kf.prev,
+            imu_row: self.rows_seen.saturating_sub(1),
+            barrier,
+        })
+    }
+
     /// Processes one IMU row [t, dtheta xyz rad, dvel xyz m/s] (the interval ending at t).
     /// Returns false when the row ends at or before t0 and was skipped.
     pub fn push_imu(&mut self, r: &[f64]) -> CoreResult<bool> {
@@ -116,6 +204,7 @@ impl Sequencer {
             None => t_cur - self.nominal_dt.unwrap_or(0.0),
         };
         self.prev_t = Some(t_cur);
+        self.rows_seen += 1;
         let dt_full = t_cur - t_prev;
         if self.nominal_dt.is_none() && dt_full > 0.0 {
             self.nominal_dt = Some(dt_full);
@@ -134,14 +223,18 @@ impl Sequencer {
             dtheta: Vector3::new(r[1], r[2], r[3]),
             dvel: Vector3::new(r[4], r[5], r[6]),
         };
+        if let Some(d) = self.detector.as_mut() {
+            d.push(sample.dt, &sample.dtheta, &sample.dvel);
+        }
         if t_prev < self.t0 {
             sample = sample.split(self.t0).1;
         }
-        // updates inside this interval, in time order (position before velocity at a tie)
+        // events inside this interval, in time order (heading, then position, then velocity)
         loop {
             let tg = self.pos.front().map_or(f64::INFINITY, |f| f.t);
             let tv = self.vel.front().map_or(f64::INFINITY, |f| f.t);
-            let tu = tg.min(tv);
+            let th = self.heading_reset.map_or(f64::INFINITY, |h| h.0);
+            let tu = tg.min(tv).min(th);
             if tu > sample.t {
                 break;
             }
@@ -150,24 +243,107 @@ impl Sequencer {
                 self.kf.propagate(&first);
                 sample = second;
             } else if sample.dt > 0.0 {
-                // a fix at the end of the interval: the whole interval first
+                // an event at the end of the interval: the whole interval first
                 self.kf.propagate(&sample);
                 sample.dt = 0.0;
             }
-            let rec = if tg <= tv {
+            if th <= tu {
+                let (_, yaw, std) = self.heading_reset.take().expect("front checked");
+                self.begin_node();
+                self.kf.reset_heading(yaw, std);
+                self.end_node(true)?;
+                continue;
+            }
+            // every fix at this instant is one update epoch (one smoother node)
+            self.begin_node();
+            while self.pos.front().is_some_and(|f| f.t <= tu) {
                 let f = self.pos.pop_front().expect("front checked");
-                self.kf.update_position(&f.value, &f.r())
-            } else {
+                let rec = self.kf.update_position(&f.value, &f.r());
+                self.updates.push(rec);
+            }
+            while self.vel.front().is_some_and(|f| f.t <= tu) {
                 let f = self.vel.pop_front().expect("front checked");
-                self.kf.update_velocity(&f.value, &f.r())
-            };
-            self.updates.push(rec);
+                let rec = self.kf.update_velocity(&f.value, &f.r());
+                self.updates.push(rec);
+            }
+            self.end_node(false)?;
         }
         if sample.dt > 0.0 {
             self.kf.propagate(&sample);
         }
+        self.apply_constraints()?;
         self.imu_used += 1;
         Ok(true)
+    }
+
+    /// What the IMU window cannot tell: no acceleration in the navigation frame, and a speed
+    /// the filter itself finds compatible with rest.
+    fn standing(&self, mean_f_b: &Vector3<f64>, z: &super::config::ZuptConfig) -> bool {
+        let f_n = self.kf.nav.c_nb() * mean_f_b;
+        let v = self.kf.nav.v_ned;
+        let sv = (self.kf.p[(3, 3)] + self.kf.p[(4, 4)]).max(0.0).sqrt();
+        f_n.x.hypot(f_n.y) <= z.accel_horizontal_max && v.x.hypot(v.y) <= z.speed_max.max(3.0 * sv)
+    }
+
+    /// ZUPT/ZARU while the detector says at rest, NHC while driving, each at its interval.
+    fn apply_constraints(&mut self) -> CoreResult<()> {
+        let t = self.kf.t;
+        let z = self.kf.cfg.zupt;
+        self.at_rest = false;
+        if let Some(d) = self.detector.as_ref() {
+            let still = d.is_static(&self.kf.bg) && self.standing(&d.mean_force(), &z);
+            if !still {
+                self.rest_since = f64::INFINITY;
+            } else if self.rest_since.is_infinite() {
+                self.rest_since = t;
+            }
+            if still && t - self.rest_since >= z.min_duration_s - 1e-9 {
+                self.at_rest = true;
+                self.constraints.static_epochs += 1;
+                if t >= self.next_zupt {
+                    let mean = d.mean_rate();
+                    self.begin_node();
+                    let rec = self.kf.update_zero_velocity(z.vel_std);
+                    self.updates.push(rec);
+                    self.constraints.zupt += 1;
+                    if z.zaru {
+                        let rec = self.kf.update_zero_rate(&mean, z.rate_std);
+                        self.updates.push(rec);
+                        self.constraints.zaru += 1;
+                    }
+                    self.end_node(false)?;
+                    self.next_zupt = t + z.interval_s;
+                }
+            }
+        }
+        let h = self.kf.cfg.nhc;
+        if h.enabled && !self.at_rest && t >= self.next_nhc {
+            let (v_v, yaw_rate) = self.kf.vehicle_motion(&h.c_vb);
+            if v_v.x.abs() >= h.min_speed && yaw_rate.abs() <= h.max_yaw_rate {
+                self.begin_node();
+                let rec = self.kf.update_nhc(&h.c_vb, h.std);
+                self.updates.push(rec);
+                self.end_node(false)?;
+                self.constraints.nhc += 1;
+                self.next_nhc = t + h.interval_s;
+            }
+        }
+        Ok(())
+    }
+
+    /// Processes IMU rows (N x 7, flat) as they arrive and appends the navigation of each
+    /// sample after the start to `out` (the streaming loop).
+    pub fn push_rows(&mut self, rows: &[f64], out: &mut super::gins_batch::Track) -> CoreResult<()> {
+        if rows.len() % 7 != 0 {
+            return data_err("imu: expected 7 columns");
+        }
+        for (k, r) in rows.chunks_exact(7).enumerate() {
+            if self.push_imu(r)? {
+                self.check(k)?;
+                super::gins_batch::write_epoch(out, &self.kf);
+            }
+        }
+        Ok(())
     }
 
     /// Fails with the time and IMU row when the state or covariance is no longer finite.

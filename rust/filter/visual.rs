@@ -8,6 +8,7 @@
 //! The fused position is r_vis - dr_vis: VO's short-term shape, navigation's long-term anchor.
 
 use super::adaptive::AdaptiveR;
+use super::config::AdaptiveMode;
 use crate::error::{config_err, data_err, ensure_finite, ensure_increasing, CoreResult};
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
@@ -100,7 +101,7 @@ pub fn run(cfg: &VisualConfig, rows: &[f64]) -> CoreResult<VisualOutput> {
     };
     let mut x = V6::zeros();
     let mut p = p0;
-    let mut ar = AdaptiveR::<3>::new(cfg.fading_b, cfg.r_floor);
+    let mut ar = AdaptiveR::<3>::new(AdaptiveMode::Innovation, cfg.fading_b, cfg.r_floor);
     let mut last_t = f64::NAN;
     let mut segment = f64::NAN;
     let mut started = false;
@@ -160,7 +161,7 @@ pub fn run(cfg: &VisualConfig, rows: &[f64]) -> CoreResult<VisualOutput> {
         }
         let r_use = if cfg.adaptive {
             let before = ar.fallbacks;
-            let rr = ar.estimate(&z, &hph, &r_nom); // eq. (10)-(11)
+            let rr = ar.before_update(&z, &hph, &r_nom); // eq. (10)-(11)
             out.fallbacks += ar.fallbacks - before;
             rr
         } else {

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import json
 
-from givnav import bench as harness
-from givnav.benchmarks import SUITES
+from givnav.bench import harness
+from givnav.bench.suites import SUITES
 
 
 def configure(p):

@@ -8,7 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from givnav.errors import DataError
-from givnav.geometry import Similarity, quat_to_rot, umeyama
+from givnav.geometry import Similarity, umeyama
+from givnav.rotations import quat_to_dcm
 from givnav.trajectory import Trajectory
 from givnav.timeutil import associate
 
@@ -66,7 +67,7 @@ def rpe(est: Trajectory, ref: Trajectory, delta: int = 1, max_diff: float = 0.01
     ie, ir = _pairs(est, ref, max_diff)
     if len(ie) <= delta:
         raise DataError(f"rpe: {len(ie)} pairs is not more than delta={delta}")
-    re_, rr = quat_to_rot(est.quat[ie]), quat_to_rot(ref.quat[ir])
+    re_, rr = quat_to_dcm(est.quat[ie]), quat_to_dcm(ref.quat[ir])
     pe, pr = est.pos[ie], ref.pos[ir]
     i, j = np.arange(len(ie) - delta), np.arange(delta, len(ie))
     de = np.einsum("nji,nj->ni", re_[i], pe[j] - pe[i])  # R_i^T (p_j - p_i)

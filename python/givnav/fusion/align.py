@@ -10,7 +10,8 @@ import numpy as np
 
 from givnav.errors import DataError
 from givnav.fusion.timealign import check_overlap, interpolate
-from givnav.geometry import Similarity, quat_to_rot, rot_to_quat, umeyama
+from givnav.geometry import Similarity, umeyama
+from givnav.rotations import dcm_to_quat, quat_to_dcm
 from givnav.trajectory import Frame, Trajectory
 
 
@@ -34,7 +35,7 @@ class VoAlignment:
         pos = self.transform.apply(vo.pos)
         quat = None
         if vo.quat is not None:
-            quat = rot_to_quat(np.einsum("ij,njk->nik", self.transform.r, quat_to_rot(vo.quat)))
+            quat = dcm_to_quat(np.einsum("ij,njk->nik", self.transform.r, quat_to_dcm(vo.quat)))
         return Trajectory(vo.t, pos, Frame.enu(self.ref_llh), quat=quat, extra=dict(vo.extra), name=vo.name + "_enu")
 
     def summary(self) -> str:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from givnav.errors import DataError
-from givnav.geometry import slerp
+from givnav.rotations import slerp
 from givnav.trajectory import Trajectory
 
 

@@ -11,7 +11,7 @@ from givnav.errors import ConfigError, DataError
 from givnav.fusion.timealign import check_overlap, interpolate
 from givnav.trajectory import Frame, Trajectory
 
-NO_VIS, ACCEPTED, REJECTED = 0, 1, 2
+NO_VIS, ACCEPTED, REJECTED = (_core.VISUAL_FLAGS.index(f) for f in ("no_vis", "accepted", "rejected"))
 
 
 @dataclass
@@ -36,11 +36,14 @@ class VisualFusionConfig:
     #: navigation position std used where the trajectory carries no covariance [m]
     default_nav_std_m: float = 3.0
 
-    def to_core(self) -> dict:
-        d = asdict(self)
-        d["adaptive"] = 1.0 if self.adaptive else 0.0
-        d["smooth"] = 1.0 if self.smooth else 0.0
-        return {k: float(v) for k, v in d.items() if k not in ("max_gap_s", "default_nav_std_m")}
+    def to_core(self) -> "_core.VisualCoreConfig":
+        """The typed SI configuration the Rust filter runs with."""
+        return _core.VisualCoreConfig(
+            q_vel_psd_m2_s3=float(self.q_vel_psd_m2_s3), init_pos_std_m=float(self.init_pos_std_m),
+            init_vel_std_mps=float(self.init_vel_std_mps), vis_std_m=float(self.vis_std_m), adaptive=bool(self.adaptive),
+            fading_b=float(self.fading_b), r_floor_m2=float(self.r_floor_m2), gate_chi2=float(self.gate_chi2),
+            smooth=bool(self.smooth),
+        )
 
     @staticmethod
     def rgbd_local_map(fading_b: float = 0.97) -> "VisualFusionConfig":
@@ -97,8 +100,8 @@ def fuse(nav: Trajectory, vo_enu: Trajectory, config: VisualFusionConfig | None 
         std = np.full((len(n_enu), 3), cfg.default_nav_std_m)
     rows = np.column_stack([n_enu.t, seg, ok.astype(float), np.where(ok[:, None], vis, 0.0), n_enu.pos, std])
     out = _core.visual_run(np.ascontiguousarray(rows), cfg.to_core())
-    fused = Trajectory(n_enu.t, out["fused"], Frame.enu(ref), extra={"flag": out["flag"].astype(float)}, name="fused")
-    return FusionResult(fused, out["flag"], out["state"][:, :3], out["nis"], out["r_diag"], out["fallbacks"], out["resets"])
+    fused = Trajectory(n_enu.t, out.fused, Frame.enu(ref), extra={"flag": out.flag.astype(float)}, name="fused")
+    return FusionResult(fused, out.flag, out.state[:, :3], out.nis, out.r_diag, out.fallbacks, out.resets)
 
 
 def vo_velocity_updates(vo_enu: Trajectory, pos_std_m: float = 0.05, keyframes_only: bool = True,

@@ -1,17 +1,24 @@
 """Batch GNSS/IMU processing: whole arrays into the Rust filter (GIL released), a
-`GinsResult` with the trajectory, uncertainties and every update out."""
+`GinsResult` with the navigation solution (and its smoothed twin), every update, the
+counters and the diagnostics a user needs to trust it (acceptance, mounting, time offset)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from givnav import _core, geodesy
+from givnav import _core, rotations
 from givnav.errors import DataError
 from givnav.gins.alignment import Alignment, align
 from givnav.gins.config import GinsConfig
 from givnav.gins.imu import ImuLog
-from givnav.trajectory import Frame, Trajectory
+from givnav.navsolution import NavSolution
+from givnav.trajectory import Trajectory
+from givnav.units import DEG
+
+KIND = {name: i for i, name in enumerate(_core.UPDATE_KINDS)}
+STATUS = {name: i for i, name in enumerate(_core.UPDATE_STATUS)}
+UPD = {name: i for i, name in enumerate(_core.UPDATE_COLUMNS)}
 
 
 @dataclass
@@ -25,9 +32,13 @@ class GnssFixes:
     vel_ned: np.ndarray | None = None
     vel_std_ned: np.ndarray | None = None
 
+    def __len__(self) -> int:
+        return int(np.asarray(self.t).size)
+
     @staticmethod
     def from_trajectory(tr: Trajectory, default_std_m=(3.0, 3.0, 6.0), default_vel_std_mps=0.3) -> "GnssFixes":
-        """From an SPP (or any global) trajectory; its ENU covariance/velocity become NED."""
+        """From an SPP (or any global) trajectory; its ENU covariance/velocity become NED, the
+        velocity std comes from `extra` columns vel_std_e/n/u where the file gave them."""
         llh_tr = tr.to_llh()
         n = len(tr)
         if llh_tr.cov is not None:
@@ -38,10 +49,48 @@ class GnssFixes:
             std = np.tile(np.asarray(default_std_m, float), (n, 1))
         vel = vstd = None
         if llh_tr.vel is not None:
-            v = llh_tr.vel
-            vel = np.column_stack([v[:, 1], v[:, 0], -v[:, 2]])
+            vel = rotations.enu_to_ned(llh_tr.vel)
             vstd = np.full((n, 3), float(default_vel_std_mps))
+            ex = llh_tr.extra
+            if all(k in ex for k in ("vel_std_e", "vel_std_n", "vel_std_u")):
+                given = np.column_stack([ex["vel_std_n"], ex["vel_std_e"], ex["vel_std_u"]])
+                vstd = np.where(np.isfinite(given) & (given > 0), given, vstd)
         return GnssFixes(llh_tr.t, llh_tr.pos, std, vel, vstd)
+
+    def velocity_consistency(self, max_dt_s: float = 1.0):
+        """(RMS [m/s] per NED axis of the velocity fixes minus the velocity of the position fixes
+        differenced over neighbours at most `max_dt_s` apart, with the differencing's own noise
+        taken out; the median stated velocity std per axis), or None without velocities."""
+        if self.vel_ned is None or len(self) < 5:
+            return None
+        from givnav.gins.alignment import differenced_velocity
+
+        vd = differenced_velocity(self.t, self.llh, max_dt_s)
+        d = self.vel_ned - vd
+        ok = np.isfinite(d).all(axis=1)
+        if ok.sum() < 5:
+            return None
+        dt = np.median(np.diff(self.t))
+        # a central difference over 2 dt of fixes with std s has std s / (sqrt(2) dt)
+        diff_var = (np.median(self.std_ned, axis=0) / (np.sqrt(2.0) * dt)) ** 2
+        rms = np.sqrt(np.maximum(np.mean(d[ok] ** 2, axis=0) - diff_var, 0.0))
+        stated = np.median(self.vel_std_ned, axis=0) if self.vel_std_ned is not None else np.full(3, np.nan)
+        return rms, stated
+
+    def with_consistent_velocity_std(self, notes: list | None = None) -> "GnssFixes":
+        """The fixes with velocity stds no smaller than the velocities' disagreement with the
+        positions they come with (`velocity_consistency`): RTK and Doppler velocities often
+        state a std several times below what their own positions say."""
+        c = self.velocity_consistency()
+        if c is None:
+            return self
+        rms, stated = c
+        if not np.any(rms > 1.5 * stated):
+            return self
+        if notes is not None:
+            notes.append(f"GNSS velocities disagree with the differenced positions by {np.round(rms, 3).tolist()} m/s RMS (N, E, D) "
+                         f"against a stated {np.round(stated, 3).tolist()}: their std is raised to that")
+        return GnssFixes(self.t, self.llh, self.std_ned, self.vel_ned, np.maximum(self.vel_std_ned, rms[None, :]))
 
     def select(self, mask) -> "GnssFixes":
         take = lambda a: None if a is None else a[mask]
@@ -55,44 +104,94 @@ class GnssFixes:
 
 
 @dataclass
-class GinsResult:
-    t: np.ndarray
-    llh: np.ndarray  # (N,3) rad, rad, m
-    v_ned: np.ndarray
-    rpy: np.ndarray  # rad
-    std: np.ndarray  # (N,21) error-state std: dr NED m, dv m/s, phi rad, bg, ba, sg, sa
-    sensors: np.ndarray  # (N,12) bg rad/s, ba m/s^2, sg, sa
-    updates: np.ndarray  # (K,10) t, kind, accepted, nis, innovation xyz, R diag
-    alignment: Alignment
-    notes: list = field(default_factory=list)
-    adaptive_fallbacks: tuple = (0, 0)
+class TimeOffset:
+    """The IMU-GNSS time offset: seconds added to the IMU time tags."""
 
-    def trajectory(self, at=None) -> Trajectory:
-        """The integrated navigation as a `Trajectory` (LLH, ENU velocity and covariance);
-        `at` picks epochs (e.g. the 1 Hz GNSS times), interpolated linearly."""
-        t, llh, v, std = self.t, self.llh, self.v_ned, self.std
-        if at is not None:
-            at = np.asarray(at, dtype=float)
-            at = at[(at >= t[0]) & (at <= t[-1])]
-            f = lambda a: np.column_stack([np.interp(at, t, a[:, i]) for i in range(a.shape[1])])
-            llh, v, std, t = f(llh), f(v), f(std[:, :9]), at
-        cov = np.zeros((t.size, 3, 3))
-        cov[:, 0, 0], cov[:, 1, 1], cov[:, 2, 2] = std[:, 1] ** 2, std[:, 0] ** 2, std[:, 2] ** 2
-        vel_enu = np.column_stack([v[:, 1], v[:, 0], -v[:, 2]])
-        return Trajectory(t, llh, Frame.llh(), vel=vel_enu, cov=cov, name="gnss_imu")
+    estimate_s: float
+    std_s: float
+    #: (offset s, cost) of the search, for a plot
+    curve: np.ndarray
+
+
+@dataclass
+class GinsResult:
+    forward: NavSolution
+    updates: np.ndarray  # (K, len(_core.UPDATE_COLUMNS))
+    alignment: Alignment
+    config: GinsConfig  # as run (noise and thresholds after the static start's estimates)
+    counters: dict
+    notes: list = field(default_factory=list)
+    smoothed: NavSolution | None = None
+    #: the smoothed solution at every update epoch
+    smoothed_updates: NavSolution | None = None
+    time_offset: TimeOffset | None = None
+
+    # the forward solution's arrays, as before the smoother existed
+    @property
+    def t(self):
+        return self.forward.t
+
+    @property
+    def llh(self):
+        return self.forward.llh
+
+    @property
+    def v_ned(self):
+        return self.forward.v_ned
+
+    @property
+    def rpy(self):
+        return self.forward.rpy
+
+    @property
+    def std(self):
+        return self.forward.std
+
+    @property
+    def sensors(self):
+        return self.forward.sensors
+
+    @property
+    def adaptive_fallbacks(self) -> tuple:
+        return self.counters.get("fallbacks_pos", 0), self.counters.get("fallbacks_vel", 0)
+
+    def solution(self, smoothed: bool | None = None) -> NavSolution:
+        """The smoothed solution where there is one (or when asked), else the forward one."""
+        if smoothed or (smoothed is None and self.smoothed is not None):
+            if self.smoothed is None:
+                raise DataError("no smoothed solution: run with smooth=True")
+            return self.smoothed
+        return self.forward
+
+    def trajectory(self, at=None, smoothed: bool | None = None) -> Trajectory:
+        """The integrated navigation as a `Trajectory` (LLH, ENU velocity, attitude and
+        covariance); `at` picks epochs, interpolated linearly."""
+        return self.solution(smoothed).trajectory(at)
+
+    def _updates(self, kind: str) -> np.ndarray:
+        return self.updates[self.updates[:, UPD["kind"]] == KIND[kind]]
 
     @property
     def accepted_fraction(self) -> float:
-        pos = self.updates[self.updates[:, 1] == 0]
-        return float(pos[:, 2].mean()) if pos.size else 0.0
+        pos = self._updates("position")
+        return float((pos[:, UPD["status"]] != STATUS["rejected"]).mean()) if pos.size else 0.0
 
     def summary(self) -> str:
-        pos = self.updates[self.updates[:, 1] == 0]
-        vel = self.updates[self.updates[:, 1] == 1]
-        s = (f"{self.t.size} epochs {self.t[0]:.1f}..{self.t[-1]:.1f}; position updates {int(pos[:, 2].sum())}/{len(pos)} accepted"
-             f", velocity {int(vel[:, 2].sum())}/{len(vel)}; alignment: {self.alignment.method}")
-        if any(self.adaptive_fallbacks):
-            s += f"; adaptive R fell back to nominal {self.adaptive_fallbacks[0]}+{self.adaptive_fallbacks[1]} times"
+        pos, vel = self._updates("position"), self._updates("velocity")
+        acc = lambda u: int((u[:, UPD["status"]] != STATUS["rejected"]).sum())
+        c = self.counters
+        s = (f"{self.t.size} epochs {self.t[0]:.1f}..{self.t[-1]:.1f}; position updates {acc(pos)}/{len(pos)} accepted"
+             f", velocity {acc(vel)}/{len(vel)}; alignment: {self.alignment.method}")
+        extra = [f"{c[k]} {k.replace('_', ' ')}" for k in ("recoveries", "nis_resets", "zupt", "nhc") if c.get(k)]
+        if extra:
+            s += "; " + ", ".join(extra)
+        if self.config.adaptive:
+            s += (f"; adaptive R ({self.config.adaptive_form}) adapted {c.get('adapted_pos', 0)}, floored {c.get('floored_pos', 0)}"
+                  f", fell back to nominal {c.get('fallbacks_pos', 0)} of {len(pos)} position updates")
+        if self.time_offset is not None:
+            s += f"; IMU time offset {self.time_offset.estimate_s * 1e3:+.1f} +- {self.time_offset.std_s * 1e3:.1f} ms"
+        if self.smoothed is not None:
+            s += "; RTS-smoothed"
         return s
 
 
@@ -106,51 +205,188 @@ def _gnss_arrays(g: GnssFixes, config: GinsConfig):
     return pos, vel
 
 
+def _effective_config(cfg: GinsConfig, al: Alignment, notes: list) -> GinsConfig:
+    """The configuration after what the static start measured: the gyro bias, white noise no
+    lower than at rest, and the standstill detector's threshold from the vibration there."""
+    if al.gyro_bias_rad_s is not None and not np.any(cfg.init_gyro_bias_deg_per_h):
+        cfg = cfg.with_(init_gyro_bias_deg_per_h=tuple(float(v) for v in np.degrees(al.gyro_bias_rad_s) * 3600.0))
+    st = al.static
+    if st is None:
+        return cfg
+    spec = cfg.imu
+    if cfg.noise_from_static and st.gyro_noise_dps_per_sqrt_hz is not None and st.accel_noise_ug_per_sqrt_hz is not None:
+        g = max(spec.gyro_dps_per_sqrt_hz, st.gyro_noise_dps_per_sqrt_hz)
+        a = max(spec.accel_ug_per_sqrt_hz, st.accel_noise_ug_per_sqrt_hz)
+        if g > spec.gyro_dps_per_sqrt_hz * 1.05 or a > spec.accel_ug_per_sqrt_hz * 1.05:
+            notes.append(f"IMU noise measured at rest ({st.duration_s:.0f} s): gyro {st.gyro_noise_dps_per_sqrt_hz:.4f} dps/sqrt(Hz)"
+                         f", accel {st.accel_noise_ug_per_sqrt_hz:.0f} ug/sqrt(Hz) (the {spec.name} spec: "
+                         f"{spec.gyro_dps_per_sqrt_hz:.4f}, {spec.accel_ug_per_sqrt_hz:.0f}); the filter uses the larger")
+            spec = spec.with_noise(g, a, f"white noise raised to the levels measured at rest over {st.duration_s:.0f} s")
+    zacc = cfg.zupt_accel_std_mps2
+    if zacc is None and cfg.zupt:
+        # at rest the specific force scatters this much (engine idle, a hand): twice that is
+        # still standstill, driving or walking is far above (never above the preset's bound)
+        zacc = float(np.clip(2.0 * st.accel_spread_mps2, 0.05, spec.zupt_accel_std_mps2))
+    g_err = st.gravity_mps2 - _core.normal_gravity(float(al.llh[0]), float(al.llh[2]))
+    if abs(g_err) > 0.05:
+        notes.append(f"at rest the accelerometers read {st.gravity_mps2:.3f} m/s^2 against {st.gravity_mps2 - g_err:.3f} of "
+                     f"normal gravity ({g_err / 9.80665e-3:+.0f} mg): a scale or bias error the filter has to learn")
+    return cfg.with_(imu=spec, zupt_accel_std_mps2=zacc)
+
+
 def _prepare(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None, alignment: Alignment | None,
              velocity_updates: np.ndarray | None):
     cfg = config or GinsConfig()
-    notes = imu.check()
-    c_bs = geodesy.euler_to_dcm(np.radians([cfg.mounting_rpy_deg]))[0]
-    body = imu.rotated(c_bs) if np.any(cfg.mounting_rpy_deg) else imu
+    cfg.validate()
     if len(gnss.t) == 0:
         raise DataError("no GNSS fixes")
-    al = alignment or align(body, gnss)
-    if al.gyro_bias_rad_s is not None and not np.any(cfg.init_gyro_bias_deg_per_h):
-        cfg = cfg.with_(init_gyro_bias_deg_per_h=tuple(float(v) for v in np.degrees(al.gyro_bias_rad_s) * 3600.0))
-    pos, vel = _gnss_arrays(gnss, cfg)
+    notes = imu.check()
+    if cfg.use_velocity and cfg.velocity_consistency:
+        gnss = gnss.with_consistent_velocity_std(notes)
+    if cfg.imu_time_offset_s:
+        imu = imu.shifted(cfg.imu_time_offset_s)
+    body = imu.rotated(cfg.c_body_sensor) if np.any(cfg.mounting_rpy_deg) else imu
+    al = alignment or align(body, gnss, use_static_start=cfg.static_start)
+    notes += al.notes
+    run_cfg = _effective_config(cfg, al, notes)
+    if al.yaw_std_rad is not None:
+        att = list(run_cfg.init_att_std_deg)
+        att[2] = max(att[2], float(np.degrees(al.yaw_std_rad)))
+        run_cfg = run_cfg.with_(init_att_std_deg=tuple(att))
+    if al.static is not None:
+        run_cfg = run_cfg.with_(init_vel_std_mps=tuple(min(v, 0.05) for v in run_cfg.init_vel_std_mps))
+    pos, vel = _gnss_arrays(gnss, run_cfg)
     if velocity_updates is not None and len(velocity_updates):
         extra = np.asarray(velocity_updates, dtype=np.float64).reshape(-1, 7)
         vel = np.vstack([vel, extra]) if len(vel) else extra
         vel = vel[np.argsort(vel[:, 0], kind="stable")]
         vel = np.ascontiguousarray(vel[np.concatenate([[True], np.diff(vel[:, 0]) > 0])])
-    return body.as_array(), pos, vel, al, cfg.to_core(), notes
+    return body, pos, vel, al, run_cfg, notes
 
 
-def _result(out: dict, al: Alignment, notes: list) -> GinsResult:
-    if out["gaps"]:
-        notes.append(f"propagated through {out['gaps']} IMU gap(s)")
-    nav = out["nav"]
-    return GinsResult(nav[:, 0], nav[:, 1:4], nav[:, 4:7], nav[:, 7:10], out["std"], out["sensors"], out["updates"],
-                      al, notes, (out["fallbacks_pos"], out["fallbacks_vel"]))
+def _result(out, al: Alignment, cfg: GinsConfig, notes: list) -> GinsResult:
+    counters = dict(out.counters)
+    if counters.get("gaps"):
+        notes.append(f"propagated through {counters['gaps']} IMU gap(s)")
+    fwd = NavSolution.from_core(out.nav, out.std, out.sensors)
+    sm = NavSolution.from_core(out.smoothed_nav, out.smoothed_std, out.smoothed_sensors, "gnss_imu_smoothed") if out.smoothed_nav is not None else None
+    nodes = None
+    if out.node_nav is not None:
+        nodes = NavSolution.from_core(out.node_nav, out.node_std, np.zeros((out.node_nav.shape[0], 12)), "gnss_imu_smoothed")
+    res = GinsResult(fwd, out.updates, al, cfg, counters, notes, sm, nodes)
+    _diagnose(res)
+    return res
+
+
+def _diagnose(res: GinsResult):
+    """Warnings a user should read: few fixes accepted, a mounting the data contradict."""
+    notes = res.notes
+    pos = res._updates("position")
+    if len(pos) >= 10 and res.accepted_fraction < 0.9:
+        notes.append(f"WARNING: only {res.accepted_fraction:.0%} of the position fixes were accepted: check the mounting, "
+                     "the lever arm and the IMU time offset (--estimate-time-offset)")
+    if res.counters.get("recoveries"):
+        notes.append(f"the filter drifted off consistent fixes {res.counters['recoveries']} time(s) and widened its covariance to take them")
+    cfg = res.config
+    st = res.alignment.static
+    vehicle = cfg.nhc or np.any(cfg.mounting_rpy_deg)
+    if vehicle and st is not None and max(abs(st.roll), abs(st.pitch)) > 5.0 * DEG:
+        notes.append(f"WARNING: at rest the body frame is tilted (roll {np.degrees(st.roll):+.1f}, pitch {np.degrees(st.pitch):+.1f} deg): "
+                     "a vehicle standing level says the mounting's roll/pitch are off by that much")
+    # the direction of travel in the body frame (the NHC's premise): median over steady driving
+    f = res.forward
+    if len(f) > 10:
+        c_bn = np.swapaxes(rotations.euler_to_dcm(f.rpy), 1, 2)
+        vb = np.einsum("nij,nj->ni", c_bn, f.v_ned)
+        turn = np.abs(np.gradient(np.unwrap(f.rpy[:, 2]), f.t))
+        steady = (np.hypot(vb[:, 0], vb[:, 1]) > 3.0) & (turn < 5.0 * DEG)
+        if steady.sum() > 50:
+            yaw_b = float(np.degrees(np.median(np.arctan2(vb[steady, 1], vb[steady, 0]))))
+            pitch_b = float(np.degrees(np.median(np.arctan2(-vb[steady, 2], np.hypot(vb[steady, 0], vb[steady, 1])))))
+            res.counters["travel_yaw_in_body_deg"] = yaw_b
+            res.counters["travel_pitch_in_body_deg"] = pitch_b
+            if vehicle and (abs(yaw_b) > 3.0 or abs(pitch_b) > 3.0):
+                notes.append(f"WARNING: while driving the body-frame velocity points {yaw_b:+.1f} deg in yaw and {pitch_b:+.1f} deg "
+                             "in pitch off the body x axis: the mounting (or the vehicle frame of the NHC) is off by that much")
+
+
+def _core_run(body: ImuLog, pos, vel, al: Alignment, cfg: GinsConfig, output_stride: int, smooth: bool):
+    return _core.gins_run(body.as_array(), pos, vel, float(al.t0), al.as_init(), cfg.to_core(), int(output_stride),
+                          heading_reset=al.heading_reset, smooth=bool(smooth))
 
 
 def run(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None = None, alignment: Alignment | None = None,
-        output_stride: int = 1, velocity_updates: np.ndarray | None = None) -> GinsResult:
+        output_stride: int = 1, velocity_updates: np.ndarray | None = None, smooth: bool | None = None) -> GinsResult:
     """Runs the GNSS/IMU filter over whole logs. ``imu`` is in the sensor frame; the config's
     mounting rotation takes it to body FRD. ``velocity_updates`` (K,7) [t, vN, vE, vD, std N,
     E, D] are extra NED velocity observations (e.g. VO displacements, fusion mode 2), merged
-    with any GNSS Doppler velocities by time."""
-    body, pos, vel, al, core_cfg, notes = _prepare(imu, gnss, config, alignment, velocity_updates)
-    out = _core.gins_run(body, pos, vel, float(al.t0), al.as_init(), core_cfg, int(output_stride))
-    return _result(out, al, notes)
+    with any GNSS Doppler velocities by time. ``smooth`` (default: the config's) adds the
+    RTS-smoothed solution; ``config.estimate_time_offset`` first finds the IMU time offset."""
+    cfg = config or GinsConfig()
+    smooth = cfg.smooth if smooth is None else smooth
+    offset = None
+    if cfg.estimate_time_offset:
+        offset = estimate_time_offset(imu, gnss, cfg, alignment)
+        cfg = cfg.with_(imu_time_offset_s=offset.estimate_s)
+    body, pos, vel, al, run_cfg, notes = _prepare(imu, gnss, cfg, alignment, velocity_updates)
+    out = _core_run(body, pos, vel, al, run_cfg, output_stride, smooth)
+    res = _result(out, al, run_cfg, notes)
+    res.time_offset = offset
+    if offset is not None:
+        res.notes.append(f"IMU-GNSS time offset estimated {offset.estimate_s * 1e3:+.1f} +- {offset.std_s * 1e3:.1f} ms "
+                         "(added to the IMU time tags; outputs are in GNSS time)")
+    return res
 
 
-def run_many(jobs, output_stride: int = 1, threads: int | None = None) -> list:
+def estimate_time_offset(imu: ImuLog, gnss: GnssFixes, config: GinsConfig, alignment: Alignment | None = None,
+                         step_s: float = 0.02) -> TimeOffset:
+    """The IMU time offset that minimises the position innovations: the filter (plain EKF, no
+    gate, so that every fix counts) is run at offsets around `config.imu_time_offset_s`
+    across cores; the sum of the position NIS is about -2 log-likelihood, so the curvature
+    of a parabola through the minimum gives the estimate's std."""
+    base = config.with_(estimate_time_offset=False, adaptive=False, gate_chi2=0.0, nis_reset=0.0, smooth=False)
+    c0 = float(config.imu_time_offset_s)
+    half = float(config.time_offset_search_s)
+
+    def costs(offsets):
+        jobs = [(imu, gnss, base.with_(imu_time_offset_s=float(o))) for o in offsets]
+        results = run_many(jobs, output_stride=1000, alignment=alignment)
+        out = []
+        for r in results:
+            p = r._updates("position")
+            nis = p[:, UPD["nis"]]
+            nis = nis[np.isfinite(nis)]
+            # the first fixes measure the start error, not the clock
+            out.append(float(np.sum(nis[min(30, nis.size // 4):])))
+        return np.array(out)
+
+    coarse = c0 + np.arange(-half, half + 1e-9, max(step_s * 2.5, 0.05))
+    j1 = costs(coarse)
+    k = int(np.argmin(j1))
+    fine = coarse[k] + np.arange(-2.0, 2.0 + 1e-9, 1.0) * step_s
+    j2 = costs(fine)
+    x = np.concatenate([coarse, fine])
+    y = np.concatenate([j1, j2])
+    order = np.argsort(x)
+    x, y = x[order], y[order]
+    k = int(np.argmin(y))
+    near = np.abs(x - x[k]) <= 2.5 * step_s
+    a, b, _ = np.polyfit(x[near] - x[k], y[near], 2) if near.sum() >= 3 else (0.0, 0.0, 0.0)
+    if a > 0:
+        est = float(np.clip(x[k] - b / (2 * a), x[near].min(), x[near].max()))
+        std = float(np.sqrt(2.0 / (2.0 * a)))  # J = -2 log L: 1/sigma^2 = J'' / 2
+    else:
+        est, std = float(x[k]), float(step_s)
+    return TimeOffset(est, std, np.column_stack([x, y]))
+
+
+def run_many(jobs, output_stride: int = 1, threads: int | None = None, alignment: Alignment | None = None) -> list:
     """Many independent filters in one Rust call across cores (GIL released): ``jobs`` is a
     list of (imu, gnss, config) -- one per log, or the same log under a grid of configs for a
     parameter sweep. Returns the GinsResults in order."""
-    prepared = [_prepare(imu, gnss, cfg, None, None) for imu, gnss, cfg in jobs]
-    outs = _core.gins_run_many([p[0] for p in prepared], [p[1] for p in prepared], [p[2] for p in prepared],
+    prepared = [_prepare(imu, gnss, cfg, alignment, None) for imu, gnss, cfg in jobs]
+    outs = _core.gins_run_many([p[0].as_array() for p in prepared], [p[1] for p in prepared], [p[2] for p in prepared],
                                [float(p[3].t0) for p in prepared], [p[3].as_init() for p in prepared],
-                               [p[4] for p in prepared], int(output_stride), threads)
-    return [_result(o, p[3], p[5]) for o, p in zip(outs, prepared)]
+                               [p[4].to_core() for p in prepared], int(output_stride), threads,
+                               [p[3].heading_reset for p in prepared])
+    return [_result(o, p[3], p[4], p[5]) for o, p in zip(outs, prepared)]

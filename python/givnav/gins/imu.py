@@ -35,6 +35,10 @@ class ImuLog:
         dt = np.diff(t, prepend=t[0] - np.median(np.diff(t)))
         return ImuLog(t, np.asarray(gyro_rad_s) * dt[:, None], np.asarray(accel_mps2) * dt[:, None], name)
 
+    def shifted(self, offset_s: float) -> "ImuLog":
+        """The same samples with `offset_s` added to their time tags (an IMU-GNSS clock offset)."""
+        return ImuLog(self.t + float(offset_s), self.dtheta, self.dvel, self.name)
+
     def rotated(self, c_body_sensor: np.ndarray) -> "ImuLog":
         """Increments re-expressed in the body frame: x_b = C_bs x_s."""
         return ImuLog(self.t, self.dtheta @ c_body_sensor.T, self.dvel @ c_body_sensor.T, self.name)

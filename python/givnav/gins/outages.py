@@ -1,13 +1,25 @@
-"""Simulated GNSS outages: drop the fixes in windows of a given length at a given period, run
-the filter, and measure how far the coasting solution drifts from the withheld reference
-fixes -- the standard way to judge an INS where the only reference is the GNSS itself."""
+"""Simulated GNSS outages: drop the fixes in given windows, run the filter, and measure how far
+the coasting solution drifts from the withheld reference fixes -- the standard way to judge an
+INS where the only reference is the GNSS itself.
+
+Schedules are reproducible so that a peer's can be replayed:
+
+* ``EVERY:LENGTH`` -- windows of LENGTH s every EVERY s, the first 40 s after the first fix at
+  which the vehicle moves (givnav's historical schedule);
+* ``START:EVERY:LENGTH`` -- the first window START s after the first GNSS fix (rtklibexplorer's
+  GNSS_IMU: ``start_coast``, every, ``coast_len``);
+* a file of windows, one ``start end`` pair of GPS seconds per line (``#`` comments).
+
+No window ends later than 30 s before the last fix."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from givnav import geodesy
+from givnav import geodesy, rotations
+from givnav.errors import ConfigError, format_error
 from givnav.gins.engine import GinsResult, GnssFixes, run
 
 
@@ -25,24 +37,40 @@ class OutageDrift:
 class OutageReport:
     outages: list
     result: GinsResult
-    every_s: float
-    length_s: float
+    schedule: str
+    smoothed: list | None = None
 
     def summary(self) -> dict:
-        end = np.array([o.drift_end_m for o in self.outages])
-        mx = np.array([o.drift_max_m for o in self.outages])
-        return {"outages": len(self.outages), "length_s": self.length_s, "every_s": self.every_s,
-                "drift_end_mean_m": float(end.mean()), "drift_end_median_m": float(np.median(end)),
-                "drift_end_max_m": float(end.max()), "drift_max_m": float(mx.max())}
+        def stats(rows, tag=""):
+            end = np.array([o.drift_end_m for o in rows])
+            mx = np.array([o.drift_max_m for o in rows])
+            return {f"drift_end_mean_m{tag}": float(end.mean()), f"drift_end_median_m{tag}": float(np.median(end)),
+                    f"drift_end_max_m{tag}": float(end.max()), f"drift_max_m{tag}": float(mx.max()),
+                    f"drift_max_rms_m{tag}": float(np.sqrt(np.mean(mx ** 2)))}
+
+        s = {"outages": len(self.outages), "schedule": self.schedule, **stats(self.outages)}
+        if self.smoothed:
+            s.update(stats(self.smoothed, "_smoothed"))
+        return s
 
     def table_markdown(self) -> str:
-        lines = ["| # | start [s] | speed [m/s] | drift at end H [m] | max H [m] | end U [m] |", "|---|---|---|---|---|---|"]
+        sm = self.smoothed
+        head = "| # | start [s] | length [s] | speed [m/s] | drift at end H [m] | max H [m] | end U [m] |"
+        if sm:
+            head += " smoothed max H [m] |"
+        lines = [head, "|" + "---|" * (head.count("|") - 1)]
         t0 = self.result.t[0]
         for i, o in enumerate(self.outages, 1):
-            lines.append(f"| {i} | {o.start - t0:.1f} | {o.speed_mps:.1f} | {o.drift_end_m:.2f} | {o.drift_max_m:.2f} | {o.drift_up_end_m:+.2f} |")
+            row = f"| {i} | {o.start - t0:.1f} | {o.length_s:.1f} | {o.speed_mps:.1f} | {o.drift_end_m:.2f} | {o.drift_max_m:.2f} | {o.drift_up_end_m:+.2f} |"
+            if sm:
+                row += f" {sm[i - 1].drift_max_m:.3f} |"
+            lines.append(row)
         s = self.summary()
-        lines.append(f"\n{s['outages']} outages of {self.length_s:g} s every {self.every_s:g} s: drift at the end "
-                     f"mean {s['drift_end_mean_m']:.2f} m, median {s['drift_end_median_m']:.2f} m, max {s['drift_end_max_m']:.2f} m")
+        lines.append(f"\n{s['outages']} outages ({self.schedule}): drift at the end mean {s['drift_end_mean_m']:.2f} m, "
+                     f"median {s['drift_end_median_m']:.2f} m, max {s['drift_end_max_m']:.2f} m")
+        if sm:
+            lines.append(f"smoothed: largest error per outage RMS {s['drift_max_rms_m_smoothed']:.3f} m, "
+                         f"at the end mean {s['drift_end_mean_m_smoothed']:.3f} m")
         return "\n".join(lines)
 
 
@@ -51,49 +79,84 @@ def outage_windows(t_fixes, every_s: float, length_s: float, start_after_s: floa
     none ends later than ``end_margin_s`` before the last."""
     t0, t1 = t_fixes[0] + start_after_s, t_fixes[-1] - end_margin_s
     starts = np.arange(t0, t1 - length_s, every_s)
-    return [(s, s + length_s) for s in starts]
+    return [(float(s), float(s + length_s)) for s in starts]
 
 
-def run_with_outages(imu, fixes: GnssFixes, config=None, every_s: float = 60.0, length_s: float = 15.0,
-                     start_after_s: float = 40.0, end_margin_s: float = 30.0, alignment=None) -> OutageReport:
-    """Runs the filter with the outages cut out of ``fixes`` and scores each outage against
-    the withheld fixes (horizontal, at the antenna: the lever arm is applied to the solution).
-    Outages begin ``start_after_s`` after the filter starts (its alignment time)."""
-    from givnav.gins.alignment import align
+def parse_schedule(spec: str, fixes: GnssFixes, end_margin_s: float = 30.0) -> list:
+    """The windows of an outage schedule (see module) for these fixes."""
+    p = Path(spec)
+    if p.suffix or p.exists():
+        if not p.is_file():
+            raise ConfigError(f"--outages {spec}: no such file of outage windows")
+        wins = []
+        for i, line in enumerate(p.read_text(errors="replace").splitlines(), 1):
+            s = line.split("#")[0].strip()
+            if not s:
+                continue
+            parts = s.replace(",", " ").split()
+            try:
+                a, b = float(parts[0]), float(parts[1])
+            except (IndexError, ValueError):
+                raise format_error(p, i, f"expected 'start end' in GPS seconds, got {line!r}") from None
+            if not b > a:
+                raise format_error(p, i, f"the window must end after it starts: {a} {b}")
+            wins.append((a, b))
+        return wins
+    try:
+        vals = [float(v) for v in spec.split(":")]
+    except ValueError:
+        vals = []
+    if len(vals) == 2:
+        from givnav.gins.alignment import course_start
 
-    if alignment is None:
-        from givnav import geodesy as _g
-        from givnav.gins.config import GinsConfig
+        cs = course_start(fixes, float(fixes.t[0]), float(fixes.t[-1]))
+        t_move = fixes.t[cs[0]] if cs is not None else fixes.t[0]
+        return outage_windows(fixes.t[fixes.t >= t_move], vals[0], vals[1], 40.0, end_margin_s)
+    if len(vals) == 3:
+        return outage_windows(fixes.t, vals[1], vals[2], vals[0], end_margin_s)
+    raise ConfigError(f"--outages: expected EVERY:LENGTH, START:EVERY:LENGTH (seconds) or a file of windows, got {spec!r}")
 
-        cfg = config or GinsConfig()
-        body = imu.rotated(_g.euler_to_dcm(np.radians([cfg.mounting_rpy_deg]))[0]) if np.any(cfg.mounting_rpy_deg) else imu
-        alignment = align(body, fixes)
-    # outages start counting once the filter runs (it starts when the vehicle first moves)
-    later = fixes.t >= alignment.t0
-    win = outage_windows(fixes.t[later], every_s, length_s, start_after_s, end_margin_s)
-    out = np.zeros(fixes.t.size, bool)
-    for a, b in win:
-        out |= (fixes.t > a) & (fixes.t <= b)
-    res = run(imu, fixes.select(~out), config, alignment=alignment)
+
+def _drifts(res_sol, fixes: GnssFixes, win, lever) -> list:
     ref = fixes.llh[0]
-    est_enu = geodesy.ecef_to_enu(geodesy.llh_to_ecef(res.llh), ref)
+    est_enu = geodesy.ecef_to_enu(geodesy.llh_to_ecef(res_sol.llh), ref)
     fix_enu = geodesy.ecef_to_enu(geodesy.llh_to_ecef(fixes.llh), ref)
-    lever = np.asarray(getattr(config, "lever_arm_m", (0.0, 0.0, 0.0)), float)
-    c_nb = geodesy.euler_to_dcm(res.rpy)
-    lev_ned = c_nb @ lever
-    ant = est_enu + np.column_stack([lev_ned[:, 1], lev_ned[:, 0], -lev_ned[:, 2]])
+    lev_ned = rotations.euler_to_dcm(res_sol.rpy) @ lever
+    ant = est_enu + rotations.ned_to_enu(lev_ned)
     drifts = []
     for a, b in win:
-        m = (fixes.t > a) & (fixes.t <= b) & (fixes.t >= res.t[0]) & (fixes.t <= res.t[-1])
+        m = (fixes.t > a) & (fixes.t <= b) & (fixes.t >= res_sol.t[0]) & (fixes.t <= res_sol.t[-1])
         if not m.any():
             continue
         tt = fixes.t[m]
-        est = np.column_stack([np.interp(tt, res.t, ant[:, i]) for i in range(3)])
+        est = np.column_stack([np.interp(tt, res_sol.t, ant[:, i]) for i in range(3)])
         d = est - fix_enu[m]
         h = np.hypot(d[:, 0], d[:, 1])
         if fixes.vel_ned is not None:
             speed = float(np.nanmean(np.hypot(fixes.vel_ned[m, 0], fixes.vel_ned[m, 1])))
         else:
             speed = float(np.linalg.norm(fix_enu[m][-1, :2] - fix_enu[m][0, :2]) / max(tt[-1] - tt[0], 1e-9))
-        drifts.append(OutageDrift(float(a), length_s, speed, float(h[-1]), float(h.max()), float(d[-1, 2])))
-    return OutageReport(drifts, res, every_s, length_s)
+        drifts.append(OutageDrift(float(a), float(b - a), speed, float(h[-1]), float(h.max()), float(d[-1, 2])))
+    return drifts
+
+
+def run_with_outages(imu, fixes: GnssFixes, config=None, every_s: float = 60.0, length_s: float = 15.0,
+                     alignment=None, schedule: str | None = None, windows: list | None = None,
+                     end_margin_s: float = 30.0) -> OutageReport:
+    """Runs the filter with the outages cut out of ``fixes`` and scores each outage against
+    the withheld fixes (horizontal, at the antenna: the lever arm is applied to the solution).
+    The windows: ``windows`` as given, else the ``schedule`` string, else EVERY:LENGTH from
+    ``every_s``/``length_s``. With ``config.smooth`` the smoothed drift is scored too."""
+    if windows is None:
+        schedule = schedule or f"{every_s:g}:{length_s:g}"
+        windows = parse_schedule(schedule, fixes, end_margin_s)
+    else:
+        schedule = schedule or f"{len(windows)} given windows"
+    out = np.zeros(fixes.t.size, bool)
+    for a, b in windows:
+        out |= (fixes.t > a) & (fixes.t <= b)
+    res = run(imu, fixes.select(~out), config, alignment=alignment)
+    lever = np.asarray(getattr(config, "lever_arm_m", (0.0, 0.0, 0.0)), float)
+    drifts = _drifts(res.forward, fixes, windows, lever)
+    smoothed = _drifts(res.smoothed, fixes, windows, lever) if res.smoothed is not None else None
+    return OutageReport(drifts, res, schedule, smoothed)

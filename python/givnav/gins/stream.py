@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from givnav import _core, geodesy
+from givnav import _core
 from givnav.gins.alignment import Alignment
 from givnav.gins.config import GinsConfig
 from givnav.gins.engine import GnssFixes, _gnss_arrays
@@ -41,7 +41,7 @@ class GinsStream:
 
     def __init__(self, alignment: Alignment, config: GinsConfig | None = None, nominal_dt_s: float | None = None):
         self.config = config or GinsConfig()
-        self._c_bs = (geodesy.euler_to_dcm(np.radians([self.config.mounting_rpy_deg]))[0]
+        self._c_bs = (rotations.euler_to_dcm(np.radians([self.config.mounting_rpy_deg]))[0]
                       if np.any(self.config.mounting_rpy_deg) else None)
         self.alignment = alignment
         self._core = _core.GinsStream(float(alignment.t0), alignment.as_init(), self.config.to_core(), nominal_dt_s)
@@ -69,11 +69,11 @@ class GinsStream:
                            np.array(d["sensors"]), d["cov"])
 
     def take_updates(self) -> np.ndarray:
-        """Update records since the last call (K,10): t, kind (0 pos, 1 vel), accepted, NIS,
-        innovation xyz, R diagonal."""
+        """Update records since the last call (K, len(_core.UPDATE_COLUMNS)): t, kind (index
+        into _core.UPDATE_KINDS), status (into _core.UPDATE_STATUS), NIS, innovation, R diagonal."""
         return self._core.take_updates()
 
     @property
     def counters(self) -> dict:
-        """imu_used, gaps, late, pending_gnss, pending_vel, fallbacks_pos, fallbacks_vel."""
+        """imu_used, gaps, late, pending_gnss, pending_vel and the run counters."""
         return self._core.counters()

@@ -18,8 +18,8 @@ import numpy as np
 
 from givnav import _core
 from givnav.errors import ConfigError, format_error
-from givnav.geodesy import euler_to_dcm
-from givnav.geometry import rot_to_quat
+from givnav.rotations import euler_to_dcm
+from givnav.rotations import dcm_to_quat
 from givnav.io.textrows import read_rows
 from givnav.trajectory import Frame, Trajectory
 
@@ -33,7 +33,7 @@ def read_nav(path) -> Trajectory:
     llh = np.column_stack([np.radians(a[:, 2]), np.radians(a[:, 3]), a[:, 4]])
     vel_enu = np.column_stack([a[:, 6], a[:, 5], -a[:, 7]])
     # attitude C_nb (NED) as a quaternion: the body-to-navigation rotation
-    quat = rot_to_quat(euler_to_dcm(np.radians(a[:, 8:11])))
+    quat = dcm_to_quat(euler_to_dcm(np.radians(a[:, 8:11])))
     tr = Trajectory(t, llh, Frame.llh(), vel=vel_enu, quat=quat, extra={"week": a[:, 0]}, name=path.stem)
     return tr.select(np.argsort(t, kind="stable"))
 

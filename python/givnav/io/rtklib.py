@@ -88,6 +88,8 @@ def read_pos(path) -> Trajectory:
     if all(k in idx for k in ("vn", "ve", "vu")):
         vel = np.column_stack([a[:, idx["ve"]], a[:, idx["vn"]], a[:, idx["vu"]]])
     extra = {}
+    if all(k in idx for k in ("sdvn", "sdve", "sdvu")):
+        extra["vel_std_n"], extra["vel_std_e"], extra["vel_std_u"] = a[:, idx["sdvn"]], a[:, idx["sdve"]], a[:, idx["sdvu"]]
     if "q" in idx:
         extra["q"] = a[:, idx["q"]]
     if "ns" in idx:

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from givnav import geodesy
+from givnav import geodesy, rotations
 from givnav.gins import GnssFixes, ImuLog
 from givnav.gins.config import TACTICAL, ImuSpec
 from givnav.sim.imu_synth import Motion, kinematics, synthesize
@@ -114,7 +114,7 @@ def simulate_drive(s: DriveScenario | None = None, seed: int = 0) -> DriveData:
     # RTK fixes of the antenna: IMU position + C_nb * lever arm, with white noise
     step = int(round(s.imu_rate_hz / s.gnss_rate_hz))
     k = np.arange(step, tr.size, step)
-    c_nb = geodesy.euler_to_dcm(rpy[k])
+    c_nb = rotations.euler_to_dcm(rpy[k])
     lever_ned = c_nb @ np.asarray(s.lever_arm_m, float)
     ant = _offset_ned(llh[k], lever_ned + rng.normal(0, s.rtk_std_m, (k.size, 3)))
     std = np.tile(np.asarray(s.rtk_std_m, float), (k.size, 1))

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from givnav import geodesy
+from givnav import geodesy, rotations
 from givnav.gins.imu import ImuLog
 
 OMEGA_E = 7.2921151467e-5
@@ -76,7 +76,7 @@ def kinematics(motion, t, ref_llh):
     wie = np.column_stack([OMEGA_E * cl, 0 * lat, -OMEGA_E * sl])
     wen = np.column_stack([v[:, 1] / (rn + h), -v[:, 0] / (rm + h), -v[:, 1] * np.tan(lat) / (rn + h)])
     g_n = np.column_stack([0 * lat, 0 * lat, normal_gravity(lat, h)])
-    c_nb = geodesy.euler_to_dcm(m.rpy)
+    c_nb = rotations.euler_to_dcm(m.rpy)
     f_n = a - g_n + np.cross(2 * wie + wen, v)
     f_b = np.einsum("nji,nj->ni", c_nb, f_n)
     r, p = m.rpy[:, 0], m.rpy[:, 1]

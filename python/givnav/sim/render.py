@@ -15,7 +15,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from givnav.geometry import quat_to_rot, rot_to_quat
+from givnav.rotations import dcm_to_quat
 from givnav.trajectory import Frame, Trajectory
 from givnav.vo.camera import Camera
 from givnav.vo.sequence import FrameError, RgbdFrame
@@ -148,7 +148,7 @@ class RenderedSequence:
         return RgbdFrame(k, float(self.t[k]), grey, depth)
 
     def truth(self) -> Trajectory:
-        return Trajectory(self.t, self.p, Frame.local("enu-ground"), quat=rot_to_quat(self.r), name="camera truth")
+        return Trajectory(self.t, self.p, Frame.local("enu-ground"), quat=dcm_to_quat(self.r), name="camera truth")
 
     def write_tum(self, root, progress=None):
         """Writes rgb/ and depth/ PNGs with rgb.txt, depth.txt and associations.txt (TUM layout;
@@ -186,4 +186,3 @@ class RenderedSequence:
             f"Camera.fx: {c.fx}\nCamera.fy: {c.fy}\nCamera.cx: {c.cx}\nCamera.cy: {c.cy}\n"
             "Camera.k1: 0.0\nCamera.k2: 0.0\nCamera.p1: 0.0\nCamera.p2: 0.0\n"
             f"Camera.width: {c.width}\nCamera.height: {c.height}\nDepthMapFactor: {c.depth_factor}\n")
-        _ = quat_to_rot

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from givnav import geodesy
+from givnav import geodesy, rotations
 from givnav.gins.config import BMI260, ImuSpec
 from givnav.gins.imu import ImuLog
 from givnav.sim.constellation import ephemerides, nominal_satellites
@@ -118,8 +118,8 @@ def build(s: Scenario, seed: int = 0) -> SimData:
     t0 = s.t0_gps + seed * 600.0  # runs at different times see different skies
     clean.t = clean.t + t0
     imu = _phone_imu(clean, s, rng)
-    c_nb = geodesy.euler_to_dcm(rpy)
-    quat = geodesy.dcm_to_quat(c_nb)
+    c_nb = rotations.euler_to_dcm(rpy)
+    quat = rotations.dcm_to_quat(c_nb)
     vel_enu = np.column_stack([v_ned[:, 1], v_ned[:, 0], -v_ned[:, 2]])
     truth = Trajectory(t0 + tr, llh, Frame.llh(), vel=vel_enu, quat=quat, name="truth")
     # GNSS at 1 Hz on the receiver's own (unaligned) sampling phase
@@ -136,7 +136,7 @@ def build(s: Scenario, seed: int = 0) -> SimData:
     m = motion(tc)
     p = np.deg2rad(s.camera_pitch_deg)
     r_b_cam = np.column_stack([[0.0, 1.0, 0.0], [-np.sin(p), 0.0, np.cos(p)], [np.cos(p), 0.0, np.sin(p)]])
-    r_enu_cam = R_ENU_NED @ geodesy.euler_to_dcm(m.rpy) @ r_b_cam
+    r_enu_cam = R_ENU_NED @ rotations.euler_to_dcm(m.rpy) @ r_b_cam
     p_enu = np.column_stack([m.neu[:, 1], m.neu[:, 0], m.neu[:, 2]])
     cam = RenderedSequence(t0 + tc, r_enu_cam, p_enu, s.lighting, XTION_QVGA, seed=seed, texture_seed=seed % 3)
     return SimData(s, seed, truth, imu, raw, cam, ref)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from givnav.geometry import quat_to_rot, rot_to_quat
+from givnav.rotations import dcm_to_quat, quat_to_dcm
 from givnav.trajectory import Frame, Trajectory
 
 
@@ -84,6 +84,6 @@ def simulate_vo(truth_enu: Trajectory, model: VoErrorModel | None = None, seed: 
         cam_from_level = np.array([[0, -1.0, 0], [0, 0, -1.0], [1.0, 0, 0]])  # fwd-left-up -> right-down-fwd
         r_cam_enu = cam_from_level @ r_enu_fwd.T
         out[idx] = p @ r_cam_enu.T
-        quat[idx] = rot_to_quat(np.broadcast_to(r_cam_enu.T, (len(idx), 3, 3)))
+        quat[idx] = dcm_to_quat(np.broadcast_to(r_cam_enu.T, (len(idx), 3, 3)))
     extra = {"keyframe": np.ones(len(ts)), "segment": segs.astype(float)}
     return Trajectory(ts, out, Frame.local("camera"), quat=quat, extra=extra, name="vo")

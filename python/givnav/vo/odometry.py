@@ -7,7 +7,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from givnav.geometry import inv_pose, rot_to_quat
+from givnav.geometry import inv_pose
+from givnav.rotations import dcm_to_quat
 from givnav.progress import silent
 from givnav.trajectory import Frame, Trajectory
 from givnav.vo.camera import Camera
@@ -43,7 +44,7 @@ class VoResult:
             m &= self.keyframe
         p = self.pose_wc[m]
         return Trajectory(
-            self.t[m], p[:, :3, 3].copy(), Frame.local("camera"), quat=rot_to_quat(p[:, :3, :3]),
+            self.t[m], p[:, :3, 3].copy(), Frame.local("camera"), quat=dcm_to_quat(p[:, :3, :3]),
             extra={"state": self.state[m].astype(float), "n_inliers": self.n_inliers[m].astype(float),
                    "keyframe": self.keyframe[m].astype(float),
                    "segment": (self.segment[m] if self.segment is not None else np.zeros(int(m.sum()))).astype(float)},

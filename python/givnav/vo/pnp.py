@@ -12,8 +12,9 @@ import numpy as np
 
 from givnav import _core
 
-#: status codes of the Rust solver
-CONVERGED, MAX_ITERATIONS, TOO_FEW_INLIERS, DEGENERATE = 0, 1, 2, 3
+#: status codes of the Rust solver (indices into `_core.PNP_STATUS`)
+CONVERGED, MAX_ITERATIONS, TOO_FEW_INLIERS, DEGENERATE = (
+    _core.PNP_STATUS.index(s) for s in ("converged", "max_iterations", "too_few_inliers", "degenerate"))
 
 
 @dataclass
@@ -38,10 +39,10 @@ def refine(points_w, pixels, k, pose_cw, weights=None, **opts) -> PnpSolution:
         [float(v) for v in k], np.ascontiguousarray(pose_cw, dtype=np.float64),
         None if weights is None else np.ascontiguousarray(weights, dtype=np.float64), **opts,
     )
-    return PnpSolution(d["pose"], d["inliers"], d["n_inliers"], d["rms_px"], d["status"], d["iterations"])
+    return PnpSolution(d.pose, d.inliers, d.n_inliers, d.rms_px, d.status, d.iterations)
 
 
-def refine_batch(points_w, pixels, offsets, k, poses_cw, weights=None, **opts) -> dict:
+def refine_batch(points_w, pixels, offsets, k, poses_cw, weights=None, **opts) -> "_core.PnpBatchOutput":
     """Refines many frames in one call across cores; frame f owns rows offsets[f]:offsets[f+1]."""
     return _core.pnp_refine_batch(
         np.ascontiguousarray(points_w, dtype=np.float64), np.ascontiguousarray(pixels, dtype=np.float64),

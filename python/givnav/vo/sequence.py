@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from givnav.errors import DataError, format_error
-from givnav.geometry import rot_to_quat
+from givnav.rotations import dcm_to_quat
 from givnav.timeutil import associate, gps_from_unix
 from givnav.trajectory import Frame, Trajectory
 
@@ -51,7 +51,7 @@ def _pose_to_quat_wxyz(r: np.ndarray) -> np.ndarray:
     """(N,3,3) rotations -> (N,4) [w,x,y,z], after SVD re-orthonormalisation."""
     u, _, vt = np.linalg.svd(r)
     r = u @ vt
-    return rot_to_quat(r)
+    return dcm_to_quat(r)
 
 
 class FrameFolder:

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from givnav.bench import measure
+from givnav.bench.harness import measure, peer_missing
 
 
 def geodesy_suite(quick: bool = False):
@@ -52,15 +52,17 @@ def gins_suite(quick: bool = False):
     files."""
     from givnav import _core
     from givnav.gins import GinsConfig
-    from givnav.reference_gins import run_reference
+    from givnav.bench.reference_gins import run_reference
 
     hours = 0.1 if quick else 1.0
     imu, gnss, init = synthetic_drive(hours)
-    cfg = GinsConfig(gate_chi2=0.0).to_core()
+    # the filter the numpy reference implements: no gate, no standstill detection
+    g = GinsConfig(gate_chi2=0.0, zupt=False, nis_reset=0.0)
+    cfg = g.to_core()
     n = imu.shape[0]
     empty = np.empty((0, 7))
     peer_n = 2000 if quick else 6000
-    ref = lambda: run_reference(imu, gnss, init, cfg, peer_n)
+    ref = lambda: run_reference(imu, gnss, init, g, peer_n)
     yield measure(
         "gins.imu_epochs (1 core, 1 Hz output)", n,
         lambda: _core.gins_run(imu, gnss, empty, float(imu[0, 0]), init, cfg, 200),
@@ -87,6 +89,7 @@ def gins_suite(quick: bool = False):
         from filterpy.kalman import KalmanFilter
     except ImportError:
         KalmanFilter = None
+        yield peer_missing("gins.imu_epochs vs FilterPy (cov only)", "filterpy")
     if KalmanFilter is not None:
         def filterpy_run():
             kf = KalmanFilter(dim_x=21, dim_z=3)
@@ -183,7 +186,7 @@ def spp_suite(quick: bool = False):
             rtk.postpos(rtk.gtime_t(), rtk.gtime_t(), 0.0, 0.0, popt, sopt, fopt, [str(plain_obs), str(plain_nav)], 2,
                         rtk.Arr1Dchar(str(tmp / "out.pos")), "", "")
     except ImportError:
-        pass
+        yield peer_missing("spp.esbc parse+solve GEC vs pyrtklib", "pyrtklib")
     yield measure("spp.esbc parse+solve GEC (epochs)", holder["n"], ours, repeat=1,
                   peer="pyrtklib postpos (plain files)" if peer_fn else None, peer_fn=peer_fn)
     yield from rinex_parse_suite(quick)
@@ -207,6 +210,7 @@ def rinex_parse_suite(quick: bool = False):
     try:
         import georinex
     except ImportError:
+        yield peer_missing("rinex.parse vs georinex.load", "georinex")
         return
     g = _shared_gnss()
     files = [g / "esbc00dnk_2020177" / "DERIVED_ESBC00DNK_20201770200-0400_30S_MO.rnx",
@@ -231,6 +235,7 @@ def gnss_lib_py_suite():
     try:
         import gnss_lib_py as glp
     except ImportError:
+        yield peer_missing("spp.pixel5 parse+solve G vs gnss_lib_py", "gnss-lib-py")
         return
     d = _shared_gnss() / "gsdc2021_mtv1_pixel5"
     obs_f, nav_f = d / "Pixel5_GnssLog.21o", d / "hour1180.21n"
@@ -348,7 +353,7 @@ def batch_suite(quick: bool = False):
 
     runs = 4 if quick else 8
     hours = 0.05 if quick else 0.25
-    cfg = GinsConfig(gate_chi2=0.0).to_core()
+    cfg = GinsConfig(gate_chi2=0.0, zupt=False, nis_reset=0.0).to_core()
     drives = [synthetic_drive(hours, seed=s) for s in range(runs)]
     empty = np.empty((0, 7))
     args = ([d[0] for d in drives], [d[1] for d in drives], [empty] * runs, [float(d[0][0, 0]) for d in drives],

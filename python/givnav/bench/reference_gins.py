@@ -7,7 +7,7 @@ import numpy as np
 
 from givnav import _core
 
-OMEGA_E = 7.2921151467e-5
+OMEGA_E = _core.OMEGA_E
 A, E2 = 6378137.0, 6.69437999014e-3
 
 
@@ -23,17 +23,21 @@ def _exp(phi):
     return np.eye(3) + np.sin(th) / th * k + (1 - np.cos(th)) / th**2 * k @ k
 
 
-def run_reference(imu: np.ndarray, gnss: np.ndarray, init, core_cfg: dict, n_epochs: int):
-    """Runs `n_epochs` IMU epochs of the filter; returns the final (llh, v_ned, P)."""
+def run_reference(imu: np.ndarray, gnss: np.ndarray, init, config, n_epochs: int):
+    """Runs `n_epochs` IMU epochs of the filter (`config` a `GinsConfig`); returns the final
+    (llh, v_ned, P)."""
+    from givnav.units import DEG
+
+    spec = config.imu
     lat, lon, h, vn, ve, vd, r, p, y = init
     llh = np.array([lat, lon, h])
     v = np.array([vn, ve, vd])
     c = _core.euler_to_dcm(np.array([[r, p, y]]))[0]
     P = np.eye(21) * 1e-2
-    T = core_cfg["corr_time_s"]
+    T = spec.corr_time_h * 3600.0
     q = np.zeros(21)
-    q[3:6] = core_cfg["vrw_mps_per_sqrt_s"] ** 2
-    q[6:9] = core_cfg["arw_rad_per_sqrt_s"] ** 2
+    q[3:6] = (spec.accel_vrw_m_s_per_sqrt_h / 60.0) ** 2
+    q[6:9] = (spec.gyro_arw_deg_per_sqrt_h * DEG / 60.0) ** 2
     q[9:] = 2 / T * 1e-8
     gi = 0
     for k in range(1, n_epochs):

@@ -72,6 +72,12 @@ def measure(
     return rec
 
 
+def peer_missing(name: str, package: str) -> dict:
+    """The record of a comparison whose peer is not installed (the row stays, saying why)."""
+    return {"name": name, "n": 0, "seconds": None, "rate": None, "peer": f"peer not installed: pip install 'givnav[bench]' ({package})",
+            "peer_seconds": None, "ratio": None}
+
+
 def emit(rec: dict, stream=None) -> None:
     print(json.dumps(rec), file=stream or sys.stdout, flush=True)
 
@@ -79,6 +85,9 @@ def emit(rec: dict, stream=None) -> None:
 def format_table(recs: list) -> str:
     lines = [f"{'benchmark':38s} {'n':>9s} {'ours [s]':>10s} {'rate [/s]':>12s} {'peer':>22s} {'peer [s]':>10s} {'ratio':>8s}"]
     for r in recs:
+        if r.get("seconds") is None:
+            lines.append(f"{r['name']:38s} {r.get('peer')}")
+            continue
         ps = "-" if r.get("peer_seconds") is None else f"{r['peer_seconds']:.4f}"
         ratio = "-" if r.get("ratio") is None else f"{r['ratio']:.1f}x"
         lines.append(

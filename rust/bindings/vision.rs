@@ -1,0 +1,164 @@
+//! Bindings of `vision::pnp`: Gauss-Newton PnP on SE(3) (paper eq. 1-6), one frame or many.
+
+use super::convert::{guarded, rows, to_2d, to_py, DataError};
+use crate::vision::pnp::{self, Intrinsics, PnpConfig, PnpStatus};
+use crate::vision::se3::Pose;
+use nalgebra::{Matrix3, Vector3};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+
+fn pose_from_4x4(name: &str, m: &[f64]) -> PyResult<Pose> {
+    if m.len() != 16 || !m.iter().all(|v| v.is_finite()) {
+        return Err(DataError::new_err(format!("{name}: expected a finite 4x4 matrix")));
+    }
+    Ok(Pose { r: Matrix3::from_row_slice(&[m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]]), t: Vector3::new(m[3], m[7], m[11]) })
+}
+
+fn pose_to_4x4(p: &Pose, out: &mut Vec<f64>) {
+    for i in 0..3 {
+        out.extend_from_slice(&[p.r[(i, 0)], p.r[(i, 1)], p.r[(i, 2)], p.t[i]]);
+    }
+    out.extend_from_slice(&[0.0, 0.0, 0.0, 1.0]);
+}
+
+fn inputs<'a>(points: &'a PyReadonlyArray2<'a, f64>, pixels: &'a PyReadonlyArray2<'a, f64>, weights: &'a Option<PyReadonlyArray1<'a, f64>>, k: &[f64]) -> PyResult<(&'a [f64], &'a [f64], &'a [f64], Intrinsics)> {
+    let pts = rows("points", points, 3)?;
+    let uv = rows("pixels", pixels, 2)?;
+    let w: &[f64] = match weights {
+        Some(w) => w.as_slice().map_err(|_| DataError::new_err("weights: array must be contiguous"))?,
+        None => &[],
+    };
+    pnp::check_inputs(pts, uv, w).map_err(to_py)?;
+    Ok((pts, uv, w, Intrinsics::from_slice(k).map_err(to_py)?))
+}
+
+/// One frame's refined pose: pose (4,4) T_cw, inlier flags, counts, rms [px], status (index
+/// into `PNP_STATUS`), and the 6x6 information matrix of the pose (rotation last).
+#[pyclass(module = "givnav._core", frozen, get_all)]
+pub struct PnpOutput {
+    pose: Py<PyArray2<f64>>,
+    inliers: Py<PyArray1<bool>>,
+    n_inliers: usize,
+    iterations: usize,
+    rms_px: f64,
+    status: u8,
+    information: Py<PyArray2<f64>>,
+}
+
+/// Gauss-Newton PnP on SE(3) (paper eq. 1-6) for one frame. points (N,3) world [m],
+/// pixels (N,2) undistorted [px], k [fx, fy, cx, cy], pose (4,4) initial T_cw.
+#[pyfunction]
+#[pyo3(signature = (points, pixels, k, pose, weights=None, max_iterations=10, rounds=3, chi2_outlier=9.21, huber_delta=None, min_inliers=6, step_tolerance=1e-5))]
+#[allow(clippy::too_many_arguments)]
+fn pnp_refine<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'py, f64>,
+    pixels: PyReadonlyArray2<'py, f64>,
+    k: Vec<f64>,
+    pose: PyReadonlyArray2<'py, f64>,
+    weights: Option<PyReadonlyArray1<'py, f64>>,
+    max_iterations: usize,
+    rounds: usize,
+    chi2_outlier: f64,
+    huber_delta: Option<f64>,
+    min_inliers: usize,
+    step_tolerance: f64,
+) -> PyResult<PnpOutput> {
+    let (pts, uv, w, kk) = inputs(&points, &pixels, &weights, &k)?;
+    let cfg = PnpConfig::checked(max_iterations, rounds, chi2_outlier, huber_delta, min_inliers, step_tolerance).map_err(to_py)?;
+    let init = pose_from_4x4("pose", pose.as_slice().map_err(|_| DataError::new_err("pose: array must be C-contiguous"))?)?;
+    let r = guarded(py, "pnp_refine", || pnp::refine(&kk, pts, uv, w, &init, &cfg))?;
+    let mut m = Vec::with_capacity(16);
+    pose_to_4x4(&r.pose, &mut m);
+    Ok(PnpOutput {
+        pose: to_2d(py, m, 4).unbind(),
+        inliers: PyArray1::from_vec(py, r.inliers).unbind(),
+        n_inliers: r.n_inliers,
+        iterations: r.iterations,
+        rms_px: r.rms_px,
+        status: r.status as u8,
+        information: to_2d(py, r.information.transpose().as_slice().to_vec(), 6).unbind(),
+    })
+}
+
+/// Many frames' refined poses: poses (F,4,4), inlier flags of all points, per frame counts,
+/// status, rms and iterations.
+#[pyclass(module = "givnav._core", frozen, get_all)]
+pub struct PnpBatchOutput {
+    poses: Py<PyArray3<f64>>,
+    inliers: Py<PyArray1<bool>>,
+    n_inliers: Py<PyArray1<i64>>,
+    status: Py<PyArray1<u8>>,
+    rms_px: Py<PyArray1<f64>>,
+    iterations: Py<PyArray1<i64>>,
+}
+
+/// Refines many frames in one call across cores (GIL released). Frame f owns rows
+/// offsets[f]..offsets[f+1] of points/pixels/weights; poses (F,4,4) are the seeds.
+#[pyfunction]
+#[pyo3(signature = (points, pixels, offsets, k, poses, weights=None, max_iterations=10, rounds=3, chi2_outlier=9.21, huber_delta=None, min_inliers=6, step_tolerance=1e-5, threads=None))]
+#[allow(clippy::too_many_arguments)]
+fn pnp_refine_batch<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'py, f64>,
+    pixels: PyReadonlyArray2<'py, f64>,
+    offsets: Vec<usize>,
+    k: Vec<f64>,
+    poses: PyReadonlyArray3<'py, f64>,
+    weights: Option<PyReadonlyArray1<'py, f64>>,
+    max_iterations: usize,
+    rounds: usize,
+    chi2_outlier: f64,
+    huber_delta: Option<f64>,
+    min_inliers: usize,
+    step_tolerance: f64,
+    threads: Option<usize>,
+) -> PyResult<PnpBatchOutput> {
+    let (pts, uv, w, kk) = inputs(&points, &pixels, &weights, &k)?;
+    let cfg = PnpConfig::checked(max_iterations, rounds, chi2_outlier, huber_delta, min_inliers, step_tolerance).map_err(to_py)?;
+    let shape = poses.shape();
+    if shape.len() != 3 || shape[1] != 4 || shape[2] != 4 {
+        return Err(DataError::new_err(format!("poses: expected shape (F, 4, 4), got {shape:?}")));
+    }
+    let ps = poses.as_slice().map_err(|_| DataError::new_err("poses: array must be C-contiguous"))?;
+    let seeds: Vec<Pose> = (0..shape[0]).map(|i| pose_from_4x4(&format!("poses[{i}]"), &ps[16 * i..16 * i + 16])).collect::<PyResult<_>>()?;
+    let results = guarded(py, "pnp_refine_batch", || pnp::refine_batch(&kk, pts, uv, w, &offsets, &seeds, &cfg, threads))?;
+    let f = seeds.len();
+    let (mut out_pose, mut inl, mut n_in, mut status, mut rms, mut iters) =
+        (Vec::with_capacity(16 * f), Vec::with_capacity(pts.len() / 3), Vec::with_capacity(f), Vec::with_capacity(f), Vec::with_capacity(f), Vec::with_capacity(f));
+    for r in results {
+        let r = r.map_err(to_py)?;
+        pose_to_4x4(&r.pose, &mut out_pose);
+        inl.extend_from_slice(&r.inliers);
+        n_in.push(r.n_inliers as i64);
+        status.push(r.status as u8);
+        rms.push(r.rms_px);
+        iters.push(r.iterations as i64);
+    }
+    Ok(PnpBatchOutput {
+        poses: numpy::ndarray::Array3::from_shape_vec((f, 4, 4), out_pose).expect("f x 4 x 4").into_pyarray(py).unbind(),
+        inliers: PyArray1::from_vec(py, inl).unbind(),
+        n_inliers: PyArray1::from_vec(py, n_in).unbind(),
+        status: PyArray1::from_vec(py, status).unbind(),
+        rms_px: PyArray1::from_vec(py, rms).unbind(),
+        iterations: PyArray1::from_vec(py, iters).unbind(),
+    })
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PnpOutput>()?;
+    m.add_class::<PnpBatchOutput>()?;
+    m.add_function(wrap_pyfunction!(pnp_refine, m)?)?;
+    m.add_function(wrap_pyfunction!(pnp_refine_batch, m)?)?;
+    let names: Vec<&str> = [PnpStatus::Converged, PnpStatus::MaxIterations, PnpStatus::TooFewInliers, PnpStatus::Degenerate]
+        .iter()
+        .map(|s| match s {
+            PnpStatus::Converged => "converged",
+            PnpStatus::MaxIterations => "max_iterations",
+            PnpStatus::TooFewInliers => "too_few_inliers",
+            PnpStatus::Degenerate => "degenerate",
+        })
+        .collect();
+    m.add("PNP_STATUS", pyo3::types::PyTuple::new(m.py(), names)?)?;
+    Ok(())
+}

@@ -1,0 +1,81 @@
+//! Bindings of `filter::visual`: the second adaptive filter (paper eq. 12-13).
+
+use super::convert::{flat, guarded, to_2d, to_py};
+use crate::filter::visual::{self, VisualConfig};
+use numpy::{PyArray1, PyArray2, PyReadonlyArray2};
+use pyo3::prelude::*;
+
+/// The visual filter's configuration (SI), checked on construction.
+#[pyclass(module = "givnav._core", name = "VisualCoreConfig", frozen)]
+#[derive(Clone)]
+pub struct PyVisualConfig {
+    pub inner: VisualConfig,
+}
+
+#[pymethods]
+impl PyVisualConfig {
+    #[new]
+    #[pyo3(signature = (*, q_vel_psd_m2_s3=1e-4, init_pos_std_m=1.0, init_vel_std_mps=0.05, vis_std_m=0.05, adaptive=true, fading_b=0.97, r_floor_m2=0.01, gate_chi2=0.0, smooth=false))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(q_vel_psd_m2_s3: f64, init_pos_std_m: f64, init_vel_std_mps: f64, vis_std_m: f64, adaptive: bool, fading_b: f64, r_floor_m2: f64, gate_chi2: f64, smooth: bool) -> PyResult<Self> {
+        let inner = VisualConfig {
+            q_vel_psd: q_vel_psd_m2_s3,
+            init_pos_std: init_pos_std_m,
+            init_vel_std: init_vel_std_mps,
+            vis_std: vis_std_m,
+            adaptive,
+            fading_b,
+            r_floor: r_floor_m2,
+            gate_chi2,
+            smooth,
+        };
+        inner.validate().map_err(to_py)?;
+        Ok(PyVisualConfig { inner })
+    }
+
+    fn __repr__(&self) -> String {
+        format!("VisualCoreConfig({:?})", self.inner)
+    }
+}
+
+/// The visual filter's results per row: fused ENU position, state [dr, dv] and its std, flag
+/// (index into `VISUAL_FLAGS`), NIS, R diagonal; fallbacks and segment resets.
+#[pyclass(module = "givnav._core", frozen, get_all)]
+pub struct VisualOutput {
+    fused: Py<PyArray2<f64>>,
+    state: Py<PyArray2<f64>>,
+    std: Py<PyArray2<f64>>,
+    flag: Py<PyArray1<u8>>,
+    nis: Py<PyArray1<f64>>,
+    r_diag: Py<PyArray2<f64>>,
+    fallbacks: usize,
+    resets: usize,
+}
+
+/// The second adaptive filter (paper eq. 12-13) over whole aligned streams (GIL released).
+/// rows (K, VISUAL_IN_COLS): t, segment, has_vis, r_vis ENU, r_nav ENU, nav std ENU [m].
+#[pyfunction]
+fn visual_run<'py>(py: Python<'py>, rows: PyReadonlyArray2<'py, f64>, config: &PyVisualConfig) -> PyResult<VisualOutput> {
+    let r = flat("rows", &rows, visual::IN_COLS)?;
+    let cfg = &config.inner;
+    let out = guarded(py, "visual_run", || visual::run(cfg, r))?;
+    Ok(VisualOutput {
+        fused: to_2d(py, out.fused, 3).unbind(),
+        state: to_2d(py, out.state, 6).unbind(),
+        std: to_2d(py, out.std, 6).unbind(),
+        flag: PyArray1::from_vec(py, out.flag).unbind(),
+        nis: PyArray1::from_vec(py, out.nis).unbind(),
+        r_diag: to_2d(py, out.r_diag, 3).unbind(),
+        fallbacks: out.fallbacks,
+        resets: out.resets,
+    })
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyVisualConfig>()?;
+    m.add_class::<VisualOutput>()?;
+    m.add_function(wrap_pyfunction!(visual_run, m)?)?;
+    m.add("VISUAL_IN_COLS", visual::IN_COLS)?;
+    m.add("VISUAL_FLAGS", pyo3::types::PyTuple::new(m.py(), ["no_vis", "accepted", "rejected"])?)?;
+    Ok(())
+}
