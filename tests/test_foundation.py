@@ -113,9 +113,15 @@ def test_tum_round_trip_is_exact(tmp_path):
 
 
 def test_tum_bad_line_names_file_and_line(tmp_path):
+    # issue 15: the damaged line is skipped with a warning naming file:line, the rest is kept;
+    # a file with no usable line raises, naming the file
     p = tmp_path / "bad.txt"
     p.write_text("# c\n1 2 3 4 0 0 0 1\n2 3 4 5 0 0 1\n")
-    with pytest.raises(givnav.FormatError, match=r"bad.txt:3: expected 8 columns"):
+    with pytest.warns(givnav.DataWarning, match=r"bad.txt:3: expected 8 columns.*skipped 1"):
+        tr = read_tum(p)
+    assert len(tr) == 1 and tr.t[0] == 1.0
+    p.write_text("2 3 4 5 0 0 1\n")
+    with pytest.raises(givnav.FormatError, match=r"bad.txt: no usable data lines"):
         read_tum(p)
 
 

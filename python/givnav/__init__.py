@@ -7,7 +7,7 @@ inertial navigation, both filters and PnP run in the Rust core ``givnav._core``.
 from __future__ import annotations
 
 from givnav import _core
-from givnav.errors import ConfigError, DataError, FormatError, GivnavError, NumericalError
+from givnav.errors import ConfigError, DataError, DataWarning, FormatError, GivnavError, NumericalError
 from givnav.trajectory import Frame, Trajectory
 
 __version__ = _core.__version__
@@ -19,6 +19,7 @@ __all__ = [
     "ConfigError",
     "DataError",
     "NumericalError",
+    "DataWarning",
     "Frame",
     "Trajectory",
     "__version__",

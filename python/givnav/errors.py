@@ -7,7 +7,12 @@ from __future__ import annotations
 
 from givnav._core import ConfigError, DataError, FormatError, GivnavError, NumericalError
 
-__all__ = ["GivnavError", "FormatError", "ConfigError", "DataError", "NumericalError", "format_error"]
+__all__ = ["GivnavError", "FormatError", "ConfigError", "DataError", "NumericalError", "DataWarning", "format_error",
+           "Damaged"]
+
+
+class DataWarning(UserWarning):
+    """Input that was kept in part: damaged records skipped, values repaired (file:line named)."""
 
 
 def read_bytes(path) -> bytes:
@@ -29,3 +34,37 @@ def format_error(path, line: int | None, what: str) -> FormatError:
     """A :class:`FormatError` naming the file and (1-based) line, for readers to raise."""
     where = f"{path}" if line is None else f"{path}:{line}"
     return FormatError(f"{where}: {what}")
+
+
+class Damaged:
+    """Collects the damaged records of one file as a reader skips them, and says so once:
+    ``file:line: why; skipped N damaged line(s) in all, kept the rest`` (the first one named). Readers call `skip` per bad
+    record and `report` at the end (also when raising: what was skipped is named)."""
+
+    def __init__(self, path, what: str = "line"):
+        self.path = path
+        self.what = what
+        self.items: list = []
+
+    def skip(self, line: int | None, why: str):
+        self.items.append((line, why))
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def message(self) -> str:
+        line, why = self.items[0]
+        where = f"{self.path}:{line}" if line is not None and self.what == "line" else (
+            f"{self.path} ({self.what} {line})" if line is not None else f"{self.path}")
+        return f"{where}: {why}; skipped {len(self)} damaged {self.what}(s) in all, kept the rest"
+
+    def report(self, notes: list | None = None):
+        """Warns (and appends to `notes`) when anything was skipped."""
+        if not self.items:
+            return
+        import warnings
+
+        msg = self.message()
+        if notes is not None:
+            notes.append(msg)
+        warnings.warn(msg, DataWarning, stacklevel=3)

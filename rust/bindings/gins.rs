@@ -415,6 +415,24 @@ impl GinsStream {
         Ok(to_2d(py, out.nav, gins_batch::NAV_COLS))
     }
 
+    /// Records every update epoch from now on for an RTS pass at the end (`smoothed_updates`);
+    /// nodes beyond `max_nodes_in_memory` spill to a file in `spill_dir`.
+    #[pyo3(signature = (spill_dir=None, max_nodes_in_memory=20000))]
+    fn record_for_smoothing(&mut self, spill_dir: Option<PathBuf>, max_nodes_in_memory: usize) -> PyResult<()> {
+        self.seq.record_nodes(crate::filter::smoother::NodeStore::new(max_nodes_in_memory, spill_dir)).map_err(to_py)
+    }
+
+    /// The RTS-smoothed solution at every update epoch recorded since `record_for_smoothing`:
+    /// (nav (K, len(NAV_COLUMNS)), std (K, 21), sensors (K, 12)); the recording ends.
+    fn smoothed_updates<'py>(&mut self, py: Python<'py>) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+        let Some(mut store) = self.seq.nodes.take() else {
+            return Err(DataError::new_err("smoothed_updates: call record_for_smoothing before pushing data"));
+        };
+        self.seq.kf.phi_acc = None;
+        let track = guarded(py, "GinsStream.smoothed_updates", || gins_batch::smooth_nodes(&mut store))?;
+        Ok((to_2d(py, track.nav, gins_batch::NAV_COLS), to_2d(py, track.std, gins_batch::STD_COLS), to_2d(py, track.sensors, gins_batch::SENSOR_COLS)))
+    }
+
     /// Position fixes (M,7) [t, lat, lon rad, h m, std N E D m].
     fn push_gnss(&mut self, rows: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
         for (i, r) in flat("gnss", &rows, 7)?.chunks_exact(7).enumerate() {

@@ -216,6 +216,22 @@ pub fn run_many(cfgs: &[GinsConfig], inputs: &[Inputs], threads: Option<usize>) 
     Ok(pool.install(|| (0..cfgs.len()).into_par_iter().map(|i| run(&cfgs[i], &inputs[i])).collect()))
 }
 
+/// The backward pass over recorded nodes: the smoothed solution at every node (a streamed run,
+/// whose IMU is no longer at hand).
+pub fn smooth_nodes(store: &mut NodeStore) -> CoreResult<Track> {
+    let mut rev: Vec<SmoothedEpoch> = Vec::with_capacity(store.len());
+    smoother::backward(store, |step| {
+        rev.push(smoother::at_node(&step));
+        Ok(())
+    })?;
+    let mut track = Track::default();
+    track.reserve(rev.len());
+    for e in rev.iter().rev() {
+        track.push_smoothed(e);
+    }
+    Ok(track)
+}
+
 /// The backward pass: the smoothed solution at the epochs `times` (the forward output epochs)
 /// and at every node.
 fn smooth_track(template: &GinsFilter, imu: &[f64], store: &mut NodeStore, times: &[f64]) -> CoreResult<(Track, Track)> {

@@ -6,10 +6,11 @@
 
 IMU: givnav CSV (t, gx, gy, gz [rad/s], ax, ay, az [m/s^2], one header line), KF-GINS text
 increments (sow, dtheta xyz, dvel xyz; recognised by its whitespace columns), or an RTKLIB
-demo5 IMU log (ax ay az [g], gx gy gz [deg/s], ms; recognised by the .tag file beside it). GNSS: RTKLIB
-.pos, the SPP CSV of `givnav spp`, KF-GINS .nav, or KF-GINS GNSS text (.txt). Output: .nav
-(KF-GINS columns, every IMU epoch), or .csv/.kml/.gpx/.tum at the GNSS epochs (every IMU
-epoch with --every-imu-epoch)."""
+demo5 IMU log (ax ay az [g], gx gy gz [deg/s], ms; recognised by the .tag file beside it). GNSS:
+RTKLIB .pos, the SPP CSV of `givnav spp`, KF-GINS .nav, or KF-GINS GNSS text (.txt). Output:
+.nav (KF-GINS columns, every IMU epoch), or .csv/.kml/.gpx/.tum at the GNSS epochs (every IMU
+epoch with --every-imu-epoch). With --smooth the output is the smoothed solution and the
+causal one is written beside it as OUT.forward.EXT."""
 from __future__ import annotations
 
 import sys
@@ -19,13 +20,15 @@ import numpy as np
 
 from givnav import gins
 from givnav.errors import ConfigError
-from givnav.gins import GinsConfig, GnssFixes, ImuLog
+from givnav.fixes import GnssFixes
+from givnav.gins import GinsConfig
 from givnav.io import kfgins, load, save
+from givnav.io.imu import read_imu
 
 
 def configure(p):
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--imu", help="IMU file: givnav CSV of rates or KF-GINS text of increments")
+    src.add_argument("--imu", help="IMU file: givnav CSV of rates, KF-GINS text of increments, or an RTKLIB log (.tag beside it)")
     src.add_argument("--kfgins", metavar="CONFIG.yaml", help="run a KF-GINS YAML configuration as is")
     src.add_argument("--comma2k19", metavar="SEGMENT", help="a comma2k19 segment: its IMU and u-blox fixes")
     p.add_argument("--gnss", help="GNSS fixes: RTKLIB .pos, givnav SPP .csv, KF-GINS .nav or KF-GINS GNSS .txt")
@@ -33,18 +36,30 @@ def configure(p):
                                           "<outputpath>/KF_GINS_Navresult.nav")
     p.add_argument("--config", metavar="FILE.toml", help="GNSS/IMU settings: the [gins] table of a givnav TOML "
                                                         "(any GinsConfig key; imu = preset name or table)")
-    p.add_argument("--preset", default=None, help="IMU error preset: bmi260 (paper, default), adis16465, tactical")
+    p.add_argument("--preset", default=None, help="IMU error preset: bmi260 (paper, default), icm45686, adis16465, tactical")
     p.add_argument("--fading-b", type=float, default=None, help="fading factor b of eq. (11) (0.9-0.999; default 0.97)")
     p.add_argument("--ekf", action="store_true", help="plain EKF: no adaptive R")
+    p.add_argument("--adaptive-form", choices=("innovation", "residual"), default=None,
+                   help="eq. (10) as printed on the innovations (default) or on the post-fit residuals")
     p.add_argument("--gnss-std", type=float, nargs=3, default=(3.0, 3.0, 6.0), metavar=("N", "E", "D"),
                    help="position std [m] where the fixes carry none (default 3 3 6)")
     p.add_argument("--every-imu-epoch", action="store_true", help="write every IMU epoch, not only the GNSS epochs")
     p.add_argument("--mounting", type=float, nargs=3, metavar=("ROLL", "PITCH", "YAW"),
-                   help="rotation of the IMU axes into the body FRD frame [deg]")
+                   help="rotation of the IMU axes into the body FRD frame [deg] (x_body = R(roll, pitch, yaw) x_sensor)")
     p.add_argument("--lever", type=float, nargs=3, metavar=("F", "R", "D"), help="GNSS antenna in the body frame [m]")
-    p.add_argument("--imu-delay", type=float, default=-0.125, help="seconds added to RTKLIB IMU log times (default -0.125)")
-    p.add_argument("--outages", metavar="EVERY:LENGTH", help="simulate GNSS outages (e.g. 60:15 s) and report the drift "
-                                                           "of each against the withheld fixes (written beside -o as .outages.md)")
+    p.add_argument("--imu-delay", type=float, default=None,
+                   help="seconds added to the IMU time tags (RTKLIB logs: default -0.125, their author's logging delay)")
+    p.add_argument("--estimate-time-offset", action="store_true",
+                   help="estimate the IMU-GNSS time offset (around --imu-delay) from the position innovations")
+    p.add_argument("--nhc", action="store_true", help="non-holonomic constraint of a land vehicle (needs the mounting)")
+    p.add_argument("--vehicle", type=float, nargs=3, metavar=("ROLL", "PITCH", "YAW"),
+                   help="rotation of the body frame into the vehicle frame for the NHC [deg] (default 0 0 0)")
+    p.add_argument("--no-zupt", action="store_true", help="no zero-velocity / zero-rate updates at standstill")
+    p.add_argument("--smooth", action="store_true", help="RTS smoothing after the causal filter (post-processing)")
+    p.add_argument("--yaw", type=float, default=None, metavar="DEG", help="the initial heading, for a log that never moves")
+    p.add_argument("--outages", metavar="SCHEDULE", help="simulate GNSS outages and report the drift of each against the "
+                   "withheld fixes (written beside -o as .outages.md): EVERY:LENGTH, START:EVERY:LENGTH [s], or a file of "
+                   "'start end' GPS-second windows")
 
 
 def _config(args) -> GinsConfig:
@@ -56,45 +71,24 @@ def _config(args) -> GinsConfig:
         if "gins" not in table:
             raise ConfigError(f"{args.config}: no [gins] table")
         d = dict(table["gins"])
-    if args.preset:
-        d["imu"] = args.preset
-    if args.fading_b is not None:
-        d["fading_b"] = args.fading_b
+    flags = {
+        "imu": args.preset, "fading_b": args.fading_b, "adaptive_form": args.adaptive_form,
+        "mounting_rpy_deg": list(args.mounting) if args.mounting else None,
+        "lever_arm_m": list(args.lever) if args.lever else None,
+        "vehicle_rpy_deg": list(args.vehicle) if args.vehicle else None,
+    }
+    d.update({k: v for k, v in flags.items() if v is not None})
     if args.ekf:
         d["adaptive"] = False
-    if args.mounting:
-        d["mounting_rpy_deg"] = list(args.mounting)
-    if args.lever:
-        d["lever_arm_m"] = list(args.lever)
+    if args.nhc:
+        d["nhc"] = True
+    if args.no_zupt:
+        d["zupt"] = False
+    if args.smooth:
+        d["smooth"] = True
+    if args.estimate_time_offset:
+        d["estimate_time_offset"] = True
     return GinsConfig.from_dict(d)
-
-
-def _is_kfgins_text(path) -> bool:
-    with open(path) as f:
-        for line in f:
-            s = line.strip()
-            if s and s[0] not in "#%":
-                return "," not in s and len(s.split()) >= 7
-    return False
-
-
-def _read_imu(path, delay_s: float) -> ImuLog:
-    if not Path(path).is_file():
-        raise ConfigError(f"--imu {path}: file does not exist")
-    tag = Path(str(path) + ".tag")
-    if tag.exists():
-        from givnav.io import rtklib_imu
-
-        return rtklib_imu.read_imu(path, tag, delay_s=delay_s)
-    if _is_kfgins_text(path):
-        return kfgins.read_imu(path)
-    try:
-        arr = np.loadtxt(path, delimiter=",", comments="#", skiprows=1, ndmin=2)
-    except (OSError, ValueError) as e:
-        raise ConfigError(f"--imu {path}: {e}") from None
-    if arr.shape[1] < 7:
-        raise ConfigError(f"--imu {path}: expected 7 columns t, gx, gy, gz, ax, ay, az; got shape {arr.shape}")
-    return ImuLog.from_rates(arr[:, 0], arr[:, 1:4], arr[:, 4:7], name=Path(path).stem)
 
 
 def _read_gnss(path, default_std) -> GnssFixes:
@@ -103,27 +97,47 @@ def _read_gnss(path, default_std) -> GnssFixes:
     return GnssFixes.from_trajectory(load(path), default_std_m=tuple(default_std))
 
 
-def _write(res, path, at):
-    if Path(path).suffix.lower() == ".nav":
-        kfgins.write_nav(path, res.t, res.llh, res.v_ned, res.rpy)
+def _write(sol, path, at):
+    path = Path(path)
+    if path.suffix.lower() == ".nav":
+        kfgins.write_nav(path, sol.t, sol.llh, sol.v_ned, sol.rpy)
     else:
-        save(res.trajectory(at=at), path)
+        save(sol.trajectory(at=at), path)
+
+
+def _write_result(res, out: Path, at):
+    _write(res.solution(), out, at)
+    written = [out]
+    if res.smoothed is not None:
+        fwd = out.with_name(f"{out.stem}.forward{out.suffix}")
+        _write(res.forward, fwd, at)
+        written.append(fwd)
+    return written
+
+
+def _report(res):
+    print(f"gins: {res.summary()}", file=sys.stderr)
+    for n in res.notes:
+        print(f"gins: {n}", file=sys.stderr)
 
 
 def run(args) -> int:
     if args.kfgins:
         from givnav.gins.kfgins_run import run_config
 
-        rep = run_config(args.kfgins, args.output)
+        overrides = {"smooth": True} if args.smooth else {}
+        rep = run_config(args.kfgins, args.output, overrides=overrides)
         print(f"gins: {rep.summary()}", file=sys.stderr)
-        for n in rep.result.notes:
+        for n in rep.notes:
             print(f"gins: {n}", file=sys.stderr)
-        print(f"wrote {rep.output}", file=sys.stderr)
+        print(f"wrote {', '.join(map(str, rep.outputs))}", file=sys.stderr)
         return 0
     if not args.output:
         raise ConfigError("-o/--output is required with --imu and --comma2k19")
+    cfg = _config(args)
     if args.comma2k19:
         from givnav.io import comma2k19
+        from givnav.imulog import ImuLog
 
         t, g, a = comma2k19.read_imu(args.comma2k19)
         imu = ImuLog.from_rates(t, g, a, name="comma2k19")
@@ -131,32 +145,30 @@ def run(args) -> int:
     else:
         if not args.gnss:
             raise ConfigError("--gnss is required with --imu")
-        imu = _read_imu(args.imu, args.imu_delay)
+        imu = read_imu(args.imu, delay_s=args.imu_delay)
         fixes = _read_gnss(args.gnss, args.gnss_std)
-    cfg = _config(args)
+    alignment = None
+    if args.yaw is not None:
+        from givnav.gins.alignment import align
+
+        body = imu.rotated(cfg.c_body_sensor) if np.any(cfg.mounting_rpy_deg) else imu
+        alignment = align(body, fixes, yaw_rad=float(np.radians(args.yaw)), use_static_start=cfg.static_start)
+    at = None if args.every_imu_epoch else fixes.t
     if args.outages:
-        return _outages(args, imu, fixes, cfg)
-    res = gins.run(imu, fixes, cfg)
-    print(f"gins: {res.summary()}", file=sys.stderr)
-    for n in res.notes:
-        print(f"gins: {n}", file=sys.stderr)
-    _write(res, args.output, None if args.every_imu_epoch else fixes.t)
-    print(f"wrote {args.output}", file=sys.stderr)
-    return 0
+        from givnav.gins.outages import run_with_outages
 
-
-def _outages(args, imu, fixes, cfg) -> int:
-    from givnav.gins.outages import run_with_outages
-
-    try:
-        every, length = (float(v) for v in args.outages.split(":"))
-    except ValueError:
-        raise ConfigError(f"--outages: expected EVERY:LENGTH in seconds (e.g. 60:15), got {args.outages!r}") from None
-    rep = run_with_outages(imu, fixes, cfg, every_s=every, length_s=length)
-    table = rep.table_markdown()
-    print(table)
-    out = Path(args.output)
-    out.with_suffix(".outages.md").write_text(f"# GNSS outages: drift against the withheld fixes\n\n{table}\n")
-    _write(rep.result, out, None if args.every_imu_epoch else fixes.t)
-    print(f"wrote {out} and {out.with_suffix('.outages.md')}", file=sys.stderr)
+        rep = run_with_outages(imu, fixes, cfg, schedule=args.outages, alignment=alignment)
+        table = rep.table_markdown()
+        print(table)
+        out = Path(args.output)
+        md = out.with_suffix(".outages.md")
+        md.write_text(f"# GNSS outages: drift against the withheld fixes\n\n{table}\n")
+        _report(rep.result)
+        written = _write_result(rep.result, out, at)
+        print(f"wrote {', '.join(map(str, written + [md]))}", file=sys.stderr)
+        return 0
+    res = gins.run(imu, fixes, cfg, alignment=alignment)
+    _report(res)
+    written = _write_result(res, Path(args.output), at)
+    print(f"wrote {', '.join(map(str, written))}", file=sys.stderr)
     return 0

@@ -3,8 +3,9 @@
 logs (units, mounting, alignment) and shapes the result."""
 from givnav.gins.alignment import Alignment, align
 from givnav.gins.config import GinsConfig, ImuSpec
-from givnav.gins.engine import GinsResult, GnssFixes, run, run_many
-from givnav.gins.imu import ImuLog
+from givnav.fixes import GnssFixes
+from givnav.gins.engine import GinsResult, run, run_many
+from givnav.imulog import ImuLog
 from givnav.gins.stream import GinsStream, StreamState
 
 __all__ = ["GinsConfig", "ImuSpec", "ImuLog", "GnssFixes", "GinsResult", "Alignment", "align", "run", "run_many", "GinsStream", "StreamState"]

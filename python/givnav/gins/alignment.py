@@ -18,8 +18,9 @@ import numpy as np
 
 from givnav import _core
 from givnav.errors import DataError
-from givnav.gins.imu import ImuLog
-from givnav.units import DEG
+from givnav.fixes import differenced_velocity
+from givnav.imulog import ImuLog
+from givnav.units import DEG, G0
 
 
 @dataclass
@@ -152,7 +153,7 @@ def static_start(imu: ImuLog, gnss, window_s: float = 1.0, detector_window_s: fl
     return StaticStart(
         float(imu.t[0]), float(ts), roll, pitch, bias, spread,
         None if gn is None else gn / DEG,
-        None if an is None else an / 9.80665e-6,
+        None if an is None else an / (G0 * 1e-6),
         float(np.linalg.norm(f.mean(axis=0))),
     )
 
@@ -310,21 +311,3 @@ def carried_level(imu: ImuLog, t_static: float, t0: float, llh, window_s: float 
     out = _core.gins_run(np.ascontiguousarray(rows), np.empty((0, 7)), np.empty((0, 7)), float(t_static), init,
                          GinsConfig(zupt=False, nis_reset=0.0).to_core(), max(1, int(m.sum())))
     return float(out.nav[-1, 7]), float(out.nav[-1, 8])
-
-
-def differenced_velocity(t, llh, max_dt_s: float = 2.0):
-    """NED velocity [m/s] from central differences of consecutive fixes (NaN where fixes are
-    further apart than ``max_dt_s``); None with fewer than two fixes. For the heading of the
-    alignment only, never as an observation."""
-    if len(t) < 2:
-        return None
-    rm, rn = _core.radii(float(llh[0, 0]))
-    d = np.diff(llh, axis=0)
-    dt = np.diff(t)
-    v = np.column_stack([d[:, 0] * (rm + llh[1:, 2]), d[:, 1] * (rn + llh[1:, 2]) * np.cos(llh[1:, 0]), -d[:, 2]]) / dt[:, None]
-    v[dt > max_dt_s] = np.nan
-    out = np.full((len(t), 3), np.nan)
-    out[1:] = v  # the velocity over the interval ending at each fix
-    both = np.isfinite(out[1:-1, 0]) & np.isfinite(v[1:, 0])
-    out[1:-1][both] = 0.5 * (v[:-1][both] + v[1:][both])
-    return out

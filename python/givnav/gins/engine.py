@@ -11,96 +11,15 @@ from givnav import _core, rotations
 from givnav.errors import DataError
 from givnav.gins.alignment import Alignment, align
 from givnav.gins.config import GinsConfig
-from givnav.gins.imu import ImuLog
+from givnav.fixes import GnssFixes
+from givnav.imulog import ImuLog
 from givnav.navsolution import NavSolution
 from givnav.trajectory import Trajectory
-from givnav.units import DEG
+from givnav.units import DEG, G0
 
 KIND = {name: i for i, name in enumerate(_core.UPDATE_KINDS)}
 STATUS = {name: i for i, name in enumerate(_core.UPDATE_STATUS)}
 UPD = {name: i for i, name in enumerate(_core.UPDATE_COLUMNS)}
-
-
-@dataclass
-class GnssFixes:
-    """GNSS positions for the filter: t (M,) GPS s, llh (M,3) rad/rad/m, std_ned (M,3) m,
-    optional vel_ned (M,3) m/s and vel_std_ned (M,3) m/s."""
-
-    t: np.ndarray
-    llh: np.ndarray
-    std_ned: np.ndarray
-    vel_ned: np.ndarray | None = None
-    vel_std_ned: np.ndarray | None = None
-
-    def __len__(self) -> int:
-        return int(np.asarray(self.t).size)
-
-    @staticmethod
-    def from_trajectory(tr: Trajectory, default_std_m=(3.0, 3.0, 6.0), default_vel_std_mps=0.3) -> "GnssFixes":
-        """From an SPP (or any global) trajectory; its ENU covariance/velocity become NED, the
-        velocity std comes from `extra` columns vel_std_e/n/u where the file gave them."""
-        llh_tr = tr.to_llh()
-        n = len(tr)
-        if llh_tr.cov is not None:
-            c = llh_tr.cov
-            std = np.sqrt(np.column_stack([c[:, 1, 1], c[:, 0, 0], c[:, 2, 2]]))
-            std = np.where(np.isfinite(std) & (std > 0), std, np.asarray(default_std_m))
-        else:
-            std = np.tile(np.asarray(default_std_m, float), (n, 1))
-        vel = vstd = None
-        if llh_tr.vel is not None:
-            vel = rotations.enu_to_ned(llh_tr.vel)
-            vstd = np.full((n, 3), float(default_vel_std_mps))
-            ex = llh_tr.extra
-            if all(k in ex for k in ("vel_std_e", "vel_std_n", "vel_std_u")):
-                given = np.column_stack([ex["vel_std_n"], ex["vel_std_e"], ex["vel_std_u"]])
-                vstd = np.where(np.isfinite(given) & (given > 0), given, vstd)
-        return GnssFixes(llh_tr.t, llh_tr.pos, std, vel, vstd)
-
-    def velocity_consistency(self, max_dt_s: float = 1.0):
-        """(RMS [m/s] per NED axis of the velocity fixes minus the velocity of the position fixes
-        differenced over neighbours at most `max_dt_s` apart, with the differencing's own noise
-        taken out; the median stated velocity std per axis), or None without velocities."""
-        if self.vel_ned is None or len(self) < 5:
-            return None
-        from givnav.gins.alignment import differenced_velocity
-
-        vd = differenced_velocity(self.t, self.llh, max_dt_s)
-        d = self.vel_ned - vd
-        ok = np.isfinite(d).all(axis=1)
-        if ok.sum() < 5:
-            return None
-        dt = np.median(np.diff(self.t))
-        # a central difference over 2 dt of fixes with std s has std s / (sqrt(2) dt)
-        diff_var = (np.median(self.std_ned, axis=0) / (np.sqrt(2.0) * dt)) ** 2
-        rms = np.sqrt(np.maximum(np.mean(d[ok] ** 2, axis=0) - diff_var, 0.0))
-        stated = np.median(self.vel_std_ned, axis=0) if self.vel_std_ned is not None else np.full(3, np.nan)
-        return rms, stated
-
-    def with_consistent_velocity_std(self, notes: list | None = None) -> "GnssFixes":
-        """The fixes with velocity stds no smaller than the velocities' disagreement with the
-        positions they come with (`velocity_consistency`): RTK and Doppler velocities often
-        state a std several times below what their own positions say."""
-        c = self.velocity_consistency()
-        if c is None:
-            return self
-        rms, stated = c
-        if not np.any(rms > 1.5 * stated):
-            return self
-        if notes is not None:
-            notes.append(f"GNSS velocities disagree with the differenced positions by {np.round(rms, 3).tolist()} m/s RMS (N, E, D) "
-                         f"against a stated {np.round(stated, 3).tolist()}: their std is raised to that")
-        return GnssFixes(self.t, self.llh, self.std_ned, self.vel_ned, np.maximum(self.vel_std_ned, rms[None, :]))
-
-    def select(self, mask) -> "GnssFixes":
-        take = lambda a: None if a is None else a[mask]
-        return GnssFixes(self.t[mask], self.llh[mask], self.std_ned[mask], take(self.vel_ned), take(self.vel_std_ned))
-
-    def with_outages(self, every_s: float, length_s: float, start_after_s: float = 30.0) -> "GnssFixes":
-        """Drops fixes in `length_s` outages every `every_s` seconds (for outage tests)."""
-        rel = self.t - self.t[0] - start_after_s
-        out = (rel > 0) & (np.mod(rel, every_s) < length_s)
-        return self.select(~out)
 
 
 @dataclass
@@ -195,16 +114,6 @@ class GinsResult:
         return s
 
 
-def _gnss_arrays(g: GnssFixes, config: GinsConfig):
-    pos = np.ascontiguousarray(np.column_stack([g.t, g.llh, g.std_ned]))
-    if g.vel_ned is not None and config.use_velocity:
-        ok = np.isfinite(g.vel_ned).all(axis=1)
-        vel = np.ascontiguousarray(np.column_stack([g.t, g.vel_ned, g.vel_std_ned])[ok])
-    else:
-        vel = np.empty((0, 7))
-    return pos, vel
-
-
 def _effective_config(cfg: GinsConfig, al: Alignment, notes: list) -> GinsConfig:
     """The configuration after what the static start measured: the gyro bias, white noise no
     lower than at rest, and the standstill detector's threshold from the vibration there."""
@@ -230,7 +139,7 @@ def _effective_config(cfg: GinsConfig, al: Alignment, notes: list) -> GinsConfig
     g_err = st.gravity_mps2 - _core.normal_gravity(float(al.llh[0]), float(al.llh[2]))
     if abs(g_err) > 0.05:
         notes.append(f"at rest the accelerometers read {st.gravity_mps2:.3f} m/s^2 against {st.gravity_mps2 - g_err:.3f} of "
-                     f"normal gravity ({g_err / 9.80665e-3:+.0f} mg): a scale or bias error the filter has to learn")
+                     f"normal gravity ({g_err / (G0 * 1e-3):+.0f} mg): a scale or bias error the filter has to learn")
     return cfg.with_(imu=spec, zupt_accel_std_mps2=zacc)
 
 
@@ -255,7 +164,7 @@ def _prepare(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None, alignment:
         run_cfg = run_cfg.with_(init_att_std_deg=tuple(att))
     if al.static is not None:
         run_cfg = run_cfg.with_(init_vel_std_mps=tuple(min(v, 0.05) for v in run_cfg.init_vel_std_mps))
-    pos, vel = _gnss_arrays(gnss, run_cfg)
+    pos, vel = gnss.core_arrays(run_cfg.use_velocity)
     if velocity_updates is not None and len(velocity_updates):
         extra = np.asarray(velocity_updates, dtype=np.float64).reshape(-1, 7)
         vel = np.vstack([vel, extra]) if len(vel) else extra

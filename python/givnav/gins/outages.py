@@ -20,7 +20,8 @@ import numpy as np
 
 from givnav import geodesy, rotations
 from givnav.errors import ConfigError, format_error
-from givnav.gins.engine import GinsResult, GnssFixes, run
+from givnav.fixes import GnssFixes
+from givnav.gins.engine import GinsResult, run
 
 
 @dataclass

@@ -10,8 +10,8 @@ import numpy as np
 from givnav import _core
 from givnav.gins.alignment import Alignment
 from givnav.gins.config import GinsConfig
-from givnav.gins.engine import GnssFixes, _gnss_arrays
-from givnav.gins.imu import ImuLog
+from givnav.fixes import GnssFixes
+from givnav.imulog import ImuLog
 
 
 @dataclass
@@ -54,7 +54,7 @@ class GinsStream:
 
     def push_fixes(self, fixes: GnssFixes):
         """Queues position fixes and, where present and enabled, their velocities."""
-        pos, vel = _gnss_arrays(fixes, self.config)
+        pos, vel = fixes.core_arrays(self.config.use_velocity)
         self._core.push_gnss(pos)
         if len(vel):
             self._core.push_gnss_vel(vel)

@@ -18,9 +18,10 @@ import numpy as np
 
 from givnav import _core
 from givnav.errors import ConfigError, format_error
+from givnav.units import nearest_key
 from givnav.rotations import euler_to_dcm
 from givnav.rotations import dcm_to_quat
-from givnav.io.textrows import read_rows
+from givnav.io.textrows import increasing, read_rows
 from givnav.trajectory import Frame, Trajectory
 
 NAV_DECIMALS = [-1, 6, 10, 10, 4, 4, 4, 4, 6, 6, 6]
@@ -38,32 +39,39 @@ def read_nav(path) -> Trajectory:
     return tr.select(np.argsort(t, kind="stable"))
 
 
-def write_nav(path, t_sow, llh_rad, v_ned, rpy_rad, week: int = 0):
-    """Writes KF-GINS `.nav` rows (yaw in [0, 360) as KF-GINS prints it)."""
+def nav_bytes(t_sow, llh_rad, v_ned, rpy_rad, week: int = 0) -> bytes:
+    """KF-GINS `.nav` rows as text (yaw in [0, 360) as KF-GINS prints it)."""
     n = len(t_sow)
     yaw = np.mod(np.degrees(rpy_rad[:, 2]), 360.0)
     rows = np.column_stack([np.full(n, float(week)), t_sow, np.degrees(llh_rad[:, 0]), np.degrees(llh_rad[:, 1]), llh_rad[:, 2],
                             v_ned, np.degrees(rpy_rad[:, 0]), np.degrees(rpy_rad[:, 1]), yaw])
-    Path(path).write_bytes(_core.format_table(np.ascontiguousarray(rows), NAV_DECIMALS))
+    return _core.format_table(np.ascontiguousarray(rows), NAV_DECIMALS)
 
 
-def read_imu(path, columns: int = 7):
+def write_nav(path, t_sow, llh_rad, v_ned, rpy_rad, week: int = 0):
+    """Writes KF-GINS `.nav` rows (whole or not at all)."""
+    from givnav.io.atomic import write_bytes
+
+    write_bytes(path, nav_bytes(t_sow, llh_rad, v_ned, rpy_rad, week))
+
+
+def read_imu(path, columns: int = 7, notes: list | None = None):
     """An IMU increment file as an `ImuLog` (times in seconds of week)."""
-    from givnav.gins.imu import ImuLog
+    from givnav.imulog import ImuLog
 
     path = Path(path)
     if columns < 7:
         raise ConfigError(f"imudatalen: KF-GINS IMU files have at least 7 columns, got {columns}")
-    a = read_rows(path, 7, "sow dtheta_x dtheta_y dtheta_z dvel_x dvel_y dvel_z")
-    bad = np.flatnonzero(np.diff(a[:, 0]) <= 0)
-    if bad.size:
-        raise format_error(path, None, f"times must increase: data row {bad[0] + 2} has sow {a[bad[0] + 1, 0]} after {a[bad[0], 0]}")
+    a, lines = read_rows(path, 7, "sow dtheta_x dtheta_y dtheta_z dvel_x dvel_y dvel_z", notes=notes, with_lines=True)
+    a, _ = increasing(path, a, lines, notes=notes)
+    if len(a) < 2:
+        raise format_error(path, None, "fewer than two IMU samples with increasing times")
     return ImuLog(a[:, 0], a[:, 1:4], a[:, 4:7], name=path.stem)
 
 
 def read_gnss(path):
     """A KF-GINS GNSS file (7 columns, or 13 with velocity) as `GnssFixes`."""
-    from givnav.gins.engine import GnssFixes
+    from givnav.fixes import GnssFixes
 
     path = Path(path)
     first = read_rows(path, 7, "sow lat lon h std_N std_E std_D")
@@ -152,7 +160,8 @@ def read_config(path) -> KfginsConfig:
     innovation gate, no GNSS velocity."""
     import yaml
 
-    from givnav.gins.config import G0, GinsConfig, ImuSpec
+    from givnav.gins.config import GinsConfig, ImuSpec
+    from givnav.units import G0
 
     path = Path(path)
     try:
@@ -201,17 +210,24 @@ def read_config(path) -> KfginsConfig:
         init_gyro_bias_deg_per_h=tuple(_vec(d, "initgyrbias", path, [0, 0, 0])),
         init_accel_bias_mg=tuple(_vec(d, "initaccbias", path, [0, 0, 0]) * mgal_to_mg),
         lever_arm_m=tuple(_vec(d, "antlever", path, [0, 0, 0])),
+        # as KF-GINS runs: plain EKF, every fix taken, no standstill or vehicle constraints,
+        # the configured noise as is
         adaptive=False,
         gate_chi2=0.0,
+        nis_reset=0.0,
+        zupt=False,
+        static_start=False,
+        noise_from_static=False,
+        velocity_consistency=False,
         use_velocity=bool(d.get("usegnssvel", False)),
     )
     extra = d.get("givnav") or {}
     if not isinstance(extra, dict):
         raise ConfigError(f"{path}: 'givnav' must be a table of GinsConfig keys")
     known = set(GinsConfig.__dataclass_fields__) - {"imu"}
-    bad = set(extra) - known
-    if bad:
-        raise ConfigError(f"{path}: unknown givnav key(s) {sorted(bad)}; known: {sorted(known)}")
+    for k in extra:
+        if k not in known:
+            raise ConfigError(f"{path}: unknown givnav key {k!r}{nearest_key(k, known)}")
     kw.update({k: tuple(v) if isinstance(v, list) else v for k, v in extra.items()})
     end = _num(d, "endtime", path, -1)
     return KfginsConfig(

@@ -14,11 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from givnav.errors import format_error, read_bytes, read_lines
-from givnav.gins.imu import ImuLog
-
-G0 = 9.80665
-GPS_MINUS_UNIX = 315964800.0  # 1980-01-06 in Unix seconds (no leap seconds: the tag is GPST)
+from givnav.errors import Damaged, format_error, read_bytes, read_lines
+from givnav.imulog import ImuLog
+from givnav.io.textrows import increasing
+from givnav.units import G0, GPS_MINUS_UNIX_S
 
 
 def read_timetag(path) -> tuple:
@@ -31,38 +30,51 @@ def read_timetag(path) -> tuple:
     (t_frac,) = struct.unpack_from("<d", raw, 68)
     n = (len(raw) - 76) // 8
     last_tick, _ = struct.unpack_from("<II", raw, 76 + 8 * (n - 1))
-    return t_int + t_frac - GPS_MINUS_UNIX, last_tick / 1000.0
+    # the tag counts GPST seconds like Unix time
+    return t_int + t_frac - GPS_MINUS_UNIX_S, last_tick / 1000.0
 
 
-def read_imu(path, tag_path=None, delay_s: float = -0.125) -> ImuLog:
+def read_imu(path, tag_path=None, delay_s: float = -0.125, notes: list | None = None) -> ImuLog:
     """The IMU CSV (sensor axes, converted to m/s^2 and rad/s, then to increments) on GPS time.
-    The first and last lines are dropped when incomplete (the logger cuts them)."""
+    The logger cuts the first and last lines: both are dropped, as the data's author does;
+    other damaged lines are skipped and named once."""
     path = Path(path)
     tag_path = Path(tag_path) if tag_path else path.with_name(path.name + ".tag")
     lines = read_lines(path)
-    first, last = 0, len(lines)
-    rows = []
-    for i in range(first, last):
-        parts = lines[i].split(",")
+    dmg = Damaged(path)
+    rows, nums = [], []
+    for i, line in enumerate(lines):
+        parts = line.split(",")
+        edge = i in (0, len(lines) - 1)
         if len(parts) != 7:
-            if i in (0, last - 1):  # a partial first or last line
-                continue
-            raise format_error(path, i + 1, f"expected 7 comma-separated values 'ax ay az [g] gx gy gz [deg/s] t [ms]', got {len(parts)}")
+            if not edge and line.strip():
+                dmg.skip(i + 1, f"expected 7 comma-separated values 'ax ay az [g] gx gy gz [deg/s] t [ms]', got {len(parts)}")
+            continue
         try:
-            rows.append([float(v) for v in parts])
+            v = [float(x) for x in parts]
         except ValueError:
-            if i in (0, last - 1):
-                continue
-            raise format_error(path, i + 1, f"non-numeric value in {lines[i]!r}") from None
-    if len(rows) < 2:
-        raise format_error(path, None, "fewer than two IMU samples")
+            if not edge:
+                dmg.skip(i + 1, f"non-numeric value in {line[:60]!r}")
+            continue
+        if not all(np.isfinite(v)):
+            dmg.skip(i + 1, "non-finite value")
+            continue
+        rows.append(v)
+        nums.append(i + 1)
+    dmg.report(notes)
+    if len(rows) < 4:
+        raise format_error(path, None, "fewer than two IMU samples ('ax ay az [g] gx gy gz [deg/s] t [ms]')")
     a = np.array(rows)
+    nums = np.array(nums)
     # a cut first/last line can still parse with a truncated number: drop both, as the author does
-    a = a[1:-1]
+    if nums[0] == 1:
+        a, nums = a[1:], nums[1:]
+    if nums[-1] == len(lines):
+        a, nums = a[:-1], nums[:-1]
+    a, _ = increasing(path, a, nums, col=6, notes=notes, what="IMU millisecond tick")
+    if len(a) < 2:
+        raise format_error(path, None, "fewer than two IMU samples with increasing ticks")
     ms = a[:, 6]
-    bad = np.flatnonzero(np.diff(ms) <= 0)
-    if bad.size:
-        raise format_error(path, None, f"IMU milliseconds must increase: sample {bad[0] + 2} has {ms[bad[0] + 1]} after {ms[bad[0]]}")
     start, span = read_timetag(tag_path)
     t = start + (ms - ms[0]) * (span / (ms[-1] - ms[0])) + delay_s
     return ImuLog.from_rates(t, np.radians(a[:, 3:6]), a[:, 0:3] * G0, name=path.stem)

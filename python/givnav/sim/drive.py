@@ -15,8 +15,8 @@ from givnav import geodesy, rotations
 from givnav.gins import GnssFixes, ImuLog
 from givnav.gins.config import TACTICAL, ImuSpec
 from givnav.sim.imu_synth import Motion, kinematics, synthesize
+from givnav.units import G0
 
-G0 = 9.80665
 
 
 @dataclass

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from givnav import geodesy, rotations
-from givnav.gins.imu import ImuLog
+from givnav.imulog import ImuLog
 
 OMEGA_E = 7.2921151467e-5
 _A, _E2 = 6378137.0, 6.69437999014e-3

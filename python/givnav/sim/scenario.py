@@ -12,15 +12,16 @@ import numpy as np
 
 from givnav import geodesy, rotations
 from givnav.gins.config import BMI260, ImuSpec
-from givnav.gins.imu import ImuLog
+from givnav.imulog import ImuLog
 from givnav.sim.constellation import ephemerides, nominal_satellites
 from givnav.sim.gnss_raw import IONO_GPS, GnssErrorModel, RawGnss, simulate_raw
 from givnav.sim.imu_synth import kinematics, synthesize
 from givnav.sim.pedestrian import WalkPath
 from givnav.sim.render import XTION_QVGA, Lighting, RenderedSequence
 from givnav.trajectory import Frame, Trajectory
+from givnav.units import G0
+from givnav.io.imu import write_imu_csv
 
-G0 = 9.80665
 R_ENU_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 
@@ -153,11 +154,7 @@ def write(d: SimData, out, frames: bool = True, progress=None) -> Path:
     approx = geodesy.llh_to_ecef(d.ref_llh[None])[0]
     write_obs3(out / "obs.rnx", d.raw.t_rx, d.raw.blocks, approx_ecef=approx, marker=f"GIVNAV {d.scenario.name.upper()}",
                interval=1.0 / d.scenario.gnss_rate_hz)
-    imu = d.imu
-    dt = np.diff(imu.t, prepend=imu.t[0] - 1.0 / d.scenario.imu_rate_hz)[:, None]
-    rates = np.column_stack([imu.t, imu.dtheta / dt, imu.dvel / dt])
-    np.savetxt(out / "imu.csv", rates, delimiter=",", fmt=["%.6f"] + ["%.9e"] * 6,
-               header="t_gps,gx_rad_s,gy_rad_s,gz_rad_s,ax_mps2,ay_mps2,az_mps2 (phone body axes, FRD)")
+    write_imu_csv(out / "imu.csv", d.imu, "phone body axes, FRD")
     save(d.truth.select(slice(None, None, 10)), out / "truth.csv")
     if frames:
         d.camera.write_tum(out / "rgbd", progress=progress)

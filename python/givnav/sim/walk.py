@@ -15,6 +15,7 @@ from givnav import _core, geodesy
 from givnav.gins import GnssFixes, ImuLog
 from givnav.gins.config import BMI260, ImuSpec
 from givnav.trajectory import Frame, Trajectory
+from givnav.units import G0
 
 OMEGA_E = 7.2921151467e-5
 
@@ -91,7 +92,7 @@ def simulate_walk(s: WalkScenario, seed: int = 0, t0_gps: float = 1.3e9) -> Walk
     # BMI260 errors: turn-on biases (a draw within the datasheet range), scale, white noise
     sp = s.imu
     bg = rng.normal(0, 0.3, 3) * sp.gyro_bias_deg_per_h / 3600.0 * np.pi / 180.0
-    ba = rng.normal(0, 0.3, 3) * sp.accel_bias_mg * 1e-3 * 9.80665
+    ba = rng.normal(0, 0.3, 3) * sp.accel_bias_mg * 1e-3 * G0
     sg = rng.normal(0, 1.0, 3) * sp.gyro_scale_ppm * 1e-6
     sa = rng.normal(0, 1.0, 3) * sp.accel_scale_ppm * 1e-6
     arw = sp.gyro_arw_deg_per_sqrt_h / 60.0 * np.pi / 180.0  # rad/sqrt(s)

@@ -1,0 +1,99 @@
+"""IMU logs in, one reader for all of givnav: ``read_imu`` recognises
+
+* the givnav CSV (``t, gx, gy, gz [rad/s], ax, ay, az [m/s^2]``, one header or ``#`` lines),
+  as `givnav simulate` writes it (`write_imu_csv`);
+* KF-GINS text increments (``sow dtheta xyz [rad] dvel xyz [m/s]``, whitespace columns);
+* RTKLIB demo5 IMU logs with their ``.tag`` time-tag file (rtklibexplorer's GNSS_IMU data).
+
+Damaged lines are skipped with one warning naming file:line; a file with no usable sample
+raises a `FormatError` naming it."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from givnav.errors import ConfigError, Damaged, format_error, read_lines
+from givnav.imulog import ImuLog
+from givnav.io.textrows import increasing
+
+CSV_COLUMNS = "t, gx, gy, gz [rad/s], ax, ay, az [m/s^2]"
+
+
+def detect_format(path) -> str:
+    """'rtklib' (a .tag beside it), 'kfgins' (whitespace columns) or 'csv'."""
+    p = Path(path)
+    if Path(str(p) + ".tag").exists():
+        return "rtklib"
+    try:
+        with open(p, errors="replace") as f:
+            for line in f:
+                s = line.strip()
+                if s and s[0] not in "#%" and not s[0].isalpha():
+                    return "csv" if "," in s else ("kfgins" if len(s.split()) >= 7 else "csv")
+    except OSError as e:
+        raise format_error(p, None, f"cannot read: {e}") from None
+    return "csv"
+
+
+def read_imu(path, fmt: str | None = None, delay_s: float | None = None, notes: list | None = None) -> ImuLog:
+    """An IMU log as an `ImuLog` in the sensor frame (see module). ``delay_s``: seconds added
+    to the time tags (RTKLIB logs default to the -0.125 s logging delay of their author)."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"{p}: the IMU file does not exist")
+    fmt = fmt or detect_format(p)
+    if fmt == "rtklib":
+        from givnav.io import rtklib_imu
+
+        return rtklib_imu.read_imu(p, delay_s=-0.125 if delay_s is None else delay_s, notes=notes)
+    if fmt == "kfgins":
+        from givnav.io import kfgins
+
+        imu = kfgins.read_imu(p)
+    elif fmt == "csv":
+        imu = read_imu_csv(p, notes=notes)
+    else:
+        raise ConfigError(f"{p}: IMU format {fmt!r} is not one of 'csv', 'kfgins', 'rtklib'")
+    return imu.shifted(delay_s) if delay_s else imu
+
+
+def read_imu_csv(path, notes: list | None = None) -> ImuLog:
+    """The givnav IMU CSV (rates, see module)."""
+    p = Path(path)
+    dmg = Damaged(p)
+    rows, lines = [], []
+    for i, line in enumerate(read_lines(p), 1):
+        s = line.strip().lstrip("\ufeff")
+        if not s or s[0] == "#" or (not rows and not dmg and s[0].isalpha()):
+            continue
+        parts = s.split(",")
+        if len(parts) < 7:
+            dmg.skip(i, f"expected 7 comma-separated values '{CSV_COLUMNS}', got {len(parts)}")
+            continue
+        try:
+            v = [float(x) for x in parts[:7]]
+        except ValueError:
+            dmg.skip(i, f"non-numeric value in {s[:60]!r}")
+            continue
+        if not all(np.isfinite(v)):
+            dmg.skip(i, "non-finite value")
+            continue
+        rows.append(v)
+        lines.append(i)
+    if len(rows) < 2:
+        dmg.report(notes)
+        raise format_error(p, None, f"fewer than two usable IMU samples ('{CSV_COLUMNS}')")
+    dmg.report(notes)
+    a, _ = increasing(p, np.array(rows), np.array(lines), notes=notes)
+    if len(a) < 2:
+        raise format_error(p, None, f"fewer than two IMU samples with increasing times ('{CSV_COLUMNS}')")
+    return ImuLog.from_rates(a[:, 0], a[:, 1:4], a[:, 4:7], name=p.stem)
+
+
+def write_imu_csv(path, imu: ImuLog, frame_note: str = "sensor axes"):
+    """Writes rates in the givnav CSV (see module)."""
+    dt = np.diff(imu.t, prepend=imu.t[0] - np.median(np.diff(imu.t)))[:, None]
+    rates = np.column_stack([imu.t, imu.dtheta / dt, imu.dvel / dt])
+    np.savetxt(path, rates, delimiter=",", fmt=["%.6f"] + ["%.9e"] * 6,
+               header=f"t_gps,gx_rad_s,gy_rad_s,gz_rad_s,ax_mps2,ay_mps2,az_mps2 ({frame_note})")
