@@ -92,7 +92,7 @@ def increasing(path, a: np.ndarray, lines: np.ndarray, col: int = 0, notes: list
             else:
                 last = t[k]
     dmg.report(notes)
-    return a[keep], lines[keep]
+    return a[keep], (lines[keep] if lines is not None else None)
 
 
 def iter_row_chunks(path, n_cols: int, layout: str, chunk_lines: int = 100_000, comments: str = "#%",
