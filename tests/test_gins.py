@@ -289,23 +289,99 @@ def test_kfgins_config_errors_name_the_key(tmp_path):
         kfgins.read_config(p)
 
 
-def test_rtkx_drive_outage_drift_report(tmp_path):
-    """Issue 4: rtkx_drive0708 (ICM-45686 consumer IMU + RTK, no independent truth): 15 s
-    outages every 60 s, drift per outage against the withheld RTK fixes, BMI260-class noise
-    model, no ZUPT/NHC. Measured, drift at the end of the 8 outages: adaptive filter mean
-    6.25 m, median 6.37 m, max 13.1 m; plain EKF 9.68 / 9.62 / 14.1 m."""
+RTKX_MOUNTING = ("-179.364", "6.760", "-174.612")  # the author's rotation in givnav's convention (PROVENANCE)
+
+
+def _rtkx():
+    from givnav.io import load
+    from givnav.io.imu import read_imu
+
+    root = data_path("gins", "rtkx_drive0708")
+    return root, read_imu(root / "imu_1934.csv"), GnssFixes.from_trajectory(load(root / "gnss_1934_sf.pos"))
+
+
+def _rtkx_config(**kw) -> GinsConfig:
+    from givnav.gins.config import ICM45686
+
+    return GinsConfig(imu=ICM45686, mounting_rpy_deg=tuple(map(float, RTKX_MOUNTING)), lever_arm_m=(0.0, -0.05, 0.0), **kw)
+
+
+def test_rtkx_real_consumer_imu_takes_the_rtk_fixes_and_follows_them():
+    """Issue 19: the real MEMS IMU of rtkx_drive0708 with its RTK fixes (author's mounting,
+    lever arm and -0.125 s logging delay). Before: 20 of 2037 fixes accepted, 20 m RMS off
+    them. Measured now: 100 % accepted, 2.3 cm horizontal RMS at the antenna; targets 98 % and
+    5 cm. The adaptive R adapts only where the measurement dominates the innovation, so on
+    these 1 cm fixes it mostly keeps the nominal R and never falls back."""
+    from givnav.gins.outages import antenna_errors
+
+    _, imu, fixes = _rtkx()
+    r = gins.run(imu, fixes, _rtkx_config())
+    assert r.accepted_fraction >= 0.98
+    _, d = antenna_errors(r.forward, fixes, (0.0, -0.05, 0.0))
+    assert np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2)) <= 0.05
+    assert r.counters["fallbacks_pos"] == 0 and r.counters["zupt"] > 100
+    assert r.alignment.static is not None and r.alignment.static.duration_s > 30.0
+
+
+def test_rtkx_outage_drift_causal_ekf_and_smoothed(tmp_path):
+    """Issue 19/14 targets on the 8 outages of 15 s every 60 s (`--outages 60:15`) with ZUPT +
+    NHC: causal mean drift at the end <= 5.5 m (GNSS_IMU on the same windows 5.55 m with ZUPT +
+    NHC, givnav before 6.5 m); measured 2.03 m. The plain EKF within 2x: measured 2.12 m. With
+    the RTS smoother the error at the end of an outage <= 0.5 m: measured 0.035 m mean (the
+    largest error inside an outage 0.49 m RMS)."""
     from givnav.cli import main
 
     root = data_path("gins", "rtkx_drive0708")
-    out = tmp_path / "rtkx.csv"
-    assert main(["gins", "--imu", str(root / "imu_1934.csv"), "--gnss", str(root / "gnss_1934_sf.pos"),
-                 "--preset", "bmi260", "--mounting", "179.71", "-6.6", "185.35", "--lever", "0", "-0.05", "0",
-                 "--outages", "60:15", "-o", str(out)]) == 0
-    text = out.with_suffix(".outages.md").read_text()
-    rows = [l for l in text.splitlines() if l.startswith("| ") and l[2].isdigit()]
-    assert len(rows) == 8
-    drift = np.array([float(r.split("|")[4]) for r in rows])
-    assert np.all(np.isfinite(drift)) and np.median(drift) < 10.0 and drift.max() < 25.0
+    args = ["gins", "--imu", str(root / "imu_1934.csv"), "--gnss", str(root / "gnss_1934_sf.pos"), "--preset", "icm45686",
+            "--mounting", *RTKX_MOUNTING, "--lever", "0", "-0.05", "0", "--nhc", "--outages", "60:15"]
+
+    def drift(extra, name):
+        out = tmp_path / f"{name}.csv"
+        assert main(args + extra + ["-o", str(out)]) == 0
+        rows = [l for l in out.with_suffix(".outages.md").read_text().splitlines() if l.startswith("| ") and l[2].isdigit()]
+        assert len(rows) == 8
+        return np.array([[float(v) for v in r.split("|")[5:8]] for r in rows])  # drift at end, max, up
+
+    causal = drift([], "akf")
+    assert np.all(np.isfinite(causal)) and causal[:, 0].mean() <= 5.5
+    ekf = drift(["--ekf"], "ekf")
+    assert ekf[:, 0].mean() <= 2 * 5.5
+    from givnav.gins.outages import run_with_outages
+
+    _, imu, fixes = _rtkx()
+    rep = run_with_outages(imu, fixes, _rtkx_config(nhc=True, smooth=True), schedule="60:15")
+    s = rep.summary()
+    assert s["drift_end_mean_m_smoothed"] <= 0.5
+    assert s["drift_max_rms_m_smoothed"] < s["drift_max_rms_m"] / 3
+
+
+def test_rtkx_peer_schedule_beats_gnss_imu():
+    """rtklibexplorer's own schedule (11 outages of 15 s, the first 40 s after the first fix,
+    one every 45 s): GNSS_IMU causal with ZUPT + NHC 4.81 m mean drift at the end (PROVENANCE,
+    same data, same windows). Measured 2.91 m."""
+    from givnav.gins.outages import run_with_outages
+
+    _, imu, fixes = _rtkx()
+    rep = run_with_outages(imu, fixes, _rtkx_config(nhc=True), schedule="40:45:15")
+    assert len(rep.outages) == 11
+    assert rep.summary()["drift_end_mean_m"] <= 4.81
+
+
+def test_rtkx_mounting_is_checked_and_not_needed():
+    """The test's former mounting (179.71 -6.6 185.35) is 13.4 deg off in pitch: the run says
+    so twice (tilt at rest, direction of travel). Without any mounting the sensor's x axis
+    points backwards: velocity matching finds the heading and the filter still navigates."""
+    from givnav.gins.outages import antenna_errors
+
+    _, imu, fixes = _rtkx()
+    wrong = gins.run(imu, fixes, _rtkx_config().with_(mounting_rpy_deg=(179.71, -6.6, 185.35)))
+    warned = [n for n in wrong.notes if n.startswith("WARNING") and "pitch" in n]
+    assert len(warned) == 2 and abs(wrong.counters["travel_pitch_in_body_deg"] - 13.4) < 1.0
+    none = gins.run(imu, fixes, _rtkx_config().with_(mounting_rpy_deg=(0.0, 0.0, 0.0), lever_arm_m=(0.0, 0.0, 0.0)))
+    assert any("velocity matching" in n for n in none.notes)
+    assert none.accepted_fraction >= 0.98
+    _, d = antenna_errors(none.forward, fixes)
+    assert np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2)) <= 0.1
 
 
 def test_stream_bad_input_raises_and_keeps_the_filter():

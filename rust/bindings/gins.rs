@@ -295,7 +295,7 @@ fn smooth_options(smooth: bool, spill_dir: Option<PathBuf>, max_nodes_in_memory:
 /// std N E D m]; gnss_vel (K,7) [t, vN vE vD, std]; init [lat, lon, h, vN, vE, vD, roll, pitch,
 /// yaw]; heading_reset (t, yaw rad, std rad) sets the heading at t; smooth adds the RTS pass.
 #[pyfunction]
-#[pyo3(signature = (imu, gnss, gnss_vel, t0, init, config, output_stride=1, heading_reset=None, smooth=false, spill_dir=None, max_nodes_in_memory=20000))]
+#[pyo3(signature = (imu, gnss, gnss_vel, t0, init, config, output_stride=1, heading_reset=None, smooth=false, spill_dir=None, max_nodes_in_memory=4096))]
 #[allow(clippy::too_many_arguments)]
 fn gins_run<'py>(
     py: Python<'py>,
@@ -417,7 +417,7 @@ impl GinsStream {
 
     /// Records every update epoch from now on for an RTS pass at the end (`smoothed_updates`);
     /// nodes beyond `max_nodes_in_memory` spill to a file in `spill_dir`.
-    #[pyo3(signature = (spill_dir=None, max_nodes_in_memory=20000))]
+    #[pyo3(signature = (spill_dir=None, max_nodes_in_memory=4096))]
     fn record_for_smoothing(&mut self, spill_dir: Option<PathBuf>, max_nodes_in_memory: usize) -> PyResult<()> {
         self.seq.record_nodes(crate::filter::smoother::NodeStore::new(max_nodes_in_memory, spill_dir)).map_err(to_py)
     }

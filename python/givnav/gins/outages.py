@@ -118,20 +118,31 @@ def parse_schedule(spec: str, fixes: GnssFixes, end_margin_s: float = 30.0) -> l
     raise ConfigError(f"--outages: expected EVERY:LENGTH, START:EVERY:LENGTH (seconds) or a file of windows, got {spec!r}")
 
 
-def _drifts(res_sol, fixes: GnssFixes, win, lever) -> list:
+def antenna_errors(sol, fixes: GnssFixes, lever_arm_m=(0.0, 0.0, 0.0)):
+    """(mask of the fixes inside the solution's span, ENU errors (K,3) [m] of the solution at
+    the antenna -- the body position plus C_nb lever -- against those fixes)."""
     ref = fixes.llh[0]
-    est_enu = geodesy.ecef_to_enu(geodesy.llh_to_ecef(res_sol.llh), ref)
+    est_enu = geodesy.ecef_to_enu(geodesy.llh_to_ecef(sol.llh), ref)
     fix_enu = geodesy.ecef_to_enu(geodesy.llh_to_ecef(fixes.llh), ref)
-    lev_ned = rotations.euler_to_dcm(res_sol.rpy) @ lever
-    ant = est_enu + rotations.ned_to_enu(lev_ned)
+    ant = est_enu + rotations.ned_to_enu(rotations.euler_to_dcm(sol.rpy) @ np.asarray(lever_arm_m, float))
+    m = (fixes.t >= sol.t[0]) & (fixes.t <= sol.t[-1])
+    est = np.column_stack([np.interp(fixes.t[m], sol.t, ant[:, i]) for i in range(3)])
+    return m, est - fix_enu[m]
+
+
+def _drifts(res_sol, fixes: GnssFixes, win, lever) -> list:
+    inside, err = antenna_errors(res_sol, fixes, lever)
+    fix_enu = geodesy.ecef_to_enu(geodesy.llh_to_ecef(fixes.llh), fixes.llh[0])
+    idx = np.flatnonzero(inside)
     drifts = []
     for a, b in win:
-        m = (fixes.t > a) & (fixes.t <= b) & (fixes.t >= res_sol.t[0]) & (fixes.t <= res_sol.t[-1])
-        if not m.any():
+        sel = (fixes.t[idx] > a) & (fixes.t[idx] <= b)
+        if not sel.any():
             continue
+        m = np.zeros(fixes.t.size, bool)
+        m[idx[sel]] = True
         tt = fixes.t[m]
-        est = np.column_stack([np.interp(tt, res_sol.t, ant[:, i]) for i in range(3)])
-        d = est - fix_enu[m]
+        d = err[sel]
         h = np.hypot(d[:, 0], d[:, 1])
         if fixes.vel_ned is not None:
             speed = float(np.nanmean(np.hypot(fixes.vel_ned[m, 0], fixes.vel_ned[m, 1])))
