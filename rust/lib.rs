@@ -7,6 +7,7 @@ pub mod filter;
 pub mod geodesy;
 pub mod ins;
 pub mod io;
+pub mod parallel;
 pub mod rotation;
 pub mod vision;
 

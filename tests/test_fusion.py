@@ -80,7 +80,7 @@ def test_visual_akf_on_simulated_walks_and_bad_input():
         fuse(gi, vo)
     with pytest.raises(Exception, match="fading_b"):
         fuse(gi, vo_enu, VisualFusionConfig(fading_b=2.0))
-    with pytest.raises(ConfigError, match="unknown keys"):
+    with pytest.raises(ConfigError, match="unknown key 'q'"):
         VisualFusionConfig.from_dict({"q": 1})
 
 
@@ -166,3 +166,41 @@ def test_gins_and_vo_subcommands(tmp_path):
     frames = (tmp_path / "vo.tum.frames.csv").read_text().splitlines()
     assert frames[0].startswith("index,t,state") and len(frames) == 41
     assert main(["gins", "--imu", str(tmp_path / "missing.csv"), "--gnss", str(tmp_path / "nav.csv"), "-o", str(tmp_path / "x.csv")]) == 1
+
+
+def _fit_in_child(q):
+    from givnav import _core
+
+    rows = _fork_rows()
+    q.put(_core.visual_fit(rows, VisualFusionConfig().to_core(), [1.0, 2.0], [10.0], [0.3])[0])
+
+
+def _fork_rows():
+    from givnav.fusion.visual import fusion_rows
+
+    truth = _enu_loop(120)
+    nav = Trajectory(truth.t, truth.pos + 0.5, truth.frame, name="nav")
+    vo = Trajectory(truth.t, truth.pos.copy(), truth.frame, name="vo")
+    return fusion_rows(nav, vo, VisualFusionConfig(), REF)[0]
+
+
+def test_parallel_core_calls_survive_a_fork():
+    """Rust's parallel calls build their thread pool per call: after one in the parent, a
+    child forked by multiprocessing (the Linux default, which the demo and batch use) runs
+    one too instead of waiting forever on threads that were not forked."""
+    import multiprocessing as mp
+
+    from givnav import _core
+
+    rows = _fork_rows()
+    parent = _core.visual_fit(rows, VisualFusionConfig().to_core(), [1.0, 2.0], [10.0], [0.3])[0]
+    ctx = mp.get_context("fork")
+    q = ctx.Queue()
+    p = ctx.Process(target=_fit_in_child, args=(q,))
+    p.start()
+    p.join(60)
+    alive = p.is_alive()
+    if alive:
+        p.kill()
+    assert not alive, "the forked child hung in a parallel Rust call"
+    assert q.get(timeout=5) == parent

@@ -109,12 +109,13 @@ def test_rendered_frames_feed_the_real_vo():
     for key in ("open", "obstructed"):
         sim = sc.build(sc.SCENARIOS[key](), seed=2)
         res = run_vo(sim.camera, sim.camera.camera, VoConfig(n_features=400), stop=150)
-        assert res.tracked.sum() >= 150 - sim.camera.dropped[:150].sum() - 1
+        # frames the dim camera drops are not in the sequence (their time is a gap)
+        assert res.tracked.sum() >= 150 - 1
         tr = res.trajectory()
         truth = sim.camera.truth()
         m = np.isin(truth.t, tr.t)
         assert ate(tr, Trajectory(truth.t[m], truth.pos[m], Frame.local("ground"))).rmse_m < 0.10
-        frame = next(sim.camera.read(k) for k in range(10) if not sim.camera.dropped[k])
+        frame = sim.camera.read(0)
         assert frame.depth_raw.dtype == np.uint16 and 0.5 <= frame.depth_raw[frame.depth_raw > 0].min() / 1000.0
         corners[key] = len(cv2.FastFeatureDetector_create(20).detect(frame.gray))
     assert corners["obstructed"] < 0.8 * corners["open"], corners

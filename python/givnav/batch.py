@@ -84,6 +84,8 @@ def collect_jobs(inputs, out_dir, sweep=None, plots: bool = False) -> list:
                 raise ConfigError(f"two runs are both named {name!r}; give each [run] a distinct name")
             seen.add(name)
             c.setdefault("run", {})["name"] = name
+            # one stage cache for the whole batch: a sweep over filter keys reuses SPP and VO
+            c["run"].setdefault("cache", str((Path(out_dir) / ".cache").resolve()))
             jobs.append(Job(name, c, str(base), str(Path(out_dir) / name), plots))
     return jobs
 

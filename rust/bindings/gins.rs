@@ -293,9 +293,10 @@ fn smooth_options(smooth: bool, spill_dir: Option<PathBuf>, max_nodes_in_memory:
 /// Runs the 21-state GNSS/INS filter over a whole log (GIL released).
 /// imu (N,7) [t, dtheta xyz rad, dvel xyz m/s] body FRD; gnss (M,7) [t, lat, lon rad, h m,
 /// std N E D m]; gnss_vel (K,7) [t, vN vE vD, std]; init [lat, lon, h, vN, vE, vD, roll, pitch,
-/// yaw]; heading_reset (t, yaw rad, std rad) sets the heading at t; smooth adds the RTS pass.
+/// yaw]; heading_reset (t, yaw rad, std rad) sets the heading at t; smooth adds the RTS pass;
+/// aided_vel (K,7) like gnss_vel from another sensor (VO): its own R, never adapted.
 #[pyfunction]
-#[pyo3(signature = (imu, gnss, gnss_vel, t0, init, config, output_stride=1, heading_reset=None, smooth=false, spill_dir=None, max_nodes_in_memory=4096))]
+#[pyo3(signature = (imu, gnss, gnss_vel, t0, init, config, output_stride=1, heading_reset=None, smooth=false, spill_dir=None, max_nodes_in_memory=4096, aided_vel=None))]
 #[allow(clippy::too_many_arguments)]
 fn gins_run<'py>(
     py: Python<'py>,
@@ -310,12 +311,18 @@ fn gins_run<'py>(
     smooth: bool,
     spill_dir: Option<PathBuf>,
     max_nodes_in_memory: usize,
+    aided_vel: Option<PyReadonlyArray2<'py, f64>>,
 ) -> PyResult<GinsOutput> {
     let nav0 = nav_init(&init)?;
+    let aided = match &aided_vel {
+        Some(a) => flat("aided_vel", a, 7)?,
+        None => &[],
+    };
     let inputs = Inputs {
         imu: flat("imu", &imu, 7)?,
         gnss: flat("gnss", &gnss, 7)?,
         gnss_vel: flat("gnss_vel", &gnss_vel, 7)?,
+        aided_vel: aided,
         t0,
         init: nav0,
         output_stride,
@@ -357,6 +364,7 @@ fn gins_run_many<'py>(
             imu: flat("imu", &imus[i], 7).map_err(tag)?,
             gnss: flat("gnss", &gnss[i], 7).map_err(tag)?,
             gnss_vel: flat("gnss_vel", &gnss_vel[i], 7).map_err(tag)?,
+            aided_vel: &[],
             t0: t0s[i],
             init: nav_init(&inits[i]).map_err(tag)?,
             output_stride,
@@ -445,6 +453,15 @@ impl GinsStream {
     fn push_gnss_vel(&mut self, rows: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
         for (i, r) in flat("gnss_vel", &rows, 7)?.chunks_exact(7).enumerate() {
             self.seq.push_velocity(Fix::from_row("gnss_vel", i, r).map_err(to_py)?).map_err(to_py)?;
+        }
+        Ok(())
+    }
+
+    /// Velocities (M,7) [t, vN, vE, vD m/s, std N E D m/s] from an aiding sensor other than
+    /// GNSS (VO): taken with their own R, never adapted.
+    fn push_aided_vel(&mut self, rows: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
+        for (i, r) in flat("aided_vel", &rows, 7)?.chunks_exact(7).enumerate() {
+            self.seq.push_aided_velocity(Fix::from_row("aided_vel", i, r).map_err(to_py)?).map_err(to_py)?;
         }
         Ok(())
     }

@@ -1,4 +1,5 @@
-//! Bindings of `filter::visual`: the second adaptive filter (paper eq. 12-13).
+//! Bindings of `filter::visual`: the second adaptive filter (paper eq. 12-13) and the
+//! likelihood fit of its navigation-error model.
 
 use super::convert::{flat, guarded, to_2d, to_py};
 use crate::filter::visual::{self, VisualConfig};
@@ -15,14 +16,18 @@ pub struct PyVisualConfig {
 #[pymethods]
 impl PyVisualConfig {
     #[new]
-    #[pyo3(signature = (*, q_vel_psd_m2_s3=1e-4, init_pos_std_m=1.0, init_vel_std_mps=0.05, vis_std_m=0.05, adaptive=true, fading_b=0.97, r_floor_m2=0.01, gate_chi2=0.0, smooth=false))]
+    #[pyo3(signature = (*, q_vel_psd_m2_s3=0.0, init_vel_std_mps=1e-3, nav_sigma_h_m=3.0, nav_sigma_v_m=9.0, nav_tau_s=30.0,
+        white_std_m=0.3, adaptive=true, fading_b=0.97, r_floor_m2=1e-4, gate_chi2=0.0, smooth=false))]
     #[allow(clippy::too_many_arguments)]
-    fn new(q_vel_psd_m2_s3: f64, init_pos_std_m: f64, init_vel_std_mps: f64, vis_std_m: f64, adaptive: bool, fading_b: f64, r_floor_m2: f64, gate_chi2: f64, smooth: bool) -> PyResult<Self> {
+    fn new(q_vel_psd_m2_s3: f64, init_vel_std_mps: f64, nav_sigma_h_m: f64, nav_sigma_v_m: f64, nav_tau_s: f64, white_std_m: f64,
+           adaptive: bool, fading_b: f64, r_floor_m2: f64, gate_chi2: f64, smooth: bool) -> PyResult<Self> {
         let inner = VisualConfig {
             q_vel_psd: q_vel_psd_m2_s3,
-            init_pos_std: init_pos_std_m,
             init_vel_std: init_vel_std_mps,
-            vis_std: vis_std_m,
+            nav_sigma_h: nav_sigma_h_m,
+            nav_sigma_v: nav_sigma_v_m,
+            nav_tau: nav_tau_s,
+            white_std: white_std_m,
             adaptive,
             fading_b,
             r_floor: r_floor_m2,
@@ -38,8 +43,9 @@ impl PyVisualConfig {
     }
 }
 
-/// The visual filter's results per row: fused ENU position, state [dr, dv] and its std, flag
-/// (index into `VISUAL_FLAGS`), NIS, R diagonal; fallbacks and segment resets.
+/// The visual filter's results per row: fused ENU position, state [dr_vis, dv_vis, dr_nav]
+/// and its std, flag (index into `VISUAL_FLAGS`), NIS, R diagonal; fallbacks, segment resets
+/// and the -2 log-likelihood of the horizontal innovations.
 #[pyclass(module = "givnav._core", frozen, get_all)]
 pub struct VisualOutput {
     fused: Py<PyArray2<f64>>,
@@ -50,10 +56,12 @@ pub struct VisualOutput {
     r_diag: Py<PyArray2<f64>>,
     fallbacks: usize,
     resets: usize,
+    neg2_log_likelihood: f64,
 }
 
 /// The second adaptive filter (paper eq. 12-13) over whole aligned streams (GIL released).
-/// rows (K, VISUAL_IN_COLS): t, segment, has_vis, r_vis ENU, r_nav ENU, nav std ENU [m].
+/// rows (K, VISUAL_IN_COLS): t, segment, has_vis, r_vis ENU, r_nav ENU, nav std ENU [m], VO
+/// variance increment ENU [m^2], initial VO error variance at a segment start ENU [m^2].
 #[pyfunction]
 fn visual_run<'py>(py: Python<'py>, rows: PyReadonlyArray2<'py, f64>, config: &PyVisualConfig) -> PyResult<VisualOutput> {
     let r = flat("rows", &rows, visual::IN_COLS)?;
@@ -61,20 +69,35 @@ fn visual_run<'py>(py: Python<'py>, rows: PyReadonlyArray2<'py, f64>, config: &P
     let out = guarded(py, "visual_run", || visual::run(cfg, r))?;
     Ok(VisualOutput {
         fused: to_2d(py, out.fused, 3).unbind(),
-        state: to_2d(py, out.state, 6).unbind(),
-        std: to_2d(py, out.std, 6).unbind(),
+        state: to_2d(py, out.state, 9).unbind(),
+        std: to_2d(py, out.std, 9).unbind(),
         flag: PyArray1::from_vec(py, out.flag).unbind(),
         nis: PyArray1::from_vec(py, out.nis).unbind(),
         r_diag: to_2d(py, out.r_diag, 3).unbind(),
         fallbacks: out.fallbacks,
         resets: out.resets,
+        neg2_log_likelihood: out.neg2_log_likelihood,
     })
+}
+
+/// Maximum-likelihood (sigma_h [m], tau [s], white std [m]) of the navigation-error model over
+/// the grids, the filter run for each candidate across cores; returns (sigma_h, tau, white,
+/// -2 log L, table (C,4) of every candidate).
+#[pyfunction]
+fn visual_fit<'py>(py: Python<'py>, rows: PyReadonlyArray2<'py, f64>, config: &PyVisualConfig, sigmas_m: Vec<f64>, taus_s: Vec<f64>,
+                   whites_m: Vec<f64>) -> PyResult<(f64, f64, f64, f64, Bound<'py, PyArray2<f64>>)> {
+    let r = flat("rows", &rows, visual::IN_COLS)?;
+    let cfg = &config.inner;
+    let f = guarded(py, "visual_fit", || visual::fit(cfg, r, &sigmas_m, &taus_s, &whites_m))?;
+    let table: Vec<f64> = f.table.iter().flatten().copied().collect();
+    Ok((f.nav_sigma_h, f.nav_tau, f.white_std, f.neg2_log_likelihood, to_2d(py, table, 4)))
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyVisualConfig>()?;
     m.add_class::<VisualOutput>()?;
     m.add_function(wrap_pyfunction!(visual_run, m)?)?;
+    m.add_function(wrap_pyfunction!(visual_fit, m)?)?;
     m.add("VISUAL_IN_COLS", visual::IN_COLS)?;
     m.add("VISUAL_FLAGS", pyo3::types::PyTuple::new(m.py(), ["no_vis", "accepted", "rejected"])?)?;
     Ok(())

@@ -27,7 +27,9 @@ pub mod kind {
     pub const ZUPT: u8 = 2;
     pub const ZARU: u8 = 3;
     pub const NHC: u8 = 4;
-    pub const NAMES: [&str; 5] = ["position", "velocity", "zupt", "zaru", "nhc"];
+    /// a velocity from another sensor (VO displacements): its own R, never adapted
+    pub const AIDED_VELOCITY: u8 = 5;
+    pub const NAMES: [&str; 6] = ["position", "velocity", "zupt", "zaru", "nhc", "aided_velocity"];
 }
 
 /// What became of an update (the `status` column).
@@ -317,6 +319,32 @@ impl GinsFilter {
         hm.fixed_view_mut::<3, 3>(0, BG).copy_from(&(-c_nb * skew(&l)));
         hm.fixed_view_mut::<3, 3>(0, SG).copy_from(&(-c_nb * skew(&l) * Matrix3::from_diagonal(&self.w_ib)));
         self.update(z, &hm, r_ned, kind::VELOCITY)
+    }
+
+    /// A NED velocity [m/s] from an aiding sensor other than GNSS (VO displacements between
+    /// keyframes): taken with its own R, which the GNSS adaptive estimator never sees (the
+    /// two sensors' errors have nothing in common), gated and down-weighted like a fix but
+    /// never used to recover from a lock-out (the GNSS fixes do that).
+    pub fn update_aided_velocity(&mut self, v: &Vector3<f64>, r: &Matrix3<f64>) -> UpdateRecord {
+        let z = self.nav.v_ned - v;
+        let mut hm = SMatrix::<f64, 3, N>::zeros();
+        hm.fixed_view_mut::<3, 3>(0, V).copy_from(&Matrix3::identity());
+        self.flush_cov();
+        let hph = hm * self.p * hm.transpose();
+        let mut rec = UpdateRecord { t: self.t, kind: kind::AIDED_VELOCITY, status: status::REJECTED, nis: f64::NAN, innovation: z, r_diag: r.diagonal() };
+        let Some(s_inv) = (hph + r).try_inverse() else { return rec };
+        let nis = (z.transpose() * s_inv * z)[(0, 0)];
+        rec.nis = nis;
+        let gate = self.cfg.gate;
+        if !nis.is_finite() || (gate.chi2 > 0.0 && nis > gate.reject_chi2.max(gate.chi2)) {
+            return rec;
+        }
+        if gate.chi2 > 0.0 && nis > gate.chi2 {
+            let r_dw = r * (nis / gate.chi2);
+            let rec = self.apply_update(&z, &hm, &r_dw, r, kind::AIDED_VELOCITY);
+            return UpdateRecord { status: if rec.accepted() { status::DOWNWEIGHTED } else { rec.status }, nis, ..rec };
+        }
+        self.apply_update(&z, &hm, r, r, kind::AIDED_VELOCITY)
     }
 
     /// A GNSS update (position or velocity, M = 3): adaptive R, the gate, and the recovery

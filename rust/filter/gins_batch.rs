@@ -85,6 +85,8 @@ pub struct Inputs<'a> {
     pub imu: &'a [f64],
     pub gnss: &'a [f64],
     pub gnss_vel: &'a [f64],
+    /// (K,7) [t, vN vE vD, std N E D] m/s from an aiding sensor other than GNSS (VO)
+    pub aided_vel: &'a [f64],
     pub t0: f64,
     pub init: NavState,
     pub output_stride: usize,
@@ -101,7 +103,7 @@ pub fn validate(inp: &Inputs) -> CoreResult<()> {
     if inp.imu.len() % IMU_COLS != 0 {
         return data_err(format!("imu: expected {IMU_COLS} columns"));
     }
-    if inp.gnss.len() % GNSS_COLS != 0 || inp.gnss_vel.len() % GNSS_VEL_COLS != 0 {
+    if inp.gnss.len() % GNSS_COLS != 0 || inp.gnss_vel.len() % GNSS_VEL_COLS != 0 || inp.aided_vel.len() % GNSS_VEL_COLS != 0 {
         return data_err("gnss: expected 7 columns (t, lat, lon, h, std N/E/D)");
     }
     if inp.imu.len() < 2 * IMU_COLS {
@@ -116,6 +118,8 @@ pub fn validate(inp: &Inputs) -> CoreResult<()> {
     ensure_increasing("imu", &column(inp.imu, IMU_COLS, 0))?;
     ensure_increasing("gnss", &column(inp.gnss, GNSS_COLS, 0))?;
     ensure_increasing("gnss_vel", &column(inp.gnss_vel, GNSS_VEL_COLS, 0))?;
+    ensure_finite("aided_vel", inp.aided_vel, GNSS_VEL_COLS)?;
+    ensure_increasing("aided_vel", &column(inp.aided_vel, GNSS_VEL_COLS, 0))?;
     for (i, r) in inp.gnss.chunks_exact(GNSS_COLS).enumerate() {
         if r[4] <= 0.0 || r[5] <= 0.0 || r[6] <= 0.0 {
             return data_err(format!("gnss: standard deviations must be > 0 (row {i})"));
@@ -157,6 +161,9 @@ pub fn run(cfg: &GinsConfig, inp: &Inputs) -> CoreResult<BatchOutput> {
     }
     for (i, r) in inp.gnss_vel.chunks_exact(GNSS_VEL_COLS).enumerate() {
         seq.push_velocity(Fix::from_row("gnss_vel", i, r)?)?;
+    }
+    for (i, r) in inp.aided_vel.chunks_exact(GNSS_VEL_COLS).enumerate() {
+        seq.push_aided_velocity(Fix::from_row("aided_vel", i, r)?)?;
     }
     // fixes at or before t0 are not errors in a batch run: the filter starts after them
     seq.late = 0;
@@ -208,12 +215,8 @@ pub fn run_many(cfgs: &[GinsConfig], inputs: &[Inputs], threads: Option<usize>) 
     if cfgs.len() != inputs.len() {
         return data_err(format!("run_many: {} configurations for {} runs", cfgs.len(), inputs.len()));
     }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.unwrap_or(0))
-        .build()
-        .map_err(|e| CoreError::Config(format!("threads: {e}")))?;
     use rayon::prelude::*;
-    Ok(pool.install(|| (0..cfgs.len()).into_par_iter().map(|i| run(&cfgs[i], &inputs[i])).collect()))
+    crate::parallel::on_local_pool(threads, || (0..cfgs.len()).into_par_iter().map(|i| run(&cfgs[i], &inputs[i])).collect())
 }
 
 /// The backward pass over recorded nodes: the smoothed solution at every node (a streamed run,
@@ -324,6 +327,7 @@ mod tests {
             imu: &imu,
             gnss: &gnss,
             gnss_vel: &[],
+            aided_vel: &[],
             t0: 0.0,
             init,
             output_stride: 1,

@@ -59,6 +59,8 @@ pub struct Sequencer {
     prev_t: Option<f64>,
     pos: VecDeque<Fix>,
     vel: VecDeque<Fix>,
+    /// velocities from another aiding sensor (VO), NED m/s
+    aided: VecDeque<Fix>,
     pub updates: Vec<UpdateRecord>,
     pub gaps: usize,
     pub imu_used: usize,
@@ -92,6 +94,7 @@ impl Sequencer {
             prev_t: None,
             pos: VecDeque::new(),
             vel: VecDeque::new(),
+            aided: VecDeque::new(),
             updates: Vec::new(),
             gaps: 0,
             imu_used: 0,
@@ -154,6 +157,13 @@ impl Sequencer {
         }
         let now = self.kf.t.max(self.t0);
         Self::queue(&mut self.vel, fix, now, &mut self.late, "gnss_vel")
+    }
+
+    /// Queues a NED velocity [m/s] from an aiding sensor other than GNSS (see
+    /// `GinsFilter::update_aided_velocity`); applied whether or not GNSS velocity is used.
+    pub fn push_aided_velocity(&mut self, fix: Fix) -> CoreResult<()> {
+        let now = self.kf.t.max(self.t0);
+        Self::queue(&mut self.aided, fix, now, &mut self.late, "aided_vel")
     }
 
     fn begin_node(&mut self) {
@@ -229,12 +239,14 @@ impl Sequencer {
         if t_prev < self.t0 {
             sample = sample.split(self.t0).1;
         }
-        // events inside this interval, in time order (heading, then position, then velocity)
+        // events inside this interval, in time order (heading, then position, then velocity,
+        // then aiding velocity)
         loop {
             let tg = self.pos.front().map_or(f64::INFINITY, |f| f.t);
             let tv = self.vel.front().map_or(f64::INFINITY, |f| f.t);
+            let ta = self.aided.front().map_or(f64::INFINITY, |f| f.t);
             let th = self.heading_reset.map_or(f64::INFINITY, |h| h.0);
-            let tu = tg.min(tv).min(th);
+            let tu = tg.min(tv).min(ta).min(th);
             if tu > sample.t {
                 break;
             }
@@ -264,6 +276,11 @@ impl Sequencer {
             while self.vel.front().is_some_and(|f| f.t <= tu) {
                 let f = self.vel.pop_front().expect("front checked");
                 let rec = self.kf.update_velocity(&f.value, &f.r());
+                self.updates.push(rec);
+            }
+            while self.aided.front().is_some_and(|f| f.t <= tu) {
+                let f = self.aided.pop_front().expect("front checked");
+                let rec = self.kf.update_aided_velocity(&f.value, &f.r());
                 self.updates.push(rec);
             }
             self.end_node(false)?;
@@ -358,8 +375,8 @@ impl Sequencer {
         }
     }
 
-    /// Fixes still waiting for IMU data past their time (position, velocity).
+    /// Fixes still waiting for IMU data past their time (position, velocity of either source).
     pub fn pending(&self) -> (usize, usize) {
-        (self.pos.len(), self.vel.len())
+        (self.pos.len(), self.vel.len() + self.aided.len())
     }
 }

@@ -1,56 +1,77 @@
 //! The second adaptive filter (paper eq. 12-13): fuses integrated-navigation positions with
 //! visual-odometry positions already aligned to ENU.
 //!
-//! State (eq. 12): x = [dr_vis, dv_vis], the VO position error and its rate, with constant-
-//! velocity dynamics driven by white acceleration noise of PSD q. Observation (eq. 13):
-//! z = r_vis - r_nav = H x + v, H = [I 0], v ~ R, R the integrated-navigation noise,
-//! estimated online by the same Sage-Husa recursion as the GNSS/IMU filter (eq. 10-11).
-//! The fused position is r_vis - dr_vis: VO's short-term shape, navigation's long-term anchor.
+//! State (eq. 12): the VO position error dr_vis and its rate dv_vis, augmented with the
+//! navigation's own slowly varying error dr_nav. Observation (eq. 13):
+//! z = r_vis - r_nav = dr_vis - dr_nav + v, v white with R (adapted as in eq. 10-11).
+//!
+//! * dr_vis starts at the alignment's uncertainty and walks with the VO's own covariance: the
+//!   increments of its chained Gauss-Newton covariance between epochs are the process noise,
+//!   so the fused result leans on VO exactly as far as VO says it can be trusted.
+//! * dr_nav is first-order Gauss-Markov (std sigma_h / sigma_v, correlation time tau): GNSS
+//!   errors (multipath, NLOS) and a GNSS/IMU filter's memory last tens of seconds, and a filter
+//!   that took them for white noise would average them away far too confidently.
+//!
+//! `fit` chooses sigma, tau and the white R by maximum likelihood over a grid, from the data
+//! alone. The fused position is r_vis - dr_vis; an RTS pass smooths for batch reprocessing.
 
 use super::adaptive::AdaptiveR;
 use super::config::AdaptiveMode;
-use crate::error::{config_err, data_err, ensure_finite, ensure_increasing, CoreResult};
-use nalgebra::{Matrix3, SMatrix, Vector3};
+use crate::error::{config_err, data_err, ensure_finite, ensure_increasing, CoreError, CoreResult};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-type M6 = SMatrix<f64, 6, 6>;
-type V6 = SMatrix<f64, 6, 1>;
+const NX: usize = 9;
+type MX = SMatrix<f64, NX, NX>;
+type VX = SVector<f64, NX>;
 
 #[derive(Clone, Debug)]
 pub struct VisualConfig {
-    /// PSD of the white acceleration driving the VO error [m^2/s^3]
+    /// PSD of the white acceleration driving the VO velocity error dv_vis [m^2/s^3]
     pub q_vel_psd: f64,
-    pub init_pos_std: f64,
+    /// std of the initial VO velocity error [m/s]
     pub init_vel_std: f64,
-    /// VO position noise added to the nominal R [m]
-    pub vis_std: f64,
+    /// std of the navigation's correlated error, horizontal and vertical [m]
+    pub nav_sigma_h: f64,
+    pub nav_sigma_v: f64,
+    /// its correlation time [s]
+    pub nav_tau: f64,
+    /// nominal white observation noise [m] (the R of eq. 13)
+    pub white_std: f64,
     pub adaptive: bool,
     pub fading_b: f64,
     /// smallest adaptive variance [m^2]
     pub r_floor: f64,
     /// chi-square gate on the NIS (3 dof); 0 disables
     pub gate_chi2: f64,
-    /// follow the forward filter by a Rauch-Tung-Striebel backward pass (batch reprocessing:
-    /// each epoch then uses the whole log, as the global VO alignment does)
+    /// follow the forward filter by a Rauch-Tung-Striebel backward pass
     pub smooth: bool,
 }
 
 impl VisualConfig {
     pub fn validate(&self) -> CoreResult<()> {
-        if !(self.q_vel_psd >= 0.0 && self.init_pos_std > 0.0 && self.init_vel_std > 0.0 && self.vis_std >= 0.0) {
-            return config_err("visual filter: q_vel_psd >= 0, init_pos_std > 0, init_vel_std > 0 and vis_std >= 0 expected");
+        for (name, v) in [("q_vel_psd", self.q_vel_psd), ("init_vel_std", self.init_vel_std), ("nav_sigma_h", self.nav_sigma_h),
+                          ("nav_sigma_v", self.nav_sigma_v), ("white_std", self.white_std), ("r_floor", self.r_floor)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return config_err(format!("visual filter: {name} must be finite and >= 0, got {v}"));
+            }
+        }
+        if !(self.nav_tau.is_finite() && self.nav_tau > 0.0) {
+            return config_err(format!("visual filter: nav_tau must be > 0 s, got {}", self.nav_tau));
         }
         if self.adaptive && !(self.fading_b > 0.0 && self.fading_b < 1.0) {
             return config_err(format!("visual filter: fading_b must be in (0, 1), got {}", self.fading_b));
         }
-        if !(self.r_floor > 0.0) || self.gate_chi2 < 0.0 {
-            return config_err("visual filter: r_floor > 0 and gate_chi2 >= 0 expected");
+        if !(self.gate_chi2 >= 0.0) {
+            return config_err("visual filter: gate_chi2 >= 0 expected");
         }
         Ok(())
     }
 }
 
-/// Input columns: t, segment id, has_vis (0/1), r_vis ENU (3), r_nav ENU (3), nav std ENU (3).
-pub const IN_COLS: usize = 12;
+/// Input columns: t, segment id, has_vis (0/1), r_vis ENU (3), r_nav ENU (3), nav std ENU (3),
+/// VO variance increment since the previous row ENU (3) [m^2], initial VO error variance at a
+/// segment start ENU (3) [m^2].
+pub const IN_COLS: usize = 18;
 
 pub const NO_VIS: u8 = 0;
 pub const ACCEPTED: u8 = 1;
@@ -60,7 +81,7 @@ pub const REJECTED: u8 = 2;
 pub struct VisualOutput {
     /// fused ENU position per row (the navigation position where there is no VO)
     pub fused: Vec<f64>,
-    /// posterior state [dr, dv] per row
+    /// posterior state [dr_vis, dv_vis, dr_nav] per row
     pub state: Vec<f64>,
     /// posterior std of the state per row
     pub std: Vec<f64>,
@@ -71,164 +92,210 @@ pub struct VisualOutput {
     pub r_diag: Vec<f64>,
     pub fallbacks: usize,
     pub resets: usize,
+    /// -2 log-likelihood of the innovations (horizontal), for `fit`
+    pub neg2_log_likelihood: f64,
 }
 
-pub fn run(cfg: &VisualConfig, rows: &[f64]) -> CoreResult<VisualOutput> {
-    cfg.validate()?;
+fn check(rows: &[f64]) -> CoreResult<()> {
     if rows.len() % IN_COLS != 0 {
         return data_err(format!("visual fusion input: expected {IN_COLS} columns"));
     }
     ensure_finite("visual fusion input", rows, IN_COLS)?;
     let t: Vec<f64> = rows.chunks_exact(IN_COLS).map(|r| r[0]).collect();
     ensure_increasing("visual fusion input", &t)?;
-    let n = t.len();
+    for (i, r) in rows.chunks_exact(IN_COLS).enumerate() {
+        if r[12..18].iter().any(|v| *v < 0.0) {
+            return data_err(format!("visual fusion input: negative variance in row {i}"));
+        }
+    }
+    Ok(())
+}
+
+fn transition(dt: f64, cfg: &VisualConfig, vo_inc: &Vector3<f64>) -> (MX, MX) {
+    let mut f = MX::identity();
+    let mut q = MX::zeros();
+    let a = (-dt / cfg.nav_tau).exp();
+    let qv = cfg.q_vel_psd;
+    let sig = [cfg.nav_sigma_h, cfg.nav_sigma_h, cfg.nav_sigma_v];
+    for i in 0..3 {
+        f[(i, i + 3)] = dt;
+        f[(i + 6, i + 6)] = a;
+        // constant-velocity error driven by white acceleration, plus the VO's own random walk
+        q[(i, i)] = qv * dt.powi(3) / 3.0 + vo_inc[i];
+        q[(i, i + 3)] = qv * dt * dt / 2.0;
+        q[(i + 3, i)] = qv * dt * dt / 2.0;
+        q[(i + 3, i + 3)] = qv * dt;
+        q[(i + 6, i + 6)] = sig[i] * sig[i] * (1.0 - a * a);
+    }
+    (f, q)
+}
+
+fn start_cov(cfg: &VisualConfig, init_var: &Vector3<f64>) -> MX {
+    let mut p = MX::zeros();
+    let sig = [cfg.nav_sigma_h, cfg.nav_sigma_h, cfg.nav_sigma_v];
+    for i in 0..3 {
+        p[(i, i)] = init_var[i].max(1e-8);
+        p[(i + 3, i + 3)] = cfg.init_vel_std.powi(2).max(1e-12);
+        p[(i + 6, i + 6)] = (sig[i] * sig[i]).max(1e-8);
+    }
+    p
+}
+
+pub fn run(cfg: &VisualConfig, rows: &[f64]) -> CoreResult<VisualOutput> {
+    cfg.validate()?;
+    check(rows)?;
+    Ok(run_checked(cfg, rows))
+}
+
+struct Hist {
+    x_pred: VX,
+    p_pred: MX,
+    x: VX,
+    p: MX,
+    f: MX,
+    /// the row starts a segment (no transition from the row before)
+    start: bool,
+}
+
+fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
+    let n = rows.len() / IN_COLS;
     let mut out = VisualOutput {
         fused: Vec::with_capacity(3 * n),
-        state: Vec::with_capacity(6 * n),
-        std: Vec::with_capacity(6 * n),
+        state: Vec::with_capacity(NX * n),
+        std: Vec::with_capacity(NX * n),
         flag: Vec::with_capacity(n),
         nis: Vec::with_capacity(n),
         r_diag: Vec::with_capacity(3 * n),
         ..Default::default()
     };
-    let p0 = {
-        let mut p = M6::zeros();
-        for i in 0..3 {
-            p[(i, i)] = cfg.init_pos_std.powi(2);
-            p[(i + 3, i + 3)] = cfg.init_vel_std.powi(2);
-        }
-        p
-    };
-    let mut x = V6::zeros();
-    let mut p = p0;
-    let mut ar = AdaptiveR::<3>::new(AdaptiveMode::Innovation, cfg.fading_b, cfg.r_floor);
+    let mut x = VX::zeros();
+    let mut p = MX::zeros();
+    let mode = if cfg.adaptive { AdaptiveMode::Innovation } else { AdaptiveMode::Off };
+    let mut ar = AdaptiveR::<3>::new(mode, cfg.fading_b, cfg.r_floor).with_relative_floor(0.1);
     let mut last_t = f64::NAN;
     let mut segment = f64::NAN;
     let mut started = false;
-    // for the backward pass: per row the predicted (x, P), the filtered (x, P), the transition
-    // dt from the previous row (NaN at a segment start) and the VO/nav positions
-    let mut hist: Vec<(V6, M6, V6, M6, f64)> = if cfg.smooth { Vec::with_capacity(n) } else { Vec::new() };
+    let mut hist: Vec<Hist> = if cfg.smooth { Vec::with_capacity(n) } else { Vec::new() };
+    let mut h = SMatrix::<f64, 3, NX>::zeros();
+    for i in 0..3 {
+        h[(i, i)] = 1.0;
+        h[(i, i + 6)] = -1.0;
+    }
+    let r_nom = Matrix3::identity() * (cfg.white_std * cfg.white_std).max(cfg.r_floor);
     for r in rows.chunks_exact(IN_COLS) {
         let (ti, seg, has_vis) = (r[0], r[1], r[2] != 0.0);
         let vis = Vector3::new(r[3], r[4], r[5]);
         let nav = Vector3::new(r[6], r[7], r[8]);
-        let nav_std = Vector3::new(r[9], r[10], r[11]);
+        let vo_inc = Vector3::new(r[12], r[13], r[14]);
+        let init_var = Vector3::new(r[15], r[16], r[17]);
+        let mut start = false;
         if has_vis && (!started || seg != segment) {
-            // a new VO segment (first, or re-aligned after loss): its error starts afresh. VO
-            // arrives aligned to ENU (the paper corrects it with satellite positioning first), so
-            // its error starts at zero with the alignment's uncertainty (init_pos_std), rather
-            // than at this one epoch's navigation error.
+            // a new VO segment (first, or re-aligned after loss): its error starts afresh at the
+            // alignment's uncertainty; the navigation's error keeps its state
             if started {
                 out.resets += 1;
             }
-            x = V6::zeros();
-            p = p0;
+            let nav_err = x.fixed_rows::<3>(6).into_owned();
+            let p_nav = p.fixed_view::<3, 3>(6, 6).into_owned();
+            x = VX::zeros();
+            p = start_cov(cfg, &init_var);
+            if started {
+                x.fixed_rows_mut::<3>(6).copy_from(&nav_err);
+                p.fixed_view_mut::<3, 3>(6, 6).copy_from(&p_nav);
+            }
             segment = seg;
             started = true;
             last_t = ti;
-            if cfg.smooth {
-                hist.push((x, p, x, p, f64::NAN));
-            }
-            push(&mut out, &x, &p, vis, nav, true, NO_VIS, f64::NAN, &Vector3::from_element(f64::NAN));
-            continue;
-        }
-        let mut dt_row = f64::NAN;
-        if started {
+            start = true;
+        } else if started {
             let dt = ti - last_t;
-            predict(&mut x, &mut p, dt, cfg.q_vel_psd);
+            let (f, q) = transition(dt, cfg, &vo_inc);
+            x = f * x;
+            p = f * p * f.transpose() + q;
             last_t = ti;
-            dt_row = dt;
-        }
-        let (x_pred, p_pred) = (x, p);
-        if !has_vis || !started {
             if cfg.smooth {
-                hist.push((x_pred, p_pred, x, p, if started { dt_row } else { f64::NAN }));
+                hist.push(Hist { x_pred: x, p_pred: p, x, p, f, start: false });
+            }
+        }
+        if start && cfg.smooth {
+            hist.push(Hist { x_pred: x, p_pred: p, x, p, f: MX::identity(), start: true });
+        }
+        if !has_vis || !started {
+            if cfg.smooth && !started {
+                hist.push(Hist { x_pred: x, p_pred: p, x, p, f: MX::identity(), start: true });
             }
             push(&mut out, &x, &p, vis, nav, false, NO_VIS, f64::NAN, &Vector3::from_element(f64::NAN));
             continue;
         }
-        let z = (vis - nav) - x.fixed_view::<3, 1>(0, 0); // innovation of eq. (13)
-        let hph: Matrix3<f64> = p.fixed_view::<3, 3>(0, 0).into_owned();
-        let r_nom = Matrix3::from_diagonal(&nav_std.map(|s| s * s + cfg.vis_std * cfg.vis_std));
+        let z = (vis - nav) - h * x; // innovation of eq. (13)
+        let hph = h * p * h.transpose();
         let s_nom = hph + r_nom;
         let nis = s_nom.cholesky().map(|c| z.dot(&c.solve(&z))).unwrap_or(f64::INFINITY);
         if cfg.gate_chi2 > 0.0 && nis > cfg.gate_chi2 {
-            if cfg.smooth {
-                hist.push((x_pred, p_pred, x, p, dt_row));
-            }
             push(&mut out, &x, &p, vis, nav, true, REJECTED, nis, &r_nom.diagonal());
             continue;
         }
-        let r_use = if cfg.adaptive {
-            let before = ar.fallbacks;
-            let rr = ar.before_update(&z, &hph, &r_nom); // eq. (10)-(11)
-            out.fallbacks += ar.fallbacks - before;
-            rr
-        } else {
-            r_nom
-        };
+        let before = ar.fallbacks;
+        let r_use = ar.before_update(&z, &hph, &r_nom); // eq. (10)-(11)
+        out.fallbacks += ar.fallbacks - before;
         let s = hph + r_use;
         let Some(sc) = s.cholesky() else {
-            if cfg.smooth {
-                hist.push((x_pred, p_pred, x, p, dt_row));
-            }
             push(&mut out, &x, &p, vis, nav, true, REJECTED, nis, &r_use.diagonal());
             continue;
         };
-        // K = P H^T S^-1 with H = [I 0]
-        let pht: SMatrix<f64, 6, 3> = p.fixed_view::<6, 3>(0, 0).into_owned();
+        // -2 log L of the horizontal innovation (the vertical one is poorly modelled by VO)
+        let s2 = s.fixed_view::<2, 2>(0, 0).into_owned();
+        if let Some(c2) = s2.cholesky() {
+            let z2 = z.fixed_rows::<2>(0).into_owned();
+            out.neg2_log_likelihood += z2.dot(&c2.solve(&z2)) + s2.determinant().ln();
+        }
+        let pht = p * h.transpose();
         let k = (sc.solve(&pht.transpose())).transpose();
         x += k * z;
-        // Joseph form keeps P symmetric positive definite
-        let mut ikh = M6::identity();
-        {
-            let mut block = ikh.fixed_view_mut::<6, 3>(0, 0);
-            block -= &k;
-        }
+        let ikh = MX::identity() - k * h;
         p = ikh * p * ikh.transpose() + k * r_use * k.transpose();
         p = 0.5 * (p + p.transpose());
         if cfg.smooth {
-            hist.push((x_pred, p_pred, x, p, dt_row));
+            if let Some(last) = hist.last_mut() {
+                last.x = x;
+                last.p = p;
+            }
         }
         push(&mut out, &x, &p, vis, nav, true, ACCEPTED, nis, &r_use.diagonal());
     }
     if cfg.smooth {
         smooth_backward(&hist, rows, &mut out);
     }
-    Ok(out)
+    out
 }
 
-/// Rauch-Tung-Striebel: x_s(k) = x_f(k) + C (x_s(k+1) - x_p(k+1)), C = P_f(k) Phi^T P_p(k+1)^-1,
+/// Rauch-Tung-Striebel: x_s(k) = x_f(k) + C (x_s(k+1) - x_p(k+1)), C = P_f(k) F^T P_p(k+1)^-1,
 /// within each VO segment (a segment start has no transition from the row before).
-fn smooth_backward(hist: &[(V6, M6, V6, M6, f64)], rows: &[f64], out: &mut VisualOutput) {
+fn smooth_backward(hist: &[Hist], rows: &[f64], out: &mut VisualOutput) {
     let n = hist.len();
     if n == 0 {
         return;
     }
-    let mut xs = hist[n - 1].2;
-    let mut ps = hist[n - 1].3;
+    let mut xs = hist[n - 1].x;
+    let mut ps = hist[n - 1].p;
     write_row(out, rows, n - 1, &xs, &ps);
     for k in (0..n - 1).rev() {
-        let (_, _, xf, pf, _) = &hist[k];
-        let (xp1, pp1, _, _, dt1) = &hist[k + 1];
-        if dt1.is_nan() {
-            xs = *xf; // row k+1 starts a segment: row k is the end of the previous one
-            ps = *pf;
+        let cur = &hist[k];
+        let next = &hist[k + 1];
+        if next.start {
+            xs = cur.x;
+            ps = cur.p;
         } else {
-            let mut phi = M6::identity();
-            for i in 0..3 {
-                phi[(i, i + 3)] = *dt1;
-            }
-            match pp1.cholesky() {
+            match next.p_pred.cholesky() {
                 Some(ch) => {
-                    let c = (ch.solve(&(phi * pf))).transpose(); // P_f Phi^T P_p^-1 (P_p symmetric)
-                    xs = xf + c * (xs - xp1);
-                    ps = pf + c * (ps - pp1) * c.transpose();
+                    let c = (ch.solve(&(next.f * cur.p))).transpose();
+                    xs = cur.x + c * (xs - next.x_pred);
+                    ps = cur.p + c * (ps - next.p_pred) * c.transpose();
                     ps = 0.5 * (ps + ps.transpose());
                 }
                 None => {
-                    xs = *xf;
-                    ps = *pf;
+                    xs = cur.x;
+                    ps = cur.p;
                 }
             }
         }
@@ -236,45 +303,85 @@ fn smooth_backward(hist: &[(V6, M6, V6, M6, f64)], rows: &[f64], out: &mut Visua
     }
 }
 
-fn write_row(out: &mut VisualOutput, rows: &[f64], k: usize, x: &V6, p: &M6) {
+fn write_row(out: &mut VisualOutput, rows: &[f64], k: usize, x: &VX, p: &MX) {
     let r = &rows[k * IN_COLS..(k + 1) * IN_COLS];
     if r[2] != 0.0 {
         for i in 0..3 {
             out.fused[3 * k + i] = r[3 + i] - x[i];
         }
     }
-    out.state[6 * k..6 * k + 6].copy_from_slice(x.as_slice());
-    for i in 0..6 {
-        out.std[6 * k + i] = p[(i, i)].max(0.0).sqrt();
+    out.state[NX * k..NX * k + NX].copy_from_slice(x.as_slice());
+    for i in 0..NX {
+        out.std[NX * k + i] = p[(i, i)].max(0.0).sqrt();
     }
-}
-
-fn predict(x: &mut V6, p: &mut M6, dt: f64, q: f64) {
-    let mut phi = M6::identity();
-    for i in 0..3 {
-        phi[(i, i + 3)] = dt;
-    }
-    *x = phi * *x;
-    let mut qd = M6::zeros();
-    for i in 0..3 {
-        qd[(i, i)] = q * dt.powi(3) / 3.0;
-        qd[(i, i + 3)] = q * dt * dt / 2.0;
-        qd[(i + 3, i)] = q * dt * dt / 2.0;
-        qd[(i + 3, i + 3)] = q * dt;
-    }
-    *p = phi * *p * phi.transpose() + qd;
 }
 
 #[allow(clippy::too_many_arguments)]
-fn push(out: &mut VisualOutput, x: &V6, p: &M6, vis: Vector3<f64>, nav: Vector3<f64>, has_vis: bool, flag: u8, nis: f64, r: &Vector3<f64>) {
+fn push(out: &mut VisualOutput, x: &VX, p: &MX, vis: Vector3<f64>, nav: Vector3<f64>, has_vis: bool, flag: u8, nis: f64, r: &Vector3<f64>) {
     // a row without VO keeps the navigation position; elsewhere VO corrected by its error
-    let fused = if has_vis { vis - x.fixed_view::<3, 1>(0, 0) } else { nav };
+    let fused = if has_vis { vis - x.fixed_rows::<3>(0) } else { nav };
     out.fused.extend_from_slice(fused.as_slice());
     out.state.extend_from_slice(x.as_slice());
-    out.std.extend((0..6).map(|i| p[(i, i)].max(0.0).sqrt()));
+    out.std.extend((0..NX).map(|i| p[(i, i)].max(0.0).sqrt()));
     out.flag.push(flag);
     out.nis.push(nis);
     out.r_diag.extend_from_slice(r.as_slice());
+}
+
+/// The result of a likelihood fit of the navigation-error model.
+#[derive(Clone, Debug)]
+pub struct FitResult {
+    pub nav_sigma_h: f64,
+    pub nav_tau: f64,
+    pub white_std: f64,
+    pub neg2_log_likelihood: f64,
+    /// every candidate tried: (sigma_h, tau, white, -2 log L)
+    pub table: Vec<[f64; 4]>,
+}
+
+/// Maximum-likelihood choice of the navigation's correlated error (sigma_h, tau; the vertical
+/// sigma keeps its ratio to the horizontal) and the white noise, over the given grids: the
+/// filter is run for every candidate (across cores) and the innovations scored.
+pub fn fit(cfg: &VisualConfig, rows: &[f64], sigmas: &[f64], taus: &[f64], whites: &[f64]) -> CoreResult<FitResult> {
+    cfg.validate()?;
+    check(rows)?;
+    if sigmas.is_empty() || taus.is_empty() || whites.is_empty() {
+        return config_err("visual fit: every grid needs at least one value");
+    }
+    if sigmas.iter().chain(taus).chain(whites).any(|v| !(v.is_finite() && *v > 0.0)) {
+        return config_err("visual fit: grid values must be finite and > 0");
+    }
+    let ratio = if cfg.nav_sigma_h > 0.0 { cfg.nav_sigma_v / cfg.nav_sigma_h } else { 3.0 };
+    let mut cands = Vec::with_capacity(sigmas.len() * taus.len() * whites.len());
+    for &s in sigmas {
+        for &t in taus {
+            for &w in whites {
+                cands.push((s, t, w));
+            }
+        }
+    }
+    use rayon::prelude::*;
+    let table: Vec<[f64; 4]> = crate::parallel::on_local_pool(None, || {
+        cands
+            .par_iter()
+            .map(|&(s, t, w)| {
+                let mut c = cfg.clone();
+                c.nav_sigma_h = s;
+                c.nav_sigma_v = s * ratio;
+                c.nav_tau = t;
+                c.white_std = w;
+                c.smooth = false;
+                c.adaptive = false; // the likelihood of the model itself, not of its adapted R
+                [s, t, w, run_checked(&c, rows).neg2_log_likelihood]
+            })
+            .collect()
+    })?;
+    let best = table
+        .iter()
+        .filter(|r| r[3].is_finite())
+        .min_by(|a, b| a[3].total_cmp(&b[3]))
+        .ok_or_else(|| CoreError::Numerical("visual fit: no candidate had a finite likelihood".into()))?;
+    Ok(FitResult { nav_sigma_h: best[0], nav_tau: best[1], white_std: best[2], neg2_log_likelihood: best[3], table: table.clone() })
 }
 
 #[cfg(test)]
@@ -282,42 +389,92 @@ mod tests {
     use super::*;
 
     fn cfg() -> VisualConfig {
-        VisualConfig { q_vel_psd: 1e-4, init_pos_std: 5.0, init_vel_std: 0.1, vis_std: 0.05, adaptive: true, fading_b: 0.97, r_floor: 0.01, gate_chi2: 0.0, smooth: false }
+        VisualConfig {
+            q_vel_psd: 0.0,
+            init_vel_std: 1e-4,
+            nav_sigma_h: 3.0,
+            nav_sigma_v: 6.0,
+            nav_tau: 30.0,
+            white_std: 0.3,
+            adaptive: true,
+            fading_b: 0.97,
+            r_floor: 1e-4,
+            gate_chi2: 0.0,
+            smooth: false,
+        }
     }
 
-    #[test]
-    fn fused_beats_noisy_navigation_when_vo_drifts_slowly() {
-        // truth: a line at 1 m/s; nav = truth + white 3 m noise; VO = truth + offset + slow drift
-        let mut seed = 3u64;
-        let mut g = || {
-            let mut u = || {
-                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                ((seed >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-            };
-            let (a, b) = (u(), u());
-            (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+    fn gauss(seed: &mut u64) -> f64 {
+        let mut u = || {
+            *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((*seed >> 11) as f64 + 0.5) / (1u64 << 53) as f64
         };
-        let n = 600;
+        let (a, b) = (u(), u());
+        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+    }
+
+    /// truth: a line at 1 m/s; nav = truth + a 30 s Gauss-Markov error of 3 m + white 0.3 m;
+    /// VO = truth + an offset of 1 m + a random walk of 1 cm/sqrt(s) (what its covariance says)
+    fn scene(n: usize, seed: u64) -> (Vec<f64>, Vec<Vector3<f64>>) {
+        let mut s = seed;
         let mut rows = Vec::new();
         let mut truth = Vec::new();
+        let a = (-1.0f64 / 30.0).exp();
+        let mut gm = Vector3::zeros();
+        let mut rw = Vector3::new(1.0, -0.5, 0.2);
         for i in 0..n {
             let t = i as f64;
             let tr = Vector3::new(t, 0.5 * t, 0.0);
-            let vis = tr + Vector3::new(10.0 + 0.002 * t, -4.0 - 0.001 * t, 1.0);
-            let nav = tr + Vector3::new(3.0 * g(), 3.0 * g(), 3.0 * g());
-            rows.extend_from_slice(&[t, 0.0, 1.0, vis.x, vis.y, vis.z, nav.x, nav.y, nav.z, 3.0, 3.0, 3.0]);
+            gm = gm * a + Vector3::new(gauss(&mut s), gauss(&mut s), 2.0 * gauss(&mut s)) * 3.0 * (1.0 - a * a).sqrt();
+            rw += Vector3::new(gauss(&mut s), gauss(&mut s), gauss(&mut s)) * 0.01;
+            let vis = tr + rw;
+            let nav = tr + gm + Vector3::new(gauss(&mut s), gauss(&mut s), gauss(&mut s)) * 0.3;
+            let inc = if i == 0 { 0.0 } else { 1e-4 };
+            rows.extend_from_slice(&[t, 0.0, 1.0, vis.x, vis.y, vis.z, nav.x, nav.y, nav.z, 3.0, 3.0, 3.0, inc, inc, inc, 1.0, 1.0, 1.0]);
             truth.push(tr);
         }
-        let out = run(&cfg(), &rows).unwrap();
-        let mut se_f = 0.0;
-        let mut se_n = 0.0;
-        for i in 100..n {
-            let f = Vector3::new(out.fused[3 * i], out.fused[3 * i + 1], out.fused[3 * i + 2]);
-            let nav = Vector3::new(rows[12 * i + 6], rows[12 * i + 7], rows[12 * i + 8]);
-            se_f += (f - truth[i]).xy().norm_squared();
-            se_n += (nav - truth[i]).xy().norm_squared();
+        (rows, truth)
+    }
+
+    fn rms(out: &VisualOutput, rows: &[f64], truth: &[Vector3<f64>], nav: bool) -> f64 {
+        let mut se = 0.0;
+        for (i, tr) in truth.iter().enumerate() {
+            let p = if nav {
+                Vector3::new(rows[IN_COLS * i + 6], rows[IN_COLS * i + 7], rows[IN_COLS * i + 8])
+            } else {
+                Vector3::new(out.fused[3 * i], out.fused[3 * i + 1], out.fused[3 * i + 2])
+            };
+            se += (p - tr).xy().norm_squared();
         }
-        assert!(se_f < 0.1 * se_n, "fused {se_f} nav {se_n}");
+        (se / truth.len() as f64).sqrt()
+    }
+
+    #[test]
+    fn fused_beats_correlated_navigation_when_vo_drifts_slowly() {
+        // over several realisations: the causal filter well ahead of the navigation, the
+        // smoother ahead of the causal filter on average (not in every single realisation)
+        let (mut f_sum, mut s_sum, mut n_sum) = (0.0, 0.0, 0.0);
+        for seed in 1..=8 {
+            let (rows, truth) = scene(600, seed);
+            let out = run(&cfg(), &rows).unwrap();
+            let mut c = cfg();
+            c.smooth = true;
+            let sm = run(&c, &rows).unwrap();
+            f_sum += rms(&out, &rows, &truth, false);
+            s_sum += rms(&sm, &rows, &truth, false);
+            n_sum += rms(&out, &rows, &truth, true);
+        }
+        assert!(f_sum < 0.5 * n_sum, "fused {f_sum} nav {n_sum}");
+        assert!(s_sum < f_sum, "smoothed {s_sum} causal {f_sum}");
+    }
+
+    #[test]
+    fn the_likelihood_finds_the_correlation_of_the_navigation_error() {
+        let (rows, _) = scene(1500, 11);
+        let r = fit(&cfg(), &rows, &[0.5, 1.0, 2.0, 3.0, 5.0, 8.0], &[3.0, 10.0, 30.0, 100.0, 300.0], &[0.1, 0.3, 1.0]).unwrap();
+        assert!((2.0..=5.0).contains(&r.nav_sigma_h), "{r:?}");
+        assert!((10.0..=100.0).contains(&r.nav_tau), "{r:?}");
+        assert_eq!(r.table.len(), 6 * 5 * 3);
     }
 
     #[test]
@@ -326,13 +483,14 @@ mod tests {
         for i in 0..20 {
             let has = if (8..12).contains(&i) { 0.0 } else { 1.0 };
             let seg = if i < 12 { 0.0 } else { 1.0 };
-            rows.extend_from_slice(&[i as f64, seg, has, 5.0, 5.0, 0.0, 1.0, 1.0, 0.0, 2.0, 2.0, 2.0]);
+            rows.extend_from_slice(&[i as f64, seg, has, 5.0, 5.0, 0.0, 1.0, 1.0, 0.0, 2.0, 2.0, 2.0, 1e-4, 1e-4, 1e-4, 1.0, 1.0, 1.0]);
         }
         let out = run(&cfg(), &rows).unwrap();
         assert_eq!(out.flag[9], NO_VIS);
         assert_eq!(&out.fused[27..30], &[1.0, 1.0, 0.0]);
         assert_eq!(out.resets, 1);
-        let bad = [0.0, 0.0, 1.0, f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0];
+        let mut bad = rows[..IN_COLS].to_vec();
+        bad[3] = f64::NAN;
         assert!(run(&cfg(), &bad).is_err());
         let mut c = cfg();
         c.fading_b = 1.5;

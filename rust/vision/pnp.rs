@@ -380,11 +380,5 @@ pub fn refine_batch(k: &Intrinsics, pts: &[f64], uv: &[f64], w: &[f64], offsets:
             })
             .collect()
     };
-    match threads {
-        None => Ok(work()),
-        Some(t) => {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(t).build().map_err(|e| crate::error::CoreError::Config(format!("threads: {e}")))?;
-            Ok(pool.install(work))
-        }
-    }
+    crate::parallel::on_local_pool(threads, work)
 }

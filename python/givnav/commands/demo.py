@@ -9,7 +9,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from givnav.experiment import PAPER_RMSE, simulate_and_process
+from givnav.pipeline.demo import PAPER_RMSE, simulate_and_process
 
 RUNS = [
     ("First", "open", 1),
@@ -80,7 +80,7 @@ def run(args) -> int:
 
 
 def _progress(i, n, rec, t_start):
-    vo = rec["vo"]
-    print(f"  [{i}/{n}] {rec['name']:7s} {rec['group']:10s} {rec['scenario']:17s} SPP {rec['spp']['rmse_m']['h']:5.2f} m, "
-          f"fused {rec['fused']['rmse_m']['h']:5.2f} m; VO {vo['tracked']}/{vo['frames']} frames at {vo['frames_per_s']:.0f}/s "
-          f"({time.perf_counter() - t_start:.0f} s)", file=sys.stderr, flush=True)
+    h = lambda k: rec[k]["rmse_m"]["h"] if k in rec else float("nan")
+    print(f"  [{i}/{n}] {rec['name']:7s} {rec['group']:10s} {rec['scenario']:17s} SPP {h('spp'):5.2f} m, GNSS/IMU {h('gnss_imu'):5.2f} m, "
+          f"fused {h('fused'):5.2f} m; VO {rec['vo']['summary'][:60]} ({time.perf_counter() - t_start:.0f} s)",
+          file=sys.stderr, flush=True)

@@ -10,11 +10,10 @@ import csv
 import sys
 from pathlib import Path
 
-from givnav.errors import ConfigError
 from givnav.io.tum import write_tum
 from givnav.progress import Progress
-from givnav.vo import STATE_NAMES, TUM_FR1, VoConfig, load_camera, open_sequence, run_vo
-from givnav.vo.sequence import TumRgbd
+from givnav.vo import STATE_NAMES, VoConfig, load_camera, open_sequence, run_vo
+from givnav.vo.camera import default_camera
 
 
 def configure(p):
@@ -27,16 +26,6 @@ def configure(p):
     p.add_argument("--features", type=int, default=1000, help="ORB features per frame (default 1000)")
     p.add_argument("--keyframes", help="also write the keyframe trajectory (TUM) here")
     p.add_argument("--quiet", action="store_true", help="no progress output")
-
-
-def default_camera(seq_dir: Path, seq):
-    for name in ("camera-intrinsics.txt",):
-        for d in (seq_dir, seq_dir / "frames", seq_dir.parent):
-            if (d / name).exists():
-                return load_camera(d / name)
-    if isinstance(seq, TumRgbd) and "freiburg1" in seq_dir.name:
-        return TUM_FR1
-    raise ConfigError(f"{seq_dir}: no camera-intrinsics.txt and not a known TUM freiburg1 sequence; pass --intrinsics FILE")
 
 
 def run(args) -> int:

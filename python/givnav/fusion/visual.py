@@ -2,7 +2,7 @@
 integrated navigation and the ENU-aligned VO, joined at the navigation epochs."""
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -16,16 +16,37 @@ NO_VIS, ACCEPTED, REJECTED = (_core.VISUAL_FLAGS.index(f) for f in ("no_vis", "a
 
 @dataclass
 class VisualFusionConfig:
-    #: PSD of the white acceleration of the VO error [m^2/s^3]: how fast VO drift may change
-    q_vel_psd_m2_s3: float = 1e-4
-    #: std of the aligned VO's initial position error (the alignment's uncertainty) [m]
-    init_pos_std_m: float = 1.0
-    init_vel_std_mps: float = 0.05
-    #: VO position noise added to the navigation's nominal R [m]
-    vis_std_m: float = 0.05
+    """The second filter (eq. 12-13). The VO error walks with the VO's own covariance (see
+    `givnav.vo`); the navigation's slowly varying error is Gauss-Markov, its std, correlation
+    time and the white noise chosen by maximum likelihood from the run itself unless given."""
+
+    #: PSD of white acceleration on the VO velocity error beyond what the VO's covariance
+    #: says [m^2/s^3] (0: the covariance alone)
+    q_vel_psd_m2_s3: float = 0.0
+    init_vel_std_mps: float = 1e-3
+    #: the VO's covariance increments are multiplied by this (1: as the VO reports them)
+    vo_cov_scale: float = 1.0
+    #: VO without a covariance (an ORB-SLAM2 file): its position error walks by this much per
+    #: sqrt(metre) travelled -- 0.1 is 1 m after 100 m, the 1 % drift ORB-SLAM2-class RGB-D VO
+    #: shows on the TUM benchmark
+    default_vo_drift_m_per_sqrt_m: float = 0.1
+    #: the aligned VO's initial error std where the alignment does not say [m]
+    default_align_std_m: float = 1.0
+    #: the navigation error model; None: maximum likelihood over `fit_*` grids
+    nav_sigma_h_m: float | None = None
+    nav_tau_s: float | None = None
+    white_std_m: float | None = None
+    #: vertical std of the navigation error as a multiple of the horizontal
+    nav_vertical_ratio: float = 3.0
+    fit_sigma_m: tuple = (0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0)
+    #: correlation times tried, those up to the VO's span only: an error correlated for
+    #: longer than the run is a constant offset, which the alignment's uncertainty covers
+    fit_tau_s: tuple = (5.0, 10.0, 20.0, 40.0, 80.0, 160.0, 320.0, 640.0)
+    fit_white_m: tuple = (0.1, 0.3, 1.0)
+    #: eq. (13): adapt the white R with eq. (10)-(11)
     adaptive: bool = True
     fading_b: float = 0.97
-    r_floor_m2: float = 0.01
+    r_floor_m2: float = 1e-4
     #: chi-square gate (3 dof) on the innovation; 0 disables it
     gate_chi2: float = 0.0
     #: Rauch-Tung-Striebel backward pass after the (causal, paper) filter: for batch
@@ -33,31 +54,30 @@ class VisualFusionConfig:
     smooth: bool = False
     #: VO is interpolated to a navigation epoch only inside keyframe gaps up to this [s]
     max_gap_s: float = 2.0
-    #: navigation position std used where the trajectory carries no covariance [m]
-    default_nav_std_m: float = 3.0
 
-    def to_core(self) -> "_core.VisualCoreConfig":
-        """The typed SI configuration the Rust filter runs with."""
+    def to_core(self, nav_sigma_h_m: float | None = None, nav_tau_s: float | None = None,
+                white_std_m: float | None = None) -> "_core.VisualCoreConfig":
+        """The typed SI configuration the Rust filter runs with (the navigation error model as
+        given here, else as fitted)."""
+        sig = float(nav_sigma_h_m if nav_sigma_h_m is not None else (self.nav_sigma_h_m or 3.0))
         return _core.VisualCoreConfig(
-            q_vel_psd_m2_s3=float(self.q_vel_psd_m2_s3), init_pos_std_m=float(self.init_pos_std_m),
-            init_vel_std_mps=float(self.init_vel_std_mps), vis_std_m=float(self.vis_std_m), adaptive=bool(self.adaptive),
-            fading_b=float(self.fading_b), r_floor_m2=float(self.r_floor_m2), gate_chi2=float(self.gate_chi2),
-            smooth=bool(self.smooth),
+            q_vel_psd_m2_s3=float(self.q_vel_psd_m2_s3), init_vel_std_mps=float(self.init_vel_std_mps),
+            nav_sigma_h_m=sig, nav_sigma_v_m=sig * float(self.nav_vertical_ratio),
+            nav_tau_s=float(nav_tau_s if nav_tau_s is not None else (self.nav_tau_s or 30.0)),
+            white_std_m=float(white_std_m if white_std_m is not None else (self.white_std_m or 0.3)),
+            adaptive=bool(self.adaptive), fading_b=float(self.fading_b), r_floor_m2=float(self.r_floor_m2),
+            gate_chi2=float(self.gate_chi2), smooth=bool(self.smooth),
         )
-
-    @staticmethod
-    def rgbd_local_map(fading_b: float = 0.97) -> "VisualFusionConfig":
-        """For givnav's own RGB-D VO (local-map tracking, metric depth): it drifts about 0.4 %
-        of the distance walked (measured on the rendered walks: 0.6 m over 220 m), i.e. a
-        velocity error near 0.005 m/s at walking pace that changes slowly."""
-        return VisualFusionConfig(init_vel_std_mps=0.005, q_vel_psd_m2_s3=1e-6, fading_b=fading_b)
 
     @classmethod
     def from_dict(cls, d: dict) -> "VisualFusionConfig":
-        bad = set(d) - set(cls.__dataclass_fields__)
-        if bad:
-            raise ConfigError(f"fusion: unknown keys {sorted(bad)}; expected some of {sorted(cls.__dataclass_fields__)}")
-        return cls(**d)
+        from givnav.units import nearest_key
+
+        known = set(cls.__dataclass_fields__)
+        for k in d:
+            if k not in known:
+                raise ConfigError(f"fusion: unknown key {k!r}{nearest_key(k, known)}")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
 
 
 @dataclass
@@ -69,39 +89,93 @@ class FusionResult:
     r_diag: np.ndarray  # (K,3) R used [m^2]
     fallbacks: int
     resets: int
+    #: the navigation error model used: sigma_h [m], tau [s], white [m], and whether fitted
+    nav_model: dict = field(default_factory=dict)
+    #: std of the fused position (the VO error's) per epoch, ENU [m]
+    std_enu: np.ndarray | None = None
 
     def summary(self) -> str:
         n = len(self.flag)
         a, r, v = (int((self.flag == k).sum()) for k in (ACCEPTED, REJECTED, NO_VIS))
+        m = self.nav_model
+        how = "fitted" if m.get("fitted") else "given"
         return (f"{n} epochs: {a} fused, {r} gated out, {v} without VO (navigation kept); "
-                f"{self.resets} VO segment reset(s), {self.fallbacks} adaptive-R fallback(s)")
+                f"{self.resets} VO segment reset(s), {self.fallbacks} adaptive-R fallback(s); navigation error ({how}) "
+                f"{m.get('sigma_h_m', float('nan')):.2f} m over {m.get('tau_s', float('nan')):.0f} s + white {m.get('white_m', float('nan')):.2f} m")
 
 
-def fuse(nav: Trajectory, vo_enu: Trajectory, config: VisualFusionConfig | None = None, ref_llh=None) -> FusionResult:
-    """Fuses integrated navigation ``nav`` (any global frame, with covariance if known) with VO
-    already in ENU (``align_vo(...).apply``). Output at the navigation epochs in the VO's ENU
-    frame; epochs without VO keep the navigation position. ``vo_enu.extra['segment']`` marks
-    re-aligned VO pieces (their errors restart)."""
-    cfg = config or VisualFusionConfig()
-    if vo_enu.frame.kind != "enu":
-        raise DataError(f"fuse: VO must be aligned to ENU first (align_vo), got {vo_enu.frame.describe()}")
-    check_overlap(nav, vo_enu, "integrated navigation and VO")
-    ref = tuple(ref_llh) if ref_llh is not None else vo_enu.frame.ref_llh
+def _vo_variance(vo_enu: Trajectory, t: np.ndarray, cfg: VisualFusionConfig) -> np.ndarray:
+    """(K,3) variance of the VO's position error at the epochs `t` relative to its segment's
+    start, ENU [m^2]: from its covariance, or from the distance travelled where it has none."""
+    seg = np.asarray(vo_enu.extra.get("segment", np.zeros(len(vo_enu))), float)
+    if vo_enu.cov is not None and np.isfinite(vo_enu.cov).all():
+        var = np.diagonal(vo_enu.cov, axis1=1, axis2=2).copy() * cfg.vo_cov_scale
+    else:
+        step = np.r_[0.0, np.linalg.norm(np.diff(vo_enu.pos, axis=0), axis=1)]
+        step[np.r_[True, np.diff(seg) != 0]] = 0.0
+        var = np.zeros((len(vo_enu), 3))
+        for s in np.unique(seg):
+            m = seg == s
+            var[m] = (cfg.default_vo_drift_m_per_sqrt_m ** 2 * np.cumsum(step[m]))[:, None]
+    return np.column_stack([np.interp(t, vo_enu.t, var[:, i]) for i in range(3)])
+
+
+def fusion_rows(nav: Trajectory, vo_enu: Trajectory, cfg: VisualFusionConfig, ref) -> tuple:
+    """(rows for the Rust filter, nav in ENU): navigation epochs with the VO interpolated to
+    them, the VO's variance increments and each segment's initial uncertainty."""
     n_enu = nav.to_enu(ref)
     vis, _, ok = interpolate(vo_enu, n_enu.t, cfg.max_gap_s)
     seg = np.zeros(len(n_enu))
+    i = np.clip(np.searchsorted(vo_enu.t, n_enu.t, side="right") - 1, 0, len(vo_enu) - 1)
     if "segment" in vo_enu.extra:
-        i = np.clip(np.searchsorted(vo_enu.t, n_enu.t, side="right") - 1, 0, len(vo_enu) - 1)
         seg = np.asarray(vo_enu.extra["segment"], float)[i]
     if n_enu.cov is not None:
         std = np.sqrt(np.clip(np.diagonal(n_enu.cov, axis1=1, axis2=2), 0, None))
-        std = np.where(np.isfinite(std) & (std > 0), std, cfg.default_nav_std_m)
+        std = np.where(np.isfinite(std) & (std > 0), std, 3.0)
     else:
-        std = np.full((len(n_enu), 3), cfg.default_nav_std_m)
-    rows = np.column_stack([n_enu.t, seg, ok.astype(float), np.where(ok[:, None], vis, 0.0), n_enu.pos, std])
-    out = _core.visual_run(np.ascontiguousarray(rows), cfg.to_core())
-    fused = Trajectory(n_enu.t, out.fused, Frame.enu(ref), extra={"flag": out.flag.astype(float)}, name="fused")
-    return FusionResult(fused, out.flag, out.state[:, :3], out.nis, out.r_diag, out.fallbacks, out.resets)
+        std = np.full((len(n_enu), 3), 3.0)
+    var = _vo_variance(vo_enu, n_enu.t, cfg)
+    inc = np.diff(var, axis=0, prepend=var[:1])
+    inc[np.r_[True, np.diff(seg) != 0]] = 0.0
+    inc = np.clip(np.where(np.isfinite(inc), inc, 0.0), 0.0, None)
+    if all(f"align_std_{ax}" in vo_enu.extra for ax in "enu"):
+        a = np.column_stack([np.asarray(vo_enu.extra[f"align_std_{ax}"], float)[i] for ax in "enu"])
+    else:
+        a = np.full((len(n_enu), 3), cfg.default_align_std_m)
+    rows = np.column_stack([n_enu.t, seg, ok.astype(float), np.where(ok[:, None], vis, 0.0), n_enu.pos, std, inc, a * a])
+    return np.ascontiguousarray(rows), n_enu
+
+
+def fuse(nav: Trajectory, vo_enu: Trajectory, config: VisualFusionConfig | None = None, ref_llh=None) -> FusionResult:
+    """Fuses integrated navigation ``nav`` (any global frame) with VO already in ENU
+    (`align_segments`), eq. (12)-(13). Output at the navigation epochs in the VO's ENU frame;
+    epochs without VO keep the navigation position. ``vo_enu.extra['segment']`` marks
+    re-aligned VO pieces (their errors restart at the alignment's uncertainty)."""
+    cfg = config or VisualFusionConfig()
+    if vo_enu.frame.kind != "enu":
+        raise DataError(f"fuse: VO must be aligned to ENU first (align_segments), got {vo_enu.frame.describe()}")
+    check_overlap(nav, vo_enu, "integrated navigation and VO")
+    ref = tuple(ref_llh) if ref_llh is not None else vo_enu.frame.ref_llh
+    rows, n_enu = fusion_rows(nav, vo_enu, cfg, ref)
+    sig, tau, white = cfg.nav_sigma_h_m, cfg.nav_tau_s, cfg.white_std_m
+    fitted = sig is None or tau is None or white is None
+    if fitted:
+        has = rows[:, 2] > 0
+        span = float(rows[has, 0][-1] - rows[has, 0][0]) if has.sum() > 1 else 0.0
+        taus = [float(v) for v in cfg.fit_tau_s if v <= span] or [float(min(cfg.fit_tau_s))]
+        f_sig, f_tau, f_white, _, _ = _core.visual_fit(
+            rows, cfg.to_core(), [float(v) for v in ([sig] if sig is not None else cfg.fit_sigma_m)],
+            [float(tau)] if tau is not None else taus,
+            [float(v) for v in ([white] if white is not None else cfg.fit_white_m)])
+        sig, tau, white = f_sig, f_tau, f_white
+    out = _core.visual_run(rows, cfg.to_core(sig, tau, white))
+    std = out.std[:, :3]
+    cov = np.zeros((len(n_enu), 3, 3))
+    for k in range(3):
+        cov[:, k, k] = std[:, k] ** 2
+    fused = Trajectory(n_enu.t, out.fused, Frame.enu(ref), cov=cov, extra={"flag": out.flag.astype(float)}, name="fused")
+    model = {"sigma_h_m": float(sig), "tau_s": float(tau), "white_m": float(white), "fitted": bool(fitted)}
+    return FusionResult(fused, out.flag, out.state[:, :3], out.nis, out.r_diag, out.fallbacks, out.resets, model, std)
 
 
 def vo_velocity_updates(vo_enu: Trajectory, pos_std_m: float = 0.05, keyframes_only: bool = True,

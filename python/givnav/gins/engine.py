@@ -101,6 +101,9 @@ class GinsResult:
         c = self.counters
         s = (f"{self.t.size} epochs {self.t[0]:.1f}..{self.t[-1]:.1f}; position updates {acc(pos)}/{len(pos)} accepted"
              f", velocity {acc(vel)}/{len(vel)}; alignment: {self.alignment.method}")
+        aided = self._updates("aided_velocity")
+        if len(aided):
+            s += f"; aiding velocity {acc(aided)}/{len(aided)} accepted"
         extra = [f"{c[k]} {k.replace('_', ' ')}" for k in ("recoveries", "nis_resets", "zupt", "nhc") if c.get(k)]
         if extra:
             s += "; " + ", ".join(extra)
@@ -165,12 +168,12 @@ def _prepare(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None, alignment:
     if al.static is not None:
         run_cfg = run_cfg.with_(init_vel_std_mps=tuple(min(v, 0.05) for v in run_cfg.init_vel_std_mps))
     pos, vel = gnss.core_arrays(run_cfg.use_velocity)
+    aided = None
     if velocity_updates is not None and len(velocity_updates):
-        extra = np.asarray(velocity_updates, dtype=np.float64).reshape(-1, 7)
-        vel = np.vstack([vel, extra]) if len(vel) else extra
-        vel = vel[np.argsort(vel[:, 0], kind="stable")]
-        vel = np.ascontiguousarray(vel[np.concatenate([[True], np.diff(vel[:, 0]) > 0])])
-    return body, pos, vel, al, run_cfg, notes
+        aided = np.asarray(velocity_updates, dtype=np.float64).reshape(-1, 7)
+        aided = aided[np.argsort(aided[:, 0], kind="stable")]
+        aided = np.ascontiguousarray(aided[np.concatenate([[True], np.diff(aided[:, 0]) > 0])])
+    return body, pos, (vel, aided), al, run_cfg, notes
 
 
 def _result(out, al: Alignment, cfg: GinsConfig, notes: list) -> GinsResult:
@@ -220,16 +223,17 @@ def _diagnose(res: GinsResult):
 
 
 def _core_run(body: ImuLog, pos, vel, al: Alignment, cfg: GinsConfig, output_stride: int, smooth: bool):
-    return _core.gins_run(body.as_array(), pos, vel, float(al.t0), al.as_init(), cfg.to_core(), int(output_stride),
-                          heading_reset=al.heading_reset, smooth=bool(smooth))
+    gnss_vel, aided = vel
+    return _core.gins_run(body.as_array(), pos, gnss_vel, float(al.t0), al.as_init(), cfg.to_core(), int(output_stride),
+                          heading_reset=al.heading_reset, smooth=bool(smooth), aided_vel=aided)
 
 
 def run(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None = None, alignment: Alignment | None = None,
         output_stride: int = 1, velocity_updates: np.ndarray | None = None, smooth: bool | None = None) -> GinsResult:
     """Runs the GNSS/IMU filter over whole logs. ``imu`` is in the sensor frame; the config's
     mounting rotation takes it to body FRD. ``velocity_updates`` (K,7) [t, vN, vE, vD, std N,
-    E, D] are extra NED velocity observations (e.g. VO displacements, fusion mode 2), merged
-    with any GNSS Doppler velocities by time. ``smooth`` (default: the config's) adds the
+    E, D] are NED velocity observations from another sensor (VO displacements, fusion mode 2):
+    taken with their own R, which the GNSS adaptive R (eq. 10) never mixes with the fixes'. ``smooth`` (default: the config's) adds the
     RTS-smoothed solution; ``config.estimate_time_offset`` first finds the IMU time offset."""
     cfg = config or GinsConfig()
     smooth = cfg.smooth if smooth is None else smooth
@@ -294,7 +298,7 @@ def run_many(jobs, output_stride: int = 1, threads: int | None = None, alignment
     list of (imu, gnss, config) -- one per log, or the same log under a grid of configs for a
     parameter sweep. Returns the GinsResults in order."""
     prepared = [_prepare(imu, gnss, cfg, alignment, None) for imu, gnss, cfg in jobs]
-    outs = _core.gins_run_many([p[0].as_array() for p in prepared], [p[1] for p in prepared], [p[2] for p in prepared],
+    outs = _core.gins_run_many([p[0].as_array() for p in prepared], [p[1] for p in prepared], [p[2][0] for p in prepared],
                                [float(p[3].t0) for p in prepared], [p[3].as_init() for p in prepared],
                                [p[4].to_core() for p in prepared], int(output_stride), threads,
                                [p[3].heading_reset for p in prepared])

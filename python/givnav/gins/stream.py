@@ -60,8 +60,9 @@ class GinsStream:
             self._core.push_gnss_vel(vel)
 
     def push_velocity(self, rows: np.ndarray):
-        """Extra NED velocity observations (K,7) [t, vN, vE, vD, std N, E, D] (e.g. VO)."""
-        self._core.push_gnss_vel(np.ascontiguousarray(np.asarray(rows, dtype=float).reshape(-1, 7)))
+        """NED velocity observations (K,7) [t, vN, vE, vD, std N, E, D] from another sensor
+        (e.g. VO): their own R, kept apart from the GNSS adaptive R."""
+        self._core.push_aided_vel(np.ascontiguousarray(np.asarray(rows, dtype=float).reshape(-1, 7)))
 
     def state(self) -> StreamState:
         d = self._core.state()

@@ -123,27 +123,34 @@ class GroundRenderer:
 
 class RenderedSequence:
     """A VO sequence (``len``, ``t``, ``read(k)``, ``truth()``) whose frames are rendered on
-    demand from camera poses -- no image files needed; `write_tum` saves it as files."""
+    demand from camera poses -- no image files needed; `write_tum` saves it as files that read
+    back to the same pixels and times (PNG is lossless; times sit on the microsecond grid the
+    TUM text keeps). Frames a dim camera fails to deliver are not in the sequence at all, as
+    with a real one: their time is a gap."""
 
     def __init__(self, t: np.ndarray, r_enu_cam: np.ndarray, p_enu: np.ndarray, lighting: Lighting,
-                 camera: Camera = XTION_QVGA, seed: int = 0, texture_seed: int = 0):
-        self.t = np.asarray(t, dtype=float)
-        self.r = r_enu_cam
-        self.p = p_enu
+                 camera: Camera = XTION_QVGA, seed: int = 0, texture_seed: int = 0, cache_key: str | None = None):
+        t = np.round(np.asarray(t, dtype=float) * 1e6) / 1e6
+        rng = np.random.default_rng(seed + 7919)
+        keep = ~(rng.random(t.size) < lighting.drop_probability)
+        #: index of each delivered frame among all the camera's frames (its render seed)
+        self.frame_id = np.flatnonzero(keep)
+        self.n_dropped = int((~keep).sum())
+        self.t = t[keep]
+        self.r = r_enu_cam[keep]
+        self.p = p_enu[keep]
         self.lighting = lighting
         self.renderer = GroundRenderer(camera, texture_seed)
         self.camera = camera
         self.seed = seed
-        rng = np.random.default_rng(seed + 7919)
-        self.dropped = rng.random(self.t.size) < lighting.drop_probability
+        #: identifies the frames for the pipeline's stage cache (the recipe they come from)
+        self.cache_key = cache_key
 
     def __len__(self) -> int:
         return int(self.t.size)
 
     def read(self, k: int) -> RgbdFrame:
-        if self.dropped[k]:
-            raise FrameError(f"frame {k}: not delivered (simulated drop in dim light)")
-        rng = np.random.default_rng((self.seed, k))
+        rng = np.random.default_rng((self.seed, int(self.frame_id[k])))
         grey, depth = self.renderer.render(self.r[k], self.p[k], self.lighting, rng)
         return RgbdFrame(k, float(self.t[k]), grey, depth)
 
@@ -180,6 +187,14 @@ class RenderedSequence:
         (root / "rgb.txt").write_text(hdr + "\n".join(lines_rgb) + "\n")
         (root / "depth.txt").write_text(hdr + "\n".join(lines_d) + "\n")
         (root / "associations.txt").write_text("\n".join(assoc) + "\n")
+        self.write_camera(root)
+
+    def write_camera(self, root):
+        """The camera's ORB-SLAM2 settings file, root/camera.yaml."""
+        from pathlib import Path
+
+        root = Path(root)
+        root.mkdir(parents=True, exist_ok=True)
         c = self.camera
         (root / "camera.yaml").write_text(
             "%YAML:1.0\n"

@@ -22,7 +22,6 @@ from givnav.trajectory import Frame, Trajectory
 from givnav.units import G0
 from givnav.io.imu import write_imu_csv
 
-R_ENU_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 
 @dataclass
@@ -137,14 +136,21 @@ def build(s: Scenario, seed: int = 0) -> SimData:
     m = motion(tc)
     p = np.deg2rad(s.camera_pitch_deg)
     r_b_cam = np.column_stack([[0.0, 1.0, 0.0], [-np.sin(p), 0.0, np.cos(p)], [np.cos(p), 0.0, np.sin(p)]])
-    r_enu_cam = R_ENU_NED @ rotations.euler_to_dcm(m.rpy) @ r_b_cam
+    r_enu_cam = rotations.R_ENU_NED @ rotations.euler_to_dcm(m.rpy) @ r_b_cam
     p_enu = np.column_stack([m.neu[:, 1], m.neu[:, 0], m.neu[:, 2]])
-    cam = RenderedSequence(t0 + tc, r_enu_cam, p_enu, s.lighting, XTION_QVGA, seed=seed, texture_seed=seed % 3)
+    import hashlib
+
+    recipe = hashlib.sha256(f"{s!r} seed {seed}".encode()).hexdigest()[:24]
+    cam = RenderedSequence(t0 + tc, r_enu_cam, p_enu, s.lighting, XTION_QVGA, seed=seed, texture_seed=seed % 3,
+                           cache_key=f"rendered {recipe}")
     return SimData(s, seed, truth, imu, raw, cam, ref)
 
 
-def write(d: SimData, out, frames: bool = True, progress=None) -> Path:
-    """Writes the data set (see module doc); returns the path of its run.toml."""
+def write(d: SimData, out, frames: bool = True, progress=None, name: str | None = None, fading_b: float = 0.97,
+          smoothed: bool = False, n_features: int = 500) -> Path:
+    """Writes the data set (see module doc) and the run.toml that processes it (run `name`,
+    the GNSS/IMU fading factor, VO features per frame, and whether the smoothed fusion is
+    written too); returns the path of the run.toml."""
     from givnav.gnss.rinex_write import write_nav3, write_obs3
     from givnav.io import save
 
@@ -158,10 +164,12 @@ def write(d: SimData, out, frames: bool = True, progress=None) -> Path:
     save(d.truth.select(slice(None, None, 10)), out / "truth.csv")
     if frames:
         d.camera.write_tum(out / "rgbd", progress=progress)
+    else:
+        d.camera.write_camera(out / "rgbd")  # the frames themselves can come from memory
     s = d.scenario
     (out / "run.toml").write_text(f"""# givnav run {out / 'run.toml'}  (written by givnav simulate)
 [run]
-name = "{s.name} seed {d.seed}"
+name = "{name or f'{s.name} seed {d.seed}'}"
 group = "{s.group}"
 
 [gnss]
@@ -176,13 +184,16 @@ file = "imu.csv"
 
 [gins]
 imu = "bmi260"
+fading_b = {fading_b!r}
 
 [vo]
 sequence = "rgbd"
 intrinsics = "rgbd/camera.yaml"
+n_features = {int(n_features)}
 
 [fusion]
 mode = "both"
+smoothed = {"true" if smoothed else "false"}
 
 [truth]
 file = "truth.csv"

@@ -13,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from givnav.errors import format_error
+from givnav.errors import ConfigError, format_error
 
 
 @dataclass(frozen=True)
@@ -128,3 +128,17 @@ def load_camera(path) -> Camera:
     if p.suffix.lower() in (".yaml", ".yml"):
         return read_orbslam_yaml(p)
     return read_matrix_file(p)
+
+
+def default_camera(seq_dir, seq) -> "Camera":
+    """The intrinsics beside a sequence (camera-intrinsics.txt), or TUM freiburg1's."""
+    from givnav.vo.sequence import TumRgbd
+
+    seq_dir = Path(seq_dir)
+    for name in ("camera-intrinsics.txt",):
+        for d in (seq_dir, seq_dir / "frames", seq_dir.parent):
+            if (d / name).exists():
+                return load_camera(d / name)
+    if isinstance(seq, TumRgbd) and "freiburg1" in seq_dir.name:
+        return TUM_FR1
+    raise ConfigError(f"{seq_dir}: no camera-intrinsics.txt and not a known TUM freiburg1 sequence; pass --intrinsics FILE")

@@ -29,6 +29,23 @@ class VoResult:
     seconds: float = 0.0
     #: (F,) VO segment of each frame: poses of different segments are in different frames
     segment: np.ndarray | None = None
+    #: (F,6,6) pose covariance in the VO frame (left perturbation of T_wc, [rho, phi]), chained
+    #: along the keyframes from the Gauss-Newton normal equations; NaN where not tracked
+    cov: np.ndarray | None = None
+
+    def position_cov(self) -> np.ndarray | None:
+        """(F,3,3) covariance of the camera position in the VO frame [m^2]: a left
+        perturbation (rho, phi) moves the position p by rho + phi x p."""
+        if self.cov is None:
+            return None
+        p = self.pose_wc[:, :3, 3]
+        j = np.zeros((len(p), 3, 6))
+        j[:, :, :3] = np.eye(3)
+        px = np.zeros((len(p), 3, 3))
+        px[:, 0, 1], px[:, 0, 2], px[:, 1, 0] = -p[:, 2], p[:, 1], p[:, 2]
+        px[:, 1, 2], px[:, 2, 0], px[:, 2, 1] = -p[:, 0], -p[:, 1], p[:, 0]
+        j[:, :, 3:] = -px
+        return np.einsum("nij,njk,nlk->nil", j, self.cov, j)
 
     def __len__(self) -> int:
         return len(self.t)
@@ -43,8 +60,10 @@ class VoResult:
         if keyframes_only:
             m &= self.keyframe
         p = self.pose_wc[m]
+        pc = self.position_cov()
+        cov = pc[m] if pc is not None and np.isfinite(pc[m]).all() else None
         return Trajectory(
-            self.t[m], p[:, :3, 3].copy(), Frame.local("camera"), quat=dcm_to_quat(p[:, :3, :3]),
+            self.t[m], p[:, :3, 3].copy(), Frame.local("camera"), quat=dcm_to_quat(p[:, :3, :3]), cov=cov,
             extra={"state": self.state[m].astype(float), "n_inliers": self.n_inliers[m].astype(float),
                    "keyframe": self.keyframe[m].astype(float),
                    "segment": (self.segment[m] if self.segment is not None else np.zeros(int(m.sum()))).astype(float)},
@@ -94,4 +113,5 @@ def run_vo(sequence, camera: Camera, config: VoConfig | None = None, progress=si
         n_map_points=int(tracker.map.alive[: tracker.map.n].sum()),
         seconds=secs,
         segment=np.array([r.segment for r in out], dtype=np.int64),
+        cov=np.array([r.cov if r.cov is not None else np.full((6, 6), np.nan) for r in out]).reshape(n, 6, 6),
     )

@@ -25,6 +25,9 @@ class PnpSolution:
     rms_px: float
     status: int
     iterations: int
+    #: 6x6 information J^T W J of the left perturbation of T_cw, ordering [rho, phi] (the
+    #: inverse is the pose covariance for unit-variance weighted residuals)
+    information: np.ndarray | None = None
 
     @property
     def ok(self) -> bool:
@@ -39,7 +42,7 @@ def refine(points_w, pixels, k, pose_cw, weights=None, **opts) -> PnpSolution:
         [float(v) for v in k], np.ascontiguousarray(pose_cw, dtype=np.float64),
         None if weights is None else np.ascontiguousarray(weights, dtype=np.float64), **opts,
     )
-    return PnpSolution(d.pose, d.inliers, d.n_inliers, d.rms_px, d.status, d.iterations)
+    return PnpSolution(d.pose, d.inliers, d.n_inliers, d.rms_px, d.status, d.iterations, d.information)
 
 
 def refine_batch(points_w, pixels, offsets, k, poses_cw, weights=None, **opts) -> "_core.PnpBatchOutput":

@@ -81,6 +81,9 @@ class FrameResult:
     note: str = ""
     #: the map (VO segment) the pose belongs to: 0, then +1 at every re-initialisation
     segment: int = 0
+    #: 6x6 covariance of the camera pose in the VO world frame (left perturbation of T_wc,
+    #: ordering [rho, phi]): the local map's own uncertainty plus this frame's PnP
+    cov: np.ndarray | None = None
 
 
 @dataclass
@@ -89,6 +92,37 @@ class _Track:
     point_ids: np.ndarray  # inlier map points
     feat_ids: np.ndarray  # their features
     n_matches: int
+    #: the PnP solution's information and residual RMS (for the pose covariance)
+    information: np.ndarray | None = None
+    rms_px: float = 1.0
+
+
+def se3_adjoint(t_wc: np.ndarray) -> np.ndarray:
+    """Adjoint of a pose for [rho, phi] perturbations: [[R, [t]x R], [0, R]]."""
+    r, t = t_wc[:3, :3], t_wc[:3, 3]
+    tx = np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
+    ad = np.zeros((6, 6))
+    ad[:3, :3] = r
+    ad[:3, 3:] = tx @ r
+    ad[3:, 3:] = r
+    return ad
+
+
+def pose_covariance(tr: _Track, map_cov: np.ndarray) -> np.ndarray | None:
+    """World-frame covariance of a tracked camera: the map's own (the reference keyframe's
+    error, carried by every point it created) plus this frame's Gauss-Newton covariance
+    (eq. 5-6 normal equations, scaled by the per-coordinate residual variance rms^2 / 2).
+    T_cw' = exp(xi) T_cw means
+    T_wc' = T_wc exp(-xi): in the world frame the perturbation is -Ad(T_wc) xi."""
+    if tr.information is None:
+        return None
+    try:
+        c_xi = np.linalg.inv(tr.information) * max(tr.rms_px, 0.3) ** 2 / 2.0
+    except np.linalg.LinAlgError:
+        return None
+    ad = se3_adjoint(inv_pose(tr.pose_cw))
+    c = map_cov + ad @ c_xi @ ad.T
+    return 0.5 * (c + c.T)
 
 
 class Tracker:
@@ -107,6 +141,8 @@ class Tracker:
         self.edge_kernel = np.ones((5, 5), np.uint8)
         self.segment = 0
         self.lost_run = 0
+        #: covariance of the current map (of the newest keyframe's pose), world frame
+        self.map_cov = np.zeros((6, 6))
 
     # -- public ------------------------------------------------------------------------------
     def track(self, frame: RgbdFrame) -> FrameResult:
@@ -119,6 +155,7 @@ class Tracker:
             self.last_pose, self.velocity, self.ref_tracked = None, None, None
             self.segment += 1
             self.lost_run = 0
+            self.map_cov = np.zeros((6, 6))
         res.segment = self.segment
         return res
 
@@ -147,11 +184,15 @@ class Tracker:
         self.last_pose = tr.pose_cw
         self.last_state = state
         self.frames_since_kf += 1
-        res = FrameResult(frame.index, frame.t, state, tr.pose_cw, tr.n_matches, len(tr.point_ids))
+        res = FrameResult(frame.index, frame.t, state, tr.pose_cw, tr.n_matches, len(tr.point_ids),
+                          cov=pose_covariance(tr, self.map_cov))
         if self._need_keyframe(len(tr.point_ids)):
             try:
                 self._insert_keyframe(frame, feats, tr)
                 res.keyframe = True
+                if res.cov is not None:
+                    # the new points carry this keyframe's error: the map's from now on
+                    self.map_cov = res.cov
             except FrameError as e:
                 res.note = str(e)
         return res
@@ -177,7 +218,8 @@ class Tracker:
             return FrameResult(frame.index, frame.t, TRACK_LOST, pose, note=f"initialisation: only {n} features with valid depth")
         self.last_pose = pose
         self.last_state = TRACK_INIT
-        return FrameResult(frame.index, frame.t, TRACK_INIT, pose, keyframe=True, n_inliers=n)
+        self.map_cov = np.zeros((6, 6))  # the first camera defines the VO frame
+        return FrameResult(frame.index, frame.t, TRACK_INIT, pose, keyframe=True, n_inliers=n, cov=np.zeros((6, 6)))
 
     def _local_ids(self) -> np.ndarray:
         ids = np.unique(np.concatenate([kf.point_ids for kf in self.keyframes[-self.cfg.local_keyframes:]]))
@@ -224,7 +266,7 @@ class Tracker:
         self.map.visible[vis] += 1
         inl = sol.inliers
         self.map.found[vis[mi][inl]] += 1
-        return _Track(sol.pose_cw, vis[mi][inl], fi[inl], len(mi))
+        return _Track(sol.pose_cw, vis[mi][inl], fi[inl], len(mi), sol.information, sol.rms_px)
 
     def _relocalise(self, feats: Features):
         for kf in reversed(self.keyframes[-self.cfg.reloc_keyframes:]):

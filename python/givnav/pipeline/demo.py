@@ -1,0 +1,44 @@
+"""The paper's experiment on simulated data, through the one orchestrator: a walk is simulated
+at the raw level and written as the files `givnav simulate` writes (RINEX, IMU CSV, truth,
+run.toml), then processed by `run_chain` on that run.toml -- the code `givnav run` runs. Only
+the rendered RGB-D frames stay in memory (PNG-identical pixels and times), so that six walks
+take minutes, not the time of writing and decoding every frame."""
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from pathlib import Path
+
+#: the paper's Table 3 averages [m]
+PAPER_RMSE = {"open": {"spp": 5.8128, "gnss_imu": 3.8178, "fused": 2.8853},
+              "obstructed": {"spp": 10.68, "gnss_imu": 7.1339, "fused": 4.5068}}
+
+
+def simulate_and_process(args) -> dict:
+    """One demo run (in a worker process): (name, scenario key, seed, out, fading_b, plots,
+    laps or None to keep the scenario's, smoothed). Returns its Table 2/3 record."""
+    name, key, seed, out, fading_b, plots, laps = args[:7]
+    smoothed = args[7] if len(args) > 7 else False
+    from givnav.pipeline import run_file
+    from givnav.sim import scenario as sc
+
+    t0 = time.perf_counter()
+    s = sc.SCENARIOS[key]()
+    if laps is not None:
+        s = replace(s, path=replace(s.path, laps=laps, stops=s.path.stops[:1]))
+    sim = sc.build(s, seed=seed)
+    run_dir = Path(out) / name.lower()
+    toml = sc.write(sim, run_dir, frames=False, name=name, fading_b=fading_b, smoothed=smoothed)
+    t_sim = time.perf_counter() - t0
+    res = run_file(toml, out_dir=run_dir, plots=plots, sources={"vo.sequence": sim.camera})
+    rec = dict(res.record or {})
+    rec["scenario"] = sim.scenario.name
+    rec["seed"] = seed
+    vo_note = next((n for n in res.notes if n.startswith("VO: ")), "")
+    rec["vo"] = {"frames": len(sim.camera), "tracked": res.vo_poses, "dropped": sim.camera.n_dropped, "summary": vo_note[4:]}
+    rec["gnss"] = {"nlos_observations": int(sim.raw.n_nlos), "blocked_observations": int(sim.raw.n_blocked)}
+    rec["seconds"] = {"simulate+write": round(t_sim, 2), **{k: round(v, 2) for k, v in res.seconds.items()},
+                      "total": round(time.perf_counter() - t0, 2)}
+    rec["provenance"] = {"version": res.provenance.get("version"), "stages": res.provenance.get("stages"),
+                         "run_toml": str(toml)}
+    return rec

@@ -1,0 +1,181 @@
+"""The stages of a run, each from its typed section to its result, with the key its cache
+entry goes under: SPP, the IMU log, the GNSS/IMU filter, VO, and the visual fusion."""
+from __future__ import annotations
+
+import numpy as np
+
+from givnav.errors import ConfigError, DataError
+from givnav.pipeline.cache import file_digest, stage_key
+from givnav.trajectory import Frame, Trajectory
+
+
+def gnss_key(g) -> str:
+    files = [g.obs, *g.nav, g.sp3, g.solution, g.segment]
+    return stage_key("spp", files=[file_digest(p) for p in files if p is not None], format=g.format, phone=g.phone,
+                     spp=g.spp)
+
+
+def run_gnss(g, notes: list) -> Trajectory:
+    """The GNSS positions: SPP of RINEX (or a GnssLogger log), or a given solution."""
+    from givnav.io import load
+
+    if g.solution is not None:
+        tr = load(g.solution)
+        tr.name = "spp"
+        return tr
+    if g.format == "comma2k19":
+        from givnav.io import comma2k19
+
+        tr = comma2k19.read_ublox(g.segment)
+        tr.name = "spp"
+        return tr
+    from givnav.gnss import read_nav, read_obs, solve_spp
+    from givnav.gnss.gnsslogger import is_gnsslogger, read_gnsslogger
+
+    o = read_gnsslogger(g.obs) if is_gnsslogger(g.obs) else read_obs(g.obs)
+    n = read_nav(*g.nav)
+    precise = None
+    if g.sp3 is not None:
+        from givnav.gnss.sp3 import read_sp3
+
+        precise = read_sp3(g.sp3)
+    sol = solve_spp(o, n, g.spp, precise=precise)
+    notes.append(f"SPP [{sol.systems}]: {sol.summary()}")
+    tr = sol.to_trajectory()
+    tr.name = "spp"
+    return tr
+
+
+def imu_key(m) -> str:
+    return stage_key("imu", file=file_digest(m.file if m.file is not None else m.segment), format=m.format, delay=m.delay_s)
+
+
+def run_imu(m, notes: list):
+    from givnav.imulog import ImuLog
+
+    if m.format == "comma2k19":
+        from givnav.io import comma2k19
+
+        t, g, a = comma2k19.read_imu(m.segment)
+        return ImuLog.from_rates(t, g, a, name="comma2k19")
+    from givnav.io.imu import read_imu
+
+    return read_imu(m.file, fmt=None if m.format == "auto" else m.format, delay_s=m.delay_s, notes=notes)
+
+
+def gins_key(spp_key: str, imu_key_: str, cfg, default_std) -> str:
+    return stage_key("gins", spp=spp_key, imu=imu_key_, gins=cfg, default_std=default_std)
+
+
+def run_gins(imu, spp: Trajectory, cfg, default_std, notes: list):
+    """(the GNSS/IMU trajectory at the GNSS epochs, the fixes, the result's summary)."""
+    from givnav import gins
+    from givnav.fixes import GnssFixes
+    from givnav.fusion import check_overlap
+
+    check_overlap(Trajectory(imu.t, np.zeros((len(imu.t), 3)), spp.frame, name="imu"), spp, "IMU log and GNSS fixes")
+    fixes = GnssFixes.from_trajectory(spp, default_std_m=tuple(default_std))
+    res = gins.run(imu, fixes, cfg)
+    notes.append(f"GNSS/IMU: {res.summary()}")
+    notes.extend(f"GNSS/IMU: {n}" for n in res.notes)
+    tr = res.trajectory(at=spp.t)
+    tr.name = "gnss_imu"
+    return tr
+
+
+def vo_key(v, sources: dict) -> str | None:
+    seq = sources.get("vo.sequence")
+    if seq is not None:
+        ident = getattr(seq, "cache_key", None)
+        if ident is None:
+            return None
+        src = {"in_memory": ident}
+    elif v.file is not None:
+        src = {"file": file_digest(v.file)}
+    elif v.sequence is not None:
+        if not v.sequence.exists():
+            raise ConfigError(f"[vo] sequence: {v.sequence} does not exist")
+        src = {"sequence": file_digest(v.sequence)}
+    else:
+        src = {"simulate": v.simulate, "seed": v.seed}
+    intr = file_digest(v.intrinsics) if v.intrinsics is not None and v.intrinsics.exists() else None
+    return stage_key("vo", **src, intrinsics=intr, fps=v.fps, tracker=v.tracker)
+
+
+def run_vo(v, truth, sources: dict, notes: list, progress):
+    """VO in its own frame (with the per-frame covariance where givnav's VO made it)."""
+    if v.file is not None:
+        from givnav.io import load
+
+        tr = load(v.file)
+        tr.frame = Frame.local("camera")
+        return tr
+    if v.simulate is not None:
+        if truth is None:
+            raise DataError("[vo] simulate needs a [truth] trajectory to follow")
+        from givnav.sim.vo import VoErrorModel, simulate_vo
+
+        model = {"open": VoErrorModel.xtion_open, "dim": VoErrorModel.xtion_dim}.get(v.simulate)
+        if model is None:
+            raise ConfigError(f"[vo] simulate: {v.simulate!r} is not 'open' or 'dim'")
+        ref = tuple(truth.to_llh().pos[0])
+        notes.append("VO simulated from the truth trajectory (VO-level model: keyframes, scale, heading drift)")
+        return simulate_vo(truth.to_enu(ref), model(), seed=v.seed)
+    from givnav.vo import load_camera, open_sequence
+    from givnav.vo import run_vo as track
+
+    seq = sources.get("vo.sequence")
+    if seq is None:
+        if not v.sequence.exists():
+            raise ConfigError(f"[vo] sequence: {v.sequence} does not exist")
+        seq = open_sequence(v.sequence, fps=v.fps)
+    if v.intrinsics is not None:
+        if not v.intrinsics.exists():
+            raise ConfigError(f"[vo] intrinsics: {v.intrinsics} does not exist")
+        cam = load_camera(v.intrinsics)
+    elif getattr(seq, "camera", None) is not None:
+        cam = seq.camera
+    else:
+        from givnav.vo.camera import default_camera
+
+        cam = default_camera(v.sequence, seq)
+    vres = track(seq, cam, v.tracker, progress=progress)
+    notes.append(f"VO: {vres.summary()}")
+    return vres.trajectory()
+
+
+def run_fusion(f, nav: Trajectory, spp: Trajectory | None, vo: Trajectory, notes: list, results: dict):
+    """The VO aligned to ENU with the satellite positioning (the paper's correction), then the
+    visual AKF (eq. 12-13) against the integrated navigation; the smoothed twin on request.
+    Returns the alignment of the first segment (for the Figure 2 plot)."""
+    from dataclasses import replace
+
+    from givnav.fusion import align_segments, fuse
+    from givnav.fusion.align import align_sliding
+
+    ref_src = spp if (f.align_reference == "spp" and spp is not None) else nav
+    if f.align_reference == "spp" and spp is None:
+        notes.append("VO alignment: no SPP fixes; aligned to the integrated navigation")
+    ref = tuple(nav.to_llh().pos[0])
+    if f.align_window_s:
+        vo_enu = align_sliding(vo, ref_src, f.align_window_s, mode=f.align, ref_llh=ref, weighted=f.align_weighted)
+        fits = {}
+        notes.append(f"VO alignment: {f.align} in sliding windows of {f.align_window_s:g} s to the "
+                     f"{'SPP fixes' if ref_src is spp else 'integrated navigation'}")
+    else:
+        vo_enu, fits, skipped = align_segments(vo, ref_src, mode=f.align, ref_llh=ref, weighted=f.align_weighted)
+        for s, why in skipped.items():
+            notes.append(f"VO segment {s} not aligned: {why}")
+        for s, al in fits.items():
+            notes.append(f"VO alignment (segment {s}, to the {'SPP fixes' if ref_src is spp else 'integrated navigation'}): "
+                         f"{al.summary()}")
+    results["vo"] = vo_enu
+    fr = fuse(nav, vo_enu, f.filter, ref_llh=ref)
+    notes.append(f"visual AKF: {fr.summary()}")
+    results["fused"] = fr.fused
+    if f.smoothed and not f.filter.smooth:
+        fs = fuse(nav, vo_enu, replace(f.filter, smooth=True, nav_sigma_h_m=fr.nav_model["sigma_h_m"],
+                                       nav_tau_s=fr.nav_model["tau_s"], white_std_m=fr.nav_model["white_m"]), ref_llh=ref)
+        fs.fused.name = "fused_smoothed"
+        results["fused_smoothed"] = fs.fused
+    return next(iter(fits.values())) if fits else None
