@@ -49,8 +49,9 @@ def test_time_alignment_never_crosses_gaps_or_extrapolates():
 def test_visual_akf_on_simulated_walks_and_bad_input():
     from givnav import gins
     from givnav.evaluation import evaluate
-    from givnav.fusion import align_segments
     from givnav.gins import GinsConfig
+    from givnav.pipeline import stages
+    from givnav.pipeline.config import FusionSection
     from givnav.sim.vo import VoErrorModel, simulate_vo
     from givnav.sim.walk import WalkScenario, simulate_walk
 
@@ -60,17 +61,21 @@ def test_visual_akf_on_simulated_walks_and_bad_input():
         gi = gins.run(d.imu, d.fixes, GinsConfig(fading_b=0.97)).trajectory(at=d.spp.t)
         ref = tuple(d.truth.pos[0])
         vo = simulate_vo(d.truth.to_enu(ref), VoErrorModel.xtion_open(), seed=seed)
-        vo_enu, fits, _ = align_segments(vo, gi, ref_llh=ref)
-        res = fuse(gi, vo_enu, VisualFusionConfig())
+        # the pipeline's own fusion stage with its defaults (alignment to the SPP fixes, ML
+        # navigation-error model and VO variance scale)
+        out: dict = {}
+        stages.run_fusion(FusionSection(filter=VisualFusionConfig()), gi, d.spp, vo, [], out)
         h_gi.append(evaluate(gi, d.truth)["rmse_m"]["h"])
-        h_f.append(evaluate(res.fused, d.truth)["rmse_m"]["h"])
+        h_f.append(evaluate(out["fused"], d.truth)["rmse_m"]["h"])
         h_spp.append(evaluate(d.spp, d.truth)["rmse_m"]["h"])
+    vo_enu = out["vo"]
+    res = fuse(gi, vo_enu, VisualFusionConfig())
     # measured over three walks (VO-level simulator, Table 1 SPP errors): SPP 6.99 / 8.21 /
-    # 6.40 m, GNSS/IMU 5.41 / 4.60 / 4.45 m, fused 5.39 / 6.01 / 5.02 m. Since the adaptive-R
-    # warm-up and the pedestrian course alignment, the visual AKF no longer beats GNSS/IMU on
-    # these walks (it did by 15 % before): it must stay well ahead of SPP and near GNSS/IMU.
+    # 6.40 m, GNSS/IMU 5.37 / 4.49 / 4.43 m, fused 3.91 / 4.37 / 3.12 m (before the VO
+    # variance scale was fitted: 4.01 / 5.36 / 3.12, the second worse than GNSS/IMU)
     assert np.mean(h_f) < 0.85 * np.mean(h_spp), (h_f, h_spp)
-    assert np.mean(h_f) < 1.2 * np.mean(h_gi), (h_f, h_gi)
+    assert np.mean(h_f) < 0.9 * np.mean(h_gi), (h_f, h_gi)
+    assert all(f < g for f, g in zip(h_f, h_gi)), (h_f, h_gi)
     assert (res.flag == 1).sum() > 0.9 * len(res.flag)
     # streams that do not overlap: an error naming both spans
     late = Trajectory(vo_enu.t + 1e5, vo_enu.pos, vo_enu.frame, name="vo")

@@ -158,3 +158,39 @@ def test_quick_demo_writes_tables_and_metrics(tmp_path):
         assert r["gnss_imu"]["rmse_m"]["h"] < r["spp"]["rmse_m"]["h"]
     assert (tmp_path / "tables.md").read_text().count("Average") == 4
     assert (tmp_path / "first" / "obs.rnx").exists()
+    # one orchestrator: `givnav simulate` + `givnav run` give that demo run's figures
+    sim = tmp_path / "sim_first"
+    assert main(["simulate", "--scenario", "open", "--seed", "1", "--laps", "1", "-o", str(sim), "--quiet"]) == 0
+    assert main(["run", str(sim / "run.toml"), "-o", str(tmp_path / "run_first"), "--no-plots"]) == 0
+    alone = json.loads((tmp_path / "run_first" / "metrics.json").read_text())["metrics"]
+    first = next(r for r in m["runs"] if r["name"] == "First")
+    for sol in ("spp", "gnss_imu", "fused", "fused_vo_velocity"):
+        assert alone[sol]["rmse_m"]["h"] == pytest.approx(first[sol]["rmse_m"]["h"], rel=1e-9, abs=1e-9), sol
+
+
+def test_a_poor_camera_does_not_pull_the_fusion_below_gnss_imu(tmp_path):
+    """The worse-camera scenario (soft optics, blur, twice the depth noise, dropped frames:
+    `Lighting.poor_camera`) through the demo's pipeline: the VO loses track and is no better
+    than GNSS/IMU, and the fused result must stay within 5 % of GNSS/IMU. Measured on one lap,
+    seeds 1-4: fused / GNSS/IMU = 0.92, 0.99, 0.73, 0.83 (before re-alignment to the
+    integrated navigation after a loss, three full-length runs were 40 %, -14 % and 18 % worse)."""
+    from givnav.pipeline.demo import simulate_and_process
+
+    r = simulate_and_process(("Poor", "poor-camera", 1, str(tmp_path), 0.97, False, 1.0))
+    assert r["vo"]["tracked"] < r["vo"]["frames"]  # the camera does lose track
+    assert r["fused"]["rmse_m"]["h"] <= 1.05 * r["gnss_imu"]["rmse_m"]["h"], (r["fused"]["rmse_m"], r["gnss_imu"]["rmse_m"])
+
+
+def test_fused_beats_gnss_imu_on_full_walks_through_the_pipeline(tmp_path):
+    """The paper's claim (Table 3), through the demo's own pipeline on two of its full-length
+    runs (First: open court, seed 1; Fourth: obstructed court, seed 4), both at once on two
+    processes. Measured: fused 1.52 vs GNSS/IMU 2.02 m, and 3.31 vs 3.44 m."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from givnav.pipeline.demo import simulate_and_process
+
+    jobs = [("First", "open", 1, str(tmp_path), 0.97, False, None), ("Fourth", "obstructed", 4, str(tmp_path), 0.97, False, None)]
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        recs = list(pool.map(simulate_and_process, jobs))
+    for r in recs:
+        assert r["fused"]["rmse_m"]["h"] < r["gnss_imu"]["rmse_m"]["h"] < r["spp"]["rmse_m"]["h"], (r["name"], r["fused"]["rmse_m"], r["gnss_imu"]["rmse_m"])

@@ -17,10 +17,10 @@ pub struct PyVisualConfig {
 impl PyVisualConfig {
     #[new]
     #[pyo3(signature = (*, q_vel_psd_m2_s3=0.0, init_vel_std_mps=1e-3, nav_sigma_h_m=3.0, nav_sigma_v_m=9.0, nav_tau_s=30.0,
-        white_std_m=0.3, adaptive=true, fading_b=0.97, r_floor_m2=1e-4, gate_chi2=0.0, smooth=false))]
+        white_std_m=0.3, adaptive=true, fading_b=0.97, r_floor_m2=1e-4, gate_chi2=0.0, smooth=false, vo_var_scale=1.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(q_vel_psd_m2_s3: f64, init_vel_std_mps: f64, nav_sigma_h_m: f64, nav_sigma_v_m: f64, nav_tau_s: f64, white_std_m: f64,
-           adaptive: bool, fading_b: f64, r_floor_m2: f64, gate_chi2: f64, smooth: bool) -> PyResult<Self> {
+           adaptive: bool, fading_b: f64, r_floor_m2: f64, gate_chi2: f64, smooth: bool, vo_var_scale: f64) -> PyResult<Self> {
         let inner = VisualConfig {
             q_vel_psd: q_vel_psd_m2_s3,
             init_vel_std: init_vel_std_mps,
@@ -33,6 +33,7 @@ impl PyVisualConfig {
             r_floor: r_floor_m2,
             gate_chi2,
             smooth,
+            vo_var_scale,
         };
         inner.validate().map_err(to_py)?;
         Ok(PyVisualConfig { inner })
@@ -80,17 +81,19 @@ fn visual_run<'py>(py: Python<'py>, rows: PyReadonlyArray2<'py, f64>, config: &P
     })
 }
 
-/// Maximum-likelihood (sigma_h [m], tau [s], white std [m]) of the navigation-error model over
-/// the grids, the filter run for each candidate across cores; returns (sigma_h, tau, white,
-/// -2 log L, table (C,4) of every candidate).
+/// Maximum-likelihood (sigma_h [m], tau [s], white std [m]) of the navigation-error model and
+/// the scale of the VO's variance over the grids, the filter run for each candidate across
+/// cores; returns (sigma_h, tau, white, VO variance scale, -2 log L, table (C,5) of every
+/// candidate).
 #[pyfunction]
+#[pyo3(signature = (rows, config, sigmas_m, taus_s, whites_m, vo_var_scales=vec![1.0]))]
 fn visual_fit<'py>(py: Python<'py>, rows: PyReadonlyArray2<'py, f64>, config: &PyVisualConfig, sigmas_m: Vec<f64>, taus_s: Vec<f64>,
-                   whites_m: Vec<f64>) -> PyResult<(f64, f64, f64, f64, Bound<'py, PyArray2<f64>>)> {
+                   whites_m: Vec<f64>, vo_var_scales: Vec<f64>) -> PyResult<(f64, f64, f64, f64, f64, Bound<'py, PyArray2<f64>>)> {
     let r = flat("rows", &rows, visual::IN_COLS)?;
     let cfg = &config.inner;
-    let f = guarded(py, "visual_fit", || visual::fit(cfg, r, &sigmas_m, &taus_s, &whites_m))?;
+    let f = guarded(py, "visual_fit", || visual::fit(cfg, r, &sigmas_m, &taus_s, &whites_m, &vo_var_scales))?;
     let table: Vec<f64> = f.table.iter().flatten().copied().collect();
-    Ok((f.nav_sigma_h, f.nav_tau, f.white_std, f.neg2_log_likelihood, to_2d(py, table, 4)))
+    Ok((f.nav_sigma_h, f.nav_tau, f.white_std, f.vo_var_scale, f.neg2_log_likelihood, to_2d(py, table, 5)))
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

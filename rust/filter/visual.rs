@@ -45,12 +45,15 @@ pub struct VisualConfig {
     pub gate_chi2: f64,
     /// follow the forward filter by a Rauch-Tung-Striebel backward pass
     pub smooth: bool,
+    /// the VO's variance increments are multiplied by this (1: as the VO reports them)
+    pub vo_var_scale: f64,
 }
 
 impl VisualConfig {
     pub fn validate(&self) -> CoreResult<()> {
         for (name, v) in [("q_vel_psd", self.q_vel_psd), ("init_vel_std", self.init_vel_std), ("nav_sigma_h", self.nav_sigma_h),
-                          ("nav_sigma_v", self.nav_sigma_v), ("white_std", self.white_std), ("r_floor", self.r_floor)] {
+                          ("nav_sigma_v", self.nav_sigma_v), ("white_std", self.white_std), ("r_floor", self.r_floor),
+                          ("vo_var_scale", self.vo_var_scale)] {
             if !(v.is_finite() && v >= 0.0) {
                 return config_err(format!("visual filter: {name} must be finite and >= 0, got {v}"));
             }
@@ -121,7 +124,7 @@ fn transition(dt: f64, cfg: &VisualConfig, vo_inc: &Vector3<f64>) -> (MX, MX) {
         f[(i, i + 3)] = dt;
         f[(i + 6, i + 6)] = a;
         // constant-velocity error driven by white acceleration, plus the VO's own random walk
-        q[(i, i)] = qv * dt.powi(3) / 3.0 + vo_inc[i];
+        q[(i, i)] = qv * dt.powi(3) / 3.0 + cfg.vo_var_scale * vo_inc[i];
         q[(i, i + 3)] = qv * dt * dt / 2.0;
         q[(i + 3, i)] = qv * dt * dt / 2.0;
         q[(i + 3, i + 3)] = qv * dt;
@@ -328,60 +331,66 @@ fn push(out: &mut VisualOutput, x: &VX, p: &MX, vis: Vector3<f64>, nav: Vector3<
     out.r_diag.extend_from_slice(r.as_slice());
 }
 
-/// The result of a likelihood fit of the navigation-error model.
+/// The result of a likelihood fit of the navigation-error model and the VO's variance scale.
 #[derive(Clone, Debug)]
 pub struct FitResult {
     pub nav_sigma_h: f64,
     pub nav_tau: f64,
     pub white_std: f64,
+    pub vo_var_scale: f64,
     pub neg2_log_likelihood: f64,
-    /// every candidate tried: (sigma_h, tau, white, -2 log L)
-    pub table: Vec<[f64; 4]>,
+    /// every candidate tried: (sigma_h, tau, white, VO variance scale, -2 log L)
+    pub table: Vec<[f64; 5]>,
 }
 
 /// Maximum-likelihood choice of the navigation's correlated error (sigma_h, tau; the vertical
-/// sigma keeps its ratio to the horizontal) and the white noise, over the given grids: the
-/// filter is run for every candidate (across cores) and the innovations scored.
-pub fn fit(cfg: &VisualConfig, rows: &[f64], sigmas: &[f64], taus: &[f64], whites: &[f64]) -> CoreResult<FitResult> {
+/// sigma keeps its ratio to the horizontal), the white noise and the scale of the VO's own
+/// variance (a VO whose covariance is too optimistic -- unmodelled scale or heading drift --
+/// is caught here rather than trusted), over the given grids: the filter is run for every
+/// candidate (across cores) and the innovations scored.
+pub fn fit(cfg: &VisualConfig, rows: &[f64], sigmas: &[f64], taus: &[f64], whites: &[f64], vo_scales: &[f64]) -> CoreResult<FitResult> {
     cfg.validate()?;
     check(rows)?;
-    if sigmas.is_empty() || taus.is_empty() || whites.is_empty() {
+    if sigmas.is_empty() || taus.is_empty() || whites.is_empty() || vo_scales.is_empty() {
         return config_err("visual fit: every grid needs at least one value");
     }
-    if sigmas.iter().chain(taus).chain(whites).any(|v| !(v.is_finite() && *v > 0.0)) {
+    if sigmas.iter().chain(taus).chain(whites).chain(vo_scales).any(|v| !(v.is_finite() && *v > 0.0)) {
         return config_err("visual fit: grid values must be finite and > 0");
     }
     let ratio = if cfg.nav_sigma_h > 0.0 { cfg.nav_sigma_v / cfg.nav_sigma_h } else { 3.0 };
-    let mut cands = Vec::with_capacity(sigmas.len() * taus.len() * whites.len());
+    let mut cands = Vec::with_capacity(sigmas.len() * taus.len() * whites.len() * vo_scales.len());
     for &s in sigmas {
         for &t in taus {
             for &w in whites {
-                cands.push((s, t, w));
+                for &k in vo_scales {
+                    cands.push((s, t, w, k));
+                }
             }
         }
     }
     use rayon::prelude::*;
-    let table: Vec<[f64; 4]> = crate::parallel::on_local_pool(None, || {
+    let table: Vec<[f64; 5]> = crate::parallel::on_local_pool(None, || {
         cands
             .par_iter()
-            .map(|&(s, t, w)| {
+            .map(|&(s, t, w, k)| {
                 let mut c = cfg.clone();
                 c.nav_sigma_h = s;
                 c.nav_sigma_v = s * ratio;
                 c.nav_tau = t;
                 c.white_std = w;
+                c.vo_var_scale = k;
                 c.smooth = false;
                 c.adaptive = false; // the likelihood of the model itself, not of its adapted R
-                [s, t, w, run_checked(&c, rows).neg2_log_likelihood]
+                [s, t, w, k, run_checked(&c, rows).neg2_log_likelihood]
             })
             .collect()
     })?;
     let best = table
         .iter()
-        .filter(|r| r[3].is_finite())
-        .min_by(|a, b| a[3].total_cmp(&b[3]))
+        .filter(|r| r[4].is_finite())
+        .min_by(|a, b| a[4].total_cmp(&b[4]))
         .ok_or_else(|| CoreError::Numerical("visual fit: no candidate had a finite likelihood".into()))?;
-    Ok(FitResult { nav_sigma_h: best[0], nav_tau: best[1], white_std: best[2], neg2_log_likelihood: best[3], table: table.clone() })
+    Ok(FitResult { nav_sigma_h: best[0], nav_tau: best[1], white_std: best[2], vo_var_scale: best[3], neg2_log_likelihood: best[4], table: table.clone() })
 }
 
 #[cfg(test)]
@@ -401,6 +410,7 @@ mod tests {
             r_floor: 1e-4,
             gate_chi2: 0.0,
             smooth: false,
+            vo_var_scale: 1.0,
         }
     }
 
@@ -471,7 +481,7 @@ mod tests {
     #[test]
     fn the_likelihood_finds_the_correlation_of_the_navigation_error() {
         let (rows, _) = scene(1500, 11);
-        let r = fit(&cfg(), &rows, &[0.5, 1.0, 2.0, 3.0, 5.0, 8.0], &[3.0, 10.0, 30.0, 100.0, 300.0], &[0.1, 0.3, 1.0]).unwrap();
+        let r = fit(&cfg(), &rows, &[0.5, 1.0, 2.0, 3.0, 5.0, 8.0], &[3.0, 10.0, 30.0, 100.0, 300.0], &[0.1, 0.3, 1.0], &[1.0]).unwrap();
         assert!((2.0..=5.0).contains(&r.nav_sigma_h), "{r:?}");
         assert!((10.0..=100.0).contains(&r.nav_tau), "{r:?}");
         assert_eq!(r.table.len(), 6 * 5 * 3);

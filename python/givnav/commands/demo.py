@@ -28,6 +28,10 @@ def configure(p):
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--quick", action="store_true", help="two one-lap walks (open, obstructed) instead of six")
+    p.add_argument("--seed-offset", type=int, default=0,
+                   help="add this to every run's seed: the same scenarios on other draws (6: seeds 7-12, the check "
+                        "on seeds nothing was chosen on)")
+    p.add_argument("--smoothed", action="store_true", help="also write the RTS-smoothed fusion (post-processing) of each run")
 
 
 def run(args) -> int:
@@ -43,7 +47,8 @@ def run(args) -> int:
     print("stages: RINEX -> SPP -> adaptive GNSS/IMU filter (eq. 7-11) -> ORB VO on the frames -> alignment "
           "-> visual AKF (eq. 12-13) -> eq. (14) vs truth\n")
     t_start = time.perf_counter()
-    jobs = [(name, key, seed, str(out), args.fading_b, not args.no_plots, laps) for name, key, seed in runs_def]
+    jobs = [(name, key, seed + args.seed_offset, str(out), args.fading_b, not args.no_plots, laps, args.smoothed)
+            for name, key, seed in runs_def]
     recs = {}
     if workers == 1:
         for i, j in enumerate(jobs):

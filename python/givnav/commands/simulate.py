@@ -1,4 +1,4 @@
-"""`givnav simulate --scenario {open,obstructed,field-open,field-obstructed,drive} --seed N -o DIR`:
+"""`givnav simulate --scenario {open,obstructed,field-open,field-obstructed,poor-camera,drive} --seed N -o DIR`:
 a simulated data set in the formats the real readers take.
 
 Walks (the paper's experiment): obs.rnx + nav.rnx (RINEX 3.04, G+E+C raw phone measurements),
@@ -9,7 +9,6 @@ drive: a 1 h car drive with a tactical IMU and RTK fixes in KF-GINS files (`givn
 from __future__ import annotations
 
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 from givnav.errors import ConfigError
@@ -17,8 +16,10 @@ from givnav.progress import Progress
 
 
 def configure(p):
-    p.add_argument("--scenario", default="open", choices=["open", "obstructed", "field-open", "field-obstructed", "drive"],
-                   help="open / obstructed: basketball-court walks; field-*: football field; drive: KF-GINS car drive")
+    p.add_argument("--scenario", default="open",
+                   choices=["open", "obstructed", "field-open", "field-obstructed", "poor-camera", "drive"],
+                   help="open / obstructed: basketball-court walks; field-*: football field; poor-camera: the open court "
+                        "with a camera as poor as the paper's; drive: KF-GINS car drive")
     p.add_argument("--seed", type=int, default=1, help="random seed (runs with different seeds see different skies)")
     p.add_argument("-o", "--output", required=True, help="output folder")
     p.add_argument("--laps", type=float, default=None, help="laps of the ground (default: 3 court / 1 field)")
@@ -42,9 +43,7 @@ def run(args) -> int:
 
     s = sc.SCENARIOS[args.scenario]()
     if args.laps is not None:
-        if args.laps <= 0:
-            raise ConfigError(f"--laps must be > 0, got {args.laps}")
-        s = replace(s, path=replace(s.path, laps=args.laps, stops=s.path.stops if args.laps >= 1 else ()))
+        s = sc.with_laps(s, args.laps)
     d = sc.build(s, seed=args.seed)
     prog = Progress("writing RGB-D frames", stream=sys.stderr, enabled=not args.quiet)
     toml = sc.write(d, out, frames=not args.no_frames, progress=prog)

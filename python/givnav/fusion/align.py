@@ -38,6 +38,9 @@ class VoAlignment:
     #: the reference's error model from the residuals: white std, Gauss-Markov std [m], tau [s]
     residual_model: tuple | None = None
     window: str = "segment"
+    #: "first": fitted to the main reference; "realign": a later segment fitted to the
+    #: re-alignment reference
+    reference: str = "first"
 
     @property
     def rms_m(self) -> dict:
@@ -199,27 +202,42 @@ def align_sliding(vo: Trajectory, ref: Trajectory, window_s: float, mode: str = 
     return Trajectory(vo.t, pos, Frame.enu(ref_llh), extra=extra, name=vo.name + "_enu")
 
 
-def align_segments(vo: Trajectory, ref: Trajectory, mode: str = "se3", min_fixes: int = 10, **kw):
+def skipped_summary(skipped: dict, show: int = 3) -> str:
+    """The reasons segments were not aligned, the first `show` of them and a count of the rest."""
+    items = [f"segment {k}: {v}" for k, v in skipped.items()]
+    more = f"; and {len(items) - show} more" if len(items) > show else ""
+    return "; ".join(items[:show]) + more
+
+
+def align_segments(vo: Trajectory, ref: Trajectory, mode: str = "se3", min_fixes: int = 10,
+                   realign_ref: Trajectory | None = None, **kw):
     """Aligns each VO segment (``vo.extra['segment']``: pieces between tracking losses, each
-    in its own start frame) on its own. Returns (ENU trajectory of the segments that could be
-    aligned, {segment: VoAlignment}, {segment: reason it was skipped})."""
+    in its own start frame) on its own. The first segment that can be aligned is fitted to
+    ``ref``; later ones (re-initialisations after a loss) to ``realign_ref`` when given --
+    short pieces fitted to noisy fixes would take the fixes' slowly varying error and a poor
+    yaw from them, where a smooth integrated solution holds over such spans. Returns (ENU
+    trajectory of the segments that could be aligned, {segment: VoAlignment}, {segment:
+    reason it was skipped})."""
     seg = np.asarray(vo.extra.get("segment", np.zeros(len(vo))), float)
     parts, fits, skipped = [], {}, {}
     ref_llh = kw.pop("ref_llh", None) or tuple(ref.to_llh().pos[0])
     for s in np.unique(seg):
         piece = vo.select(seg == s)
+        target = realign_ref if (fits and realign_ref is not None) else ref
         try:
-            al = align_vo(piece, ref, mode=mode, ref_llh=ref_llh, **kw)
+            al = align_vo(piece, target, mode=mode, ref_llh=ref_llh, **kw)
         except DataError as e:
             skipped[int(s)] = str(e)
             continue
         if int(al.used.sum()) < min_fixes:
             skipped[int(s)] = f"only {int(al.used.sum())} fixes overlap (need {min_fixes})"
             continue
+        al.reference = "realign" if target is not ref else "first"
         fits[int(s)] = al
         parts.append(al.apply(piece))
     if not parts:
-        raise DataError("align: no VO segment overlaps enough reference fixes: " + "; ".join(f"segment {k}: {v}" for k, v in skipped.items()))
+        raise DataError(f"align: none of the {len(skipped)} VO segment(s) overlaps enough reference fixes: "
+                        + skipped_summary(skipped))
     t = np.concatenate([p.t for p in parts])
     order = np.argsort(t, kind="stable")
     pos = np.vstack([p.pos for p in parts])[order]

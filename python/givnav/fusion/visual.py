@@ -24,8 +24,13 @@ class VisualFusionConfig:
     #: says [m^2/s^3] (0: the covariance alone)
     q_vel_psd_m2_s3: float = 0.0
     init_vel_std_mps: float = 1e-3
-    #: the VO's covariance increments are multiplied by this (1: as the VO reports them)
-    vo_cov_scale: float = 1.0
+    #: the VO's covariance increments are multiplied by this (1: as the VO reports them);
+    #: None: chosen by maximum likelihood over `fit_vo_cov_scale` with the navigation model
+    #: (a VO whose covariance is optimistic -- scale or heading drift it does not model --
+    #: is then trusted as little as its innovations say). The grid starts at 1: a covariance
+    #: from the normal equations is a Cramer-Rao bound, the VO is never better than it says
+    vo_cov_scale: float | None = None
+    fit_vo_cov_scale: tuple = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0)
     #: VO without a covariance (an ORB-SLAM2 file): its position error walks by this much per
     #: sqrt(metre) travelled -- 0.1 is 1 m after 100 m, the 1 % drift ORB-SLAM2-class RGB-D VO
     #: shows on the TUM benchmark
@@ -56,9 +61,9 @@ class VisualFusionConfig:
     max_gap_s: float = 2.0
 
     def to_core(self, nav_sigma_h_m: float | None = None, nav_tau_s: float | None = None,
-                white_std_m: float | None = None) -> "_core.VisualCoreConfig":
-        """The typed SI configuration the Rust filter runs with (the navigation error model as
-        given here, else as fitted)."""
+                white_std_m: float | None = None, vo_cov_scale: float | None = None) -> "_core.VisualCoreConfig":
+        """The typed SI configuration the Rust filter runs with (the navigation error model and
+        the VO variance scale as given here, else as fitted)."""
         sig = float(nav_sigma_h_m if nav_sigma_h_m is not None else (self.nav_sigma_h_m or 3.0))
         return _core.VisualCoreConfig(
             q_vel_psd_m2_s3=float(self.q_vel_psd_m2_s3), init_vel_std_mps=float(self.init_vel_std_mps),
@@ -67,6 +72,7 @@ class VisualFusionConfig:
             white_std_m=float(white_std_m if white_std_m is not None else (self.white_std_m or 0.3)),
             adaptive=bool(self.adaptive), fading_b=float(self.fading_b), r_floor_m2=float(self.r_floor_m2),
             gate_chi2=float(self.gate_chi2), smooth=bool(self.smooth),
+            vo_var_scale=float(vo_cov_scale if vo_cov_scale is not None else (self.vo_cov_scale or 1.0)),
         )
 
     @classmethod
@@ -101,7 +107,8 @@ class FusionResult:
         how = "fitted" if m.get("fitted") else "given"
         return (f"{n} epochs: {a} fused, {r} gated out, {v} without VO (navigation kept); "
                 f"{self.resets} VO segment reset(s), {self.fallbacks} adaptive-R fallback(s); navigation error ({how}) "
-                f"{m.get('sigma_h_m', float('nan')):.2f} m over {m.get('tau_s', float('nan')):.0f} s + white {m.get('white_m', float('nan')):.2f} m")
+                f"{m.get('sigma_h_m', float('nan')):.2f} m over {m.get('tau_s', float('nan')):.0f} s + white {m.get('white_m', float('nan')):.2f} m"
+                f", VO variance x{m.get('vo_cov_scale', float('nan')):g}")
 
 
 def _vo_variance(vo_enu: Trajectory, t: np.ndarray, cfg: VisualFusionConfig) -> np.ndarray:
@@ -109,7 +116,7 @@ def _vo_variance(vo_enu: Trajectory, t: np.ndarray, cfg: VisualFusionConfig) -> 
     start, ENU [m^2]: from its covariance, or from the distance travelled where it has none."""
     seg = np.asarray(vo_enu.extra.get("segment", np.zeros(len(vo_enu))), float)
     if vo_enu.cov is not None and np.isfinite(vo_enu.cov).all():
-        var = np.diagonal(vo_enu.cov, axis1=1, axis2=2).copy() * cfg.vo_cov_scale
+        var = np.diagonal(vo_enu.cov, axis1=1, axis2=2).copy()
     else:
         step = np.r_[0.0, np.linalg.norm(np.diff(vo_enu.pos, axis=0), axis=1)]
         step[np.r_[True, np.diff(seg) != 0]] = 0.0
@@ -157,24 +164,24 @@ def fuse(nav: Trajectory, vo_enu: Trajectory, config: VisualFusionConfig | None 
     check_overlap(nav, vo_enu, "integrated navigation and VO")
     ref = tuple(ref_llh) if ref_llh is not None else vo_enu.frame.ref_llh
     rows, n_enu = fusion_rows(nav, vo_enu, cfg, ref)
-    sig, tau, white = cfg.nav_sigma_h_m, cfg.nav_tau_s, cfg.white_std_m
-    fitted = sig is None or tau is None or white is None
+    sig, tau, white, k = cfg.nav_sigma_h_m, cfg.nav_tau_s, cfg.white_std_m, cfg.vo_cov_scale
+    fitted = sig is None or tau is None or white is None or k is None
     if fitted:
         has = rows[:, 2] > 0
         span = float(rows[has, 0][-1] - rows[has, 0][0]) if has.sum() > 1 else 0.0
         taus = [float(v) for v in cfg.fit_tau_s if v <= span] or [float(min(cfg.fit_tau_s))]
-        f_sig, f_tau, f_white, _, _ = _core.visual_fit(
-            rows, cfg.to_core(), [float(v) for v in ([sig] if sig is not None else cfg.fit_sigma_m)],
-            [float(tau)] if tau is not None else taus,
-            [float(v) for v in ([white] if white is not None else cfg.fit_white_m)])
-        sig, tau, white = f_sig, f_tau, f_white
-    out = _core.visual_run(rows, cfg.to_core(sig, tau, white))
+        grid = lambda given, default: [float(given)] if given is not None else [float(v) for v in default]
+        sig, tau, white, k, _, _ = _core.visual_fit(
+            rows, cfg.to_core(), grid(sig, cfg.fit_sigma_m), [float(tau)] if tau is not None else taus,
+            grid(white, cfg.fit_white_m), grid(k, cfg.fit_vo_cov_scale))
+    out = _core.visual_run(rows, cfg.to_core(sig, tau, white, k))
     std = out.std[:, :3]
     cov = np.zeros((len(n_enu), 3, 3))
-    for k in range(3):
-        cov[:, k, k] = std[:, k] ** 2
+    for ax in range(3):
+        cov[:, ax, ax] = std[:, ax] ** 2
     fused = Trajectory(n_enu.t, out.fused, Frame.enu(ref), cov=cov, extra={"flag": out.flag.astype(float)}, name="fused")
-    model = {"sigma_h_m": float(sig), "tau_s": float(tau), "white_m": float(white), "fitted": bool(fitted)}
+    model = {"sigma_h_m": float(sig), "tau_s": float(tau), "white_m": float(white), "vo_cov_scale": float(k),
+             "fitted": bool(fitted)}
     return FusionResult(fused, out.flag, out.state[:, :3], out.nis, out.r_diag, out.fallbacks, out.resets, model, std)
 
 

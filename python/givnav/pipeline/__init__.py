@@ -156,7 +156,7 @@ def run_chain(cfg, base=None, out_dir=None, progress=silent, plots: bool | None 
             if imu is None or spp is None:
                 res.skipped["fused_vo_velocity"] = "needs the IMU and GNSS streams"
             else:
-                _vo_velocity(rc, imu, spp, nav, vo, res)
+                stages.run_vo_velocity(f, rc.gins, rc.gnss.default_std_m, imu, spp, nav, vo, res.notes, res.trajectories)
     res.seconds["fusion"] = clock() - t0
 
     stage("evaluation, report and plots")
@@ -165,23 +165,6 @@ def run_chain(cfg, base=None, out_dir=None, progress=silent, plots: bool | None 
     write_outputs(res, truth, meta.plots if plots is None else plots, res.provenance)
     stage.done()
     return res
-
-
-def _vo_velocity(rc, imu, spp, nav, vo, res):
-    from givnav import gins
-    from givnav.fixes import GnssFixes
-    from givnav.fusion import align_segments, vo_velocity_updates
-
-    vo_enu = res.trajectories.get("vo")
-    if vo_enu is None:
-        vo_enu, _, _ = align_segments(vo, spp if rc.fusion.align_reference == "spp" else nav, mode=rc.fusion.align,
-                                      ref_llh=tuple(nav.to_llh().pos[0]), weighted=rc.fusion.align_weighted)
-    extra = vo_velocity_updates(vo_enu)
-    vres = gins.run(imu, GnssFixes.from_trajectory(spp, default_std_m=tuple(rc.gnss.default_std_m)), rc.gins, velocity_updates=extra)
-    tr = vres.trajectory(at=spp.t)
-    tr.name = "fused_vo_velocity"
-    res.trajectories["fused_vo_velocity"] = tr
-    res.notes.append(f"GNSS/IMU + VO velocity ({len(extra)} updates): {vres.summary()}")
 
 
 def _truth(t):

@@ -95,6 +95,9 @@ class FusionSection:
     #: their covariance, the whole segment or a sliding window [s]
     align: str = "se3"
     align_reference: str = "spp"
+    #: segments after a VO tracking loss: aligned to the integrated navigation (default) or to
+    #: the same reference as the first
+    realign_reference: str = "integrated"
     align_weighted: bool = True
     align_window_s: float | None = None
     #: also write the RTS-smoothed fusion (post-processing) beside the causal one
@@ -251,8 +254,9 @@ def parse(table: dict, base, source=None) -> RunConfig:
     fusion = _dataclass_from(FusionSection, "fusion", f, filter=filt)
     if fusion.mode not in ("akf", "vo_velocity", "both"):
         raise ConfigError(f"[fusion] mode: {fusion.mode!r} is not 'akf', 'vo_velocity' or 'both'")
-    if fusion.align_reference not in ("spp", "integrated"):
-        raise ConfigError(f"[fusion] align_reference: {fusion.align_reference!r} is not 'spp' or 'integrated'")
+    for key in ("align_reference", "realign_reference"):
+        if getattr(fusion, key) not in ("spp", "integrated"):
+            raise ConfigError(f"[fusion] {key}: {getattr(fusion, key)!r} is not 'spp' or 'integrated'")
     if fusion.align not in ("se3", "sim3", "yaw"):
         raise ConfigError(f"[fusion] align: {fusion.align!r} is not 'se3', 'sim3' or 'yaw'")
 

@@ -6,7 +6,6 @@ take minutes, not the time of writing and decoding every frame."""
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 from pathlib import Path
 
 #: the paper's Table 3 averages [m]
@@ -25,7 +24,7 @@ def simulate_and_process(args) -> dict:
     t0 = time.perf_counter()
     s = sc.SCENARIOS[key]()
     if laps is not None:
-        s = replace(s, path=replace(s.path, laps=laps, stops=s.path.stops[:1]))
+        s = sc.with_laps(s, laps)
     sim = sc.build(s, seed=seed)
     run_dir = Path(out) / name.lower()
     toml = sc.write(sim, run_dir, frames=False, name=name, fading_b=fading_b, smoothed=smoothed)
@@ -35,7 +34,7 @@ def simulate_and_process(args) -> dict:
     rec["scenario"] = sim.scenario.name
     rec["seed"] = seed
     vo_note = next((n for n in res.notes if n.startswith("VO: ")), "")
-    rec["vo"] = {"frames": len(sim.camera), "tracked": res.vo_poses, "dropped": sim.camera.n_dropped, "summary": vo_note[4:]}
+    rec["vo"] = {**rec.get("vo", {}), "frames": len(sim.camera), "tracked": res.vo_poses, "dropped": sim.camera.n_dropped, "summary": vo_note[4:]}
     rec["gnss"] = {"nlos_observations": int(sim.raw.n_nlos), "blocked_observations": int(sim.raw.n_blocked)}
     rec["seconds"] = {"simulate+write": round(t_sim, 2), **{k: round(v, 2) for k, v in res.seconds.items()},
                       "total": round(time.perf_counter() - t0, 2)}

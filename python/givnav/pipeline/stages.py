@@ -144,38 +144,88 @@ def run_vo(v, truth, sources: dict, notes: list, progress):
     return vres.trajectory()
 
 
-def run_fusion(f, nav: Trajectory, spp: Trajectory | None, vo: Trajectory, notes: list, results: dict):
-    """The VO aligned to ENU with the satellite positioning (the paper's correction), then the
-    visual AKF (eq. 12-13) against the integrated navigation; the smoothed twin on request.
-    Returns the alignment of the first segment (for the Figure 2 plot)."""
-    from dataclasses import replace
+def align_vo(f, nav: Trajectory, spp: Trajectory | None, vo: Trajectory, notes: list):
+    """The VO in ENU, corrected with the satellite positioning as the paper does (its first
+    segment fitted to the SPP fixes, or to the integrated navigation on request; segments
+    after a tracking loss to `f.realign_reference`). Returns (VO in ENU, first segment's
+    alignment or None); raises DataError when no segment can be aligned."""
+    from givnav.fusion import align_segments
+    from givnav.fusion.align import align_sliding, skipped_summary
 
-    from givnav.fusion import align_segments, fuse
-    from givnav.fusion.align import align_sliding
-
-    ref_src = spp if (f.align_reference == "spp" and spp is not None) else nav
+    pick = lambda which: spp if (which == "spp" and spp is not None) else nav
+    name = lambda tr: "SPP fixes" if tr is spp else "integrated navigation"
+    ref_src = pick(f.align_reference)
     if f.align_reference == "spp" and spp is None:
         notes.append("VO alignment: no SPP fixes; aligned to the integrated navigation")
     ref = tuple(nav.to_llh().pos[0])
     if f.align_window_s:
         vo_enu = align_sliding(vo, ref_src, f.align_window_s, mode=f.align, ref_llh=ref, weighted=f.align_weighted)
-        fits = {}
-        notes.append(f"VO alignment: {f.align} in sliding windows of {f.align_window_s:g} s to the "
-                     f"{'SPP fixes' if ref_src is spp else 'integrated navigation'}")
-    else:
-        vo_enu, fits, skipped = align_segments(vo, ref_src, mode=f.align, ref_llh=ref, weighted=f.align_weighted)
-        for s, why in skipped.items():
-            notes.append(f"VO segment {s} not aligned: {why}")
-        for s, al in fits.items():
-            notes.append(f"VO alignment (segment {s}, to the {'SPP fixes' if ref_src is spp else 'integrated navigation'}): "
-                         f"{al.summary()}")
+        notes.append(f"VO alignment: {f.align} in sliding windows of {f.align_window_s:g} s to the {name(ref_src)}")
+        return vo_enu, None
+    re_src = pick(f.realign_reference)
+    vo_enu, fits, skipped = align_segments(vo, ref_src, mode=f.align, ref_llh=ref, weighted=f.align_weighted,
+                                           realign_ref=re_src)
+    if skipped:
+        notes.append(f"{len(skipped)} VO segment(s) of {len(skipped) + len(fits)} not aligned: {skipped_summary(skipped)}")
+    for s, al in fits.items():
+        notes.append(f"VO alignment (segment {s}, to the {name(ref_src if al.reference == 'first' else re_src)}): "
+                     f"{al.summary()}")
+    return vo_enu, (next(iter(fits.values())) if fits else None)
+
+
+def run_fusion(f, nav: Trajectory, spp: Trajectory | None, vo: Trajectory, notes: list, results: dict):
+    """The VO aligned to ENU (`align_vo`), then the visual AKF (eq. 12-13) against the
+    integrated navigation; the smoothed twin on request. Returns the alignment of the first
+    segment (for the Figure 2 plot)."""
+    from dataclasses import replace
+
+    from givnav.fusion import fuse
+
+    ref = tuple(nav.to_llh().pos[0])
+    try:
+        vo_enu, first = align_vo(f, nav, spp, vo, notes)
+    except DataError as e:
+        # no VO piece long enough to correct: the fused solution is the navigation itself
+        # (what the visual filter gives at epochs without VO), never a failed run
+        notes.append(f"WARNING: VO not used, the fused solution is the integrated navigation: {e}")
+        fused = nav.to_enu(ref)
+        fused.name = "fused"
+        results["fused"] = fused
+        if f.smoothed:
+            results["fused_smoothed"] = Trajectory(fused.t, fused.pos.copy(), fused.frame, cov=fused.cov, name="fused_smoothed")
+        return None
     results["vo"] = vo_enu
     fr = fuse(nav, vo_enu, f.filter, ref_llh=ref)
     notes.append(f"visual AKF: {fr.summary()}")
     results["fused"] = fr.fused
     if f.smoothed and not f.filter.smooth:
-        fs = fuse(nav, vo_enu, replace(f.filter, smooth=True, nav_sigma_h_m=fr.nav_model["sigma_h_m"],
-                                       nav_tau_s=fr.nav_model["tau_s"], white_std_m=fr.nav_model["white_m"]), ref_llh=ref)
+        m = fr.nav_model
+        fs = fuse(nav, vo_enu, replace(f.filter, smooth=True, nav_sigma_h_m=m["sigma_h_m"], nav_tau_s=m["tau_s"],
+                                       white_std_m=m["white_m"], vo_cov_scale=m["vo_cov_scale"]), ref_llh=ref)
         fs.fused.name = "fused_smoothed"
         results["fused_smoothed"] = fs.fused
-    return next(iter(fits.values())) if fits else None
+    return first
+
+
+def run_vo_velocity(f, gins_cfg, default_std_m, imu, spp: Trajectory, nav: Trajectory, vo: Trajectory, notes: list,
+                    results: dict):
+    """The second fusion mode: the aligned VO's displacements between keyframes as velocity
+    updates of the 21-state GNSS/IMU filter (their own R, apart from the GNSS adaptive R)."""
+    from givnav import gins
+    from givnav.fixes import GnssFixes
+    from givnav.fusion import vo_velocity_updates
+
+    vo_enu = results.get("vo")
+    if vo_enu is None:
+        try:
+            vo_enu, _ = align_vo(f, nav, spp, vo, [])
+        except DataError as e:
+            notes.append(f"GNSS/IMU + VO velocity: no VO aligned ({str(e)[:120]}...); the solution is the GNSS/IMU one")
+            results["fused_vo_velocity"] = Trajectory(nav.t, nav.pos.copy(), nav.frame, cov=nav.cov, name="fused_vo_velocity")
+            return
+    extra = vo_velocity_updates(vo_enu)
+    vres = gins.run(imu, GnssFixes.from_trajectory(spp, default_std_m=tuple(default_std_m)), gins_cfg, velocity_updates=extra)
+    tr = vres.trajectory(at=spp.t)
+    tr.name = "fused_vo_velocity"
+    results["fused_vo_velocity"] = tr
+    notes.append(f"GNSS/IMU + VO velocity ({len(extra)} updates): {vres.summary()}")

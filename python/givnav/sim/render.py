@@ -33,6 +33,10 @@ class Lighting:
     noise: float = 2.0  # grey levels
     blur_px: float = 0.0  # Gaussian sigma of motion/defocus blur
     drop_probability: float = 0.0  # frames the camera does not deliver
+    #: scene contrast through the optics (1: the texture as painted; lower: fewer corners)
+    contrast: float = 1.0
+    #: depth noise as a multiple of the Xtion's sigma_z = 1.425e-3 z^2
+    depth_noise_scale: float = 1.0
 
     @staticmethod
     def daylight() -> "Lighting":
@@ -41,6 +45,16 @@ class Lighting:
     @staticmethod
     def dim() -> "Lighting":
         return Lighting(gain=0.45, offset=5.0, noise=4.0, blur_px=1.0, drop_probability=0.03)
+
+    @staticmethod
+    def poor_camera() -> "Lighting":
+        """A camera as poor as the paper's own (Table 1: 1.59 m E / 2.39 m N after correction),
+        in physical terms: a cheap module's soft optics (80 % contrast, 1.2 px blur), 70 %
+        exposure and more sensor noise, twice the Xtion's depth noise (a structured-light
+        module of half the baseline: sigma_z grows as z^2 / baseline) and 8 % of the frames
+        not delivered. Its VO drifts more and loses track; the fusion must not follow it."""
+        return Lighting(gain=0.7, offset=0.0, noise=3.0, blur_px=1.2, drop_probability=0.08, contrast=0.8,
+                        depth_noise_scale=2.0)
 
 
 @lru_cache(maxsize=4)
@@ -109,13 +123,15 @@ class GroundRenderer:
         grey = cv2.remap(self.texture, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP).astype(np.float32)
         # far ground blurs into the texture's mean (the camera cannot resolve texels there)
         grey = np.where(hit.reshape(grey.shape), grey, 205.0)
+        if lighting.contrast != 1.0:
+            grey = 128.0 + lighting.contrast * (grey - 128.0)
         if lighting.blur_px > 0:
             grey = cv2.GaussianBlur(grey, (0, 0), lighting.blur_px)
         grey = grey * lighting.gain + lighting.offset + lighting.noise * self._field(self.noise, rng)
         grey = np.clip(grey, 0, 255).astype(np.uint8)
         z = lam.reshape(cam.height, cam.width)
         ok = hit.reshape(z.shape) & (z >= cam.depth_min_m) & (z <= cam.depth_max_m)
-        z_noisy = z + self._field(self.znoise, rng) * 1.425e-3 * np.where(ok, z, 0.0) ** 2
+        z_noisy = z + self._field(self.znoise, rng) * (1.425e-3 * lighting.depth_noise_scale) * np.where(ok, z, 0.0) ** 2
         ok &= ~self._field(self.drop, rng)  # speckle dropouts
         depth = np.where(ok, np.round(z_noisy * cam.depth_factor), 0).astype(np.uint16)
         return grey, depth

@@ -66,8 +66,24 @@ def _group(s: Scenario, group: str) -> Scenario:
     return replace(s, gnss=GnssErrorModel.obstructed(), lighting=Lighting.dim())
 
 
+def with_laps(s: Scenario, laps: float) -> Scenario:
+    """The scenario walked `laps` times round (its stops kept; below one lap only the first)."""
+    if not laps > 0:
+        from givnav.errors import ConfigError
+
+        raise ConfigError(f"laps must be > 0, got {laps}")
+    return replace(s, path=replace(s.path, laps=float(laps), stops=s.path.stops if laps >= 1 else s.path.stops[:1]))
+
+
+def poor_camera() -> Scenario:
+    """The open court walked with a poor camera (`Lighting.poor_camera`): the VO is then worse
+    than the GNSS/IMU solution, and the fusion must not follow it."""
+    return replace(court("open"), name="court-poor-camera", lighting=Lighting.poor_camera())
+
+
 SCENARIOS = {"open": lambda: court("open"), "obstructed": lambda: court("obstructed"),
-             "field-open": lambda: field_walk("open"), "field-obstructed": lambda: field_walk("obstructed")}
+             "field-open": lambda: field_walk("open"), "field-obstructed": lambda: field_walk("obstructed"),
+             "poor-camera": poor_camera}
 
 
 @dataclass
