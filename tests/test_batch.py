@@ -71,3 +71,69 @@ def test_batch_on_a_dask_local_cluster(tmp_path):
             recs = run_batch(jobs, dask_address=client)
     assert [r["status"] for r in recs] == ["ok", "ok"]
     assert all("fused" in r["metrics"] for r in recs)
+
+
+def test_a_killed_batch_leaves_no_half_result_and_a_rerun_resumes(tmp_path):
+    """Issue 15: `givnav batch` killed with SIGKILL in the middle of its runs (the whole
+    process group, workers included) leaves every result either whole (metrics.json that
+    parses, the done marker) or absent; rerun, it skips the finished runs and completes the
+    rest. A single worker killed under a live batch takes only its run down for one retry."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    d = tmp_path / "cfg"
+    d.mkdir()
+    (d / "comma.toml").write_text(comma_toml(group="real"))
+    out = tmp_path / "out"
+    args = [sys.executable, "-m", "givnav", "batch", str(d), "-o", str(out), "--workers", "2",
+            "--sweep", "gins.fading_b=0.9,0.93,0.95,0.97,0.98,0.99"]
+    p = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    t0 = time.time()
+    while time.time() - t0 < 120 and not list(out.glob("*/.done")):
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGKILL)
+    p.wait()
+    runs = [r for r in out.iterdir() if r.is_dir() and not r.name.startswith(".")]
+    finished = [r for r in runs if (r / ".done").exists()]
+    assert finished, "the batch was killed before any run finished"
+    assert len(finished) < 6, "the batch finished before it could be killed"
+    for r in runs:
+        m = r / "metrics.json"
+        if m.exists():
+            json.loads(m.read_text())  # whole, never half-written
+        assert (r / ".done").exists() or not (r / "report.md").exists() or m.exists()
+    from givnav.cli import main
+
+    assert main(["batch", str(d), "-o", str(out), "--workers", "2", "--sweep", "gins.fading_b=0.9,0.93,0.95,0.97,0.98,0.99"]) == 0
+    doc = json.loads((out / "batch.json").read_text())
+    status = {r["name"]: r["status"] for r in doc["runs"]}
+    assert len(status) == 6 and all(s == "ok" or s.startswith("skipped") for s in status.values()), status
+    assert sum(s.startswith("skipped") for s in status.values()) == len(finished)
+
+
+def _dies_once(job):
+    """A run_job whose worker kills itself the first time it takes the run named 'b'."""
+    import os
+    import signal
+    from pathlib import Path
+
+    from givnav import batch
+
+    marker = Path(job.out_dir).parent / "died"
+    if job.name == "b" and not marker.exists():
+        marker.write_text("x")
+        os.kill(os.getpid(), signal.SIGKILL)
+    return {"name": job.name, "status": "ok", "params": batch._params(job)}
+
+
+def test_a_worker_killed_under_a_live_batch_costs_one_retry(tmp_path, monkeypatch):
+    from givnav import batch
+
+    monkeypatch.setattr(batch, "run_job", _dies_once)
+    jobs = [batch.Job(n, {}, str(tmp_path), str(tmp_path / n), False) for n in "abcd"]
+    recs = batch.run_batch(jobs, workers=2)
+    assert [r["name"] for r in recs] == list("abcd") and all(r["status"] == "ok" for r in recs)
+    assert (tmp_path / "died").exists()

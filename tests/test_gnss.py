@@ -111,8 +111,11 @@ def test_bad_inputs_name_file_and_line(tmp_path):
     bad = lines[:25] + [lines[25][:20] + "xx.xxxXXX" + lines[25][29:]] + lines[26:]
     p = tmp_path / "bad.05o"
     p.write_text("\n".join(bad) + "\n")
-    with pytest.raises(givnav.FormatError, match=r"bad.05o:26"):
-        read_obs(p)
+    # issue 15: the damaged satellite record is skipped and named, the rest of the file kept
+    with pytest.warns(givnav.DataWarning, match=r"bad.05o:26: G observation .*skipped 1 damaged"):
+        damaged = read_obs(p)
+    whole = read_obs(d / "07590920.05o")
+    assert damaged.n_epochs == whole.n_epochs and len(damaged.blocks["G"].prn) == len(whole.blocks["G"].prn) - 1
     trunc = tmp_path / "trunc.05o"
     trunc.write_text("\n".join(lines[:22]) + "\n")
     with pytest.raises(givnav.FormatError, match="truncated"):

@@ -151,7 +151,10 @@ def test_bad_frames_are_reported_and_the_run_goes_on(tmp_path):
     cv2.imwrite(str(tmp_path / "frame-000020.depth.png"), d8)
     (tmp_path / "frame-000030.color.jpg").unlink()
     (tmp_path / "frame-000030.color.jpg").write_bytes(b"not a jpeg")
-    res = run_vo(open_sequence(tmp_path), SEVEN_SCENES)
+    from givnav import DataWarning
+
+    with pytest.warns(DataWarning, match=r"frame 12: cannot read depth image .*frame-000012\.depth\.png; skipped 3 damaged frame"):
+        res = run_vo(open_sequence(tmp_path), SEVEN_SCENES)
     assert STATE_NAMES[res.state[12]] == "lost" and "cannot read depth" in res.notes[12]
     assert "expected 16-bit" in res.notes[20]
     assert "cannot read colour" in res.notes[30]

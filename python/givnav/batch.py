@@ -137,13 +137,32 @@ def run_batch(jobs: list, workers: int = 1, dask_address=None, progress=silent) 
             progress(k, len(jobs), j.name)
         return out
     from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
 
     out = [None] * len(jobs)
-    with ProcessPoolExecutor(max_workers=workers) as ex:
-        futs = {ex.submit(run_job, j): i for i, j in enumerate(jobs)}
-        for k, f in enumerate(as_completed(futs), 1):
-            out[futs[f]] = f.result()
-            progress(k, len(jobs), out[futs[f]]["name"])
+    deaths = [0] * len(jobs)
+    pending = list(range(len(jobs)))
+    done = 0
+    while pending:
+        # a worker that dies (killed, out of memory) breaks the pool: the runs it took down are
+        # given one more go in a fresh pool; a run that kills its worker twice is recorded failed
+        retry = []
+        with ProcessPoolExecutor(max_workers=workers) as ex:
+            futs = {ex.submit(run_job, jobs[i]): i for i in pending}
+            for f in as_completed(futs):
+                i = futs[f]
+                try:
+                    out[i] = f.result()
+                except BrokenProcessPool:
+                    deaths[i] += 1
+                    if deaths[i] < 2:
+                        retry.append(i)
+                        continue
+                    out[i] = {"name": jobs[i].name, "status": "failed",
+                              "error": "its worker process died twice (killed or out of memory)", "params": _params(jobs[i])}
+                done += 1
+                progress(done, len(jobs), out[i]["name"])
+        pending = sorted(retry)
     return out
 
 

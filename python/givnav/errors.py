@@ -30,6 +30,16 @@ def read_lines(path) -> list:
     return read_bytes(path).decode(errors="replace").splitlines()
 
 
+def read_strict_text(path) -> str:
+    """The UTF-8 text of a configuration file (a BOM dropped), or a :class:`FormatError` that
+    names the line of the first byte that is not text."""
+    raw = read_bytes(path)
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise format_error(path, raw[: e.start].count(b"\n") + 1, f"not UTF-8 text (byte {raw[e.start]:#04x})") from None
+
+
 def format_error(path, line: int | None, what: str) -> FormatError:
     """A :class:`FormatError` naming the file and (1-based) line, for readers to raise."""
     where = f"{path}" if line is None else f"{path}:{line}"

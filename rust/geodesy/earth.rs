@@ -13,6 +13,48 @@ pub const OMEGA_E: f64 = 7.292_115_146_7e-5;
 /// Earth gravitational constant GM [m^3/s^2].
 pub const GM: f64 = 3.986_004_418e14;
 
+/// The Earth quantities of one place, from one sine/cosine and one square root: radii of
+/// curvature, normal gravity, Earth rate; transport rate for any velocity near it.
+#[derive(Clone, Copy, Debug)]
+pub struct LocalEarth {
+    pub sin_lat: f64,
+    pub cos_lat: f64,
+    /// meridian and prime-vertical radii [m]
+    pub rm: f64,
+    pub rn: f64,
+    /// ellipsoidal height [m] and normal gravity there [m/s^2]
+    pub h: f64,
+    pub g: f64,
+}
+
+impl LocalEarth {
+    #[inline]
+    pub fn new(lat: f64, h: f64) -> Self {
+        let (s, c) = lat.sin_cos();
+        let s2 = s * s;
+        let w = 1.0 - WGS84_E2 * s2;
+        let sw = w.sqrt();
+        let rn = WGS84_A / sw;
+        let rm = WGS84_A * (1.0 - WGS84_E2) / (w * sw);
+        let g0 = 9.780_325_3359 * (1.0 + 0.001_931_852_652_41 * s2) / sw;
+        let g = g0 + (-3.087_691_089e-6 + 4.397_731e-9 * s2) * h + 0.721e-12 * h * h;
+        LocalEarth { sin_lat: s, cos_lat: c, rm, rn, h, g }
+    }
+
+    /// Earth rotation in NED [rad/s].
+    #[inline]
+    pub fn earth_rate(&self) -> Vector3<f64> {
+        Vector3::new(OMEGA_E * self.cos_lat, 0.0, -OMEGA_E * self.sin_lat)
+    }
+
+    /// Transport rate of NED [rad/s] for velocity `v` at height `h` (radii of this place).
+    #[inline]
+    pub fn transport_rate(&self, h: f64, v: &Vector3<f64>) -> Vector3<f64> {
+        let rn_h = self.rn + h;
+        Vector3::new(v.y / rn_h, -v.x / (self.rm + h), -v.y * self.sin_lat / (self.cos_lat * rn_h))
+    }
+}
+
 /// Meridian (north-south) radius of curvature M [m] at geodetic latitude `lat` [rad].
 #[inline]
 pub fn meridian_radius(lat: f64) -> f64 {

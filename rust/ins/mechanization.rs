@@ -4,26 +4,28 @@
 
 use super::imu::ImuSample;
 use super::state::NavState;
-use crate::geodesy::earth::{earth_rate_ned, meridian_radius, normal_gravity, prime_vertical_radius, transport_rate_ned};
+use crate::geodesy::earth::{LocalEarth, WGS84_A};
 use crate::rotation::{quat_from_rotvec, skew};
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 
 /// Navigation-frame rates and gravity at the middle of an interval, from the position
-/// extrapolated with v0 (the velocity change inside one IMU interval moves them by < 1e-9).
+/// extrapolated with v0. One evaluation serves the whole step: inside one IMU interval the
+/// latitude moves by ~1e-8 rad, which changes these by < 1e-9 relative.
 struct MidFrame {
+    e: LocalEarth,
     wie: Vector3<f64>,
     wen: Vector3<f64>,
     g: Vector3<f64>,
-    lat: f64,
-    h: f64,
 }
 
 fn mid_frame(state: &NavState, dt: f64) -> MidFrame {
     let (lat0, h0) = (state.llh.x, state.llh.z);
     let v0 = state.v_ned;
-    let lat = lat0 + 0.5 * v0.x * dt / (meridian_radius(lat0) + h0);
+    // the radius only scales a 1e-8 rad extrapolation: the semi-major axis is close enough
+    let lat = lat0 + 0.5 * v0.x * dt / (WGS84_A + h0);
     let h = h0 - 0.5 * v0.z * dt;
-    MidFrame { wie: earth_rate_ned(lat), wen: transport_rate_ned(lat, h, &v0), g: Vector3::new(0.0, 0.0, normal_gravity(lat, h)), lat, h }
+    let e = LocalEarth::new(lat, h);
+    MidFrame { wie: e.earth_rate(), wen: e.transport_rate(h, &v0), g: Vector3::new(0.0, 0.0, e.g), e }
 }
 
 /// Gravity and Coriolis velocity change, the Coriolis term at the predicted mid-interval
@@ -32,21 +34,37 @@ fn mid_frame(state: &NavState, dt: f64) -> MidFrame {
 fn gravity_coriolis(state: &NavState, m: &MidFrame, dv_f_n: &Vector3<f64>, dt: f64) -> Vector3<f64> {
     let v0 = state.v_ned;
     let v_pred = v0 + 0.5 * (dv_f_n + (m.g - (2.0 * m.wie + m.wen).cross(&v0)) * dt);
-    let wen_mid = transport_rate_ned(m.lat, m.h, &v_pred);
+    let wen_mid = m.e.transport_rate(m.e.h, &v_pred);
     (m.g - (2.0 * m.wie + wen_mid).cross(&v_pred)) * dt
+}
+
+/// The unit quaternion of a rotation vector below 0.01 rad (the navigation frame's turn in one
+/// interval, ~1e-6 rad; the body's at ordinary rates): the series to fourth order is exact in
+/// double precision there (the first term left out is theta^6 / 46080 < 3e-17).
+#[inline]
+fn small_rotation(phi: &Vector3<f64>) -> UnitQuaternion<f64> {
+    let t2 = phi.norm_squared();
+    let w = 1.0 - t2 / 8.0 + t2 * t2 / 384.0;
+    let k = 0.5 * (1.0 - t2 / 24.0);
+    UnitQuaternion::new_unchecked(Quaternion::new(w, k * phi.x, k * phi.y, k * phi.z))
+}
+
+#[inline]
+fn rotation(phi: &Vector3<f64>) -> UnitQuaternion<f64> {
+    if phi.norm_squared() < 1e-4 { small_rotation(phi) } else { quat_from_rotvec(phi) }
 }
 
 /// Position by trapezoidal velocity; returns (llh1, rotation of the navigation frame over
 /// the interval, q_nn).
-fn position_and_frame_rotation(state: &NavState, v1: &Vector3<f64>, dt: f64) -> (Vector3<f64>, nalgebra::UnitQuaternion<f64>) {
+fn position_and_frame_rotation(state: &NavState, m: &MidFrame, v1: &Vector3<f64>, dt: f64) -> (Vector3<f64>, UnitQuaternion<f64>) {
     let (lat0, h0) = (state.llh.x, state.llh.z);
     let v_mid = 0.5 * (state.v_ned + v1);
     let h1 = h0 - v_mid.z * dt;
     let h_m = 0.5 * (h0 + h1);
-    let lat1 = lat0 + v_mid.x * dt / (meridian_radius(lat0) + h_m);
-    let lat_m = 0.5 * (lat0 + lat1);
-    let lon1 = state.llh.y + v_mid.y * dt / ((prime_vertical_radius(lat_m) + h_m) * lat_m.cos());
-    let q_nn = quat_from_rotvec(&(-(earth_rate_ned(lat_m) + transport_rate_ned(lat_m, h_m, &v_mid)) * dt));
+    let lat1 = lat0 + v_mid.x * dt / (m.e.rm + h_m);
+    let lon1 = state.llh.y + v_mid.y * dt / ((m.e.rn + h_m) * m.e.cos_lat);
+    let turn = -(m.wie + m.e.transport_rate(h_m, &v_mid)) * dt;
+    let q_nn = rotation(&turn);
     (Vector3::new(lat1, lon1, h1), q_nn)
 }
 
@@ -60,12 +78,13 @@ pub fn step(state: &NavState, prev: &ImuSample, cur: &ImuSample) -> NavState {
     let dv_scul = (prev.dtheta.cross(&cur.dvel) + prev.dvel.cross(&cur.dtheta)) / 12.0;
     let dv_b = cur.dvel + dv_rot + dv_scul;
     let zeta = (m.wie + m.wen) * dt;
-    let dv_f_n = (Matrix3::identity() - 0.5 * skew(&zeta)) * (state.c_nb() * dv_b);
+    let dv_n = state.q_nb * dv_b;
+    let dv_f_n = dv_n - 0.5 * zeta.cross(&dv_n); // (I - 0.5 [zeta x]) C_nb dv_b
     let v1 = state.v_ned + dv_f_n + gravity_coriolis(state, &m, &dv_f_n, dt);
     // --- position, then attitude
-    let (llh1, q_nn) = position_and_frame_rotation(state, &v1, dt);
+    let (llh1, q_nn) = position_and_frame_rotation(state, &m, &v1, dt);
     let coning = prev.dtheta.cross(&cur.dtheta) / 12.0;
-    let q_bb = quat_from_rotvec(&(cur.dtheta + coning));
+    let q_bb = rotation(&(cur.dtheta + coning));
     let mut q1 = q_nn * state.q_nb * q_bb;
     q1.renormalize();
     NavState { llh: llh1, v_ned: v1, q_nb: q1 }
@@ -75,9 +94,9 @@ pub fn step(state: &NavState, prev: &ImuSample, cur: &ImuSample) -> NavState {
 /// velocity `v1` and attitude `q1` exactly, and the state `step` then reaches (its position
 /// is the mechanization's own). `first` marks the log's first interval, where `step` has no
 /// history and uses the interval itself (coning and sculling vanish).
-pub fn invert(state: &NavState, prev: &ImuSample, first: bool, v1: &Vector3<f64>, q1: &nalgebra::UnitQuaternion<f64>, t: f64, dt: f64) -> (ImuSample, NavState) {
+pub fn invert(state: &NavState, prev: &ImuSample, first: bool, v1: &Vector3<f64>, q1: &UnitQuaternion<f64>, t: f64, dt: f64) -> (ImuSample, NavState) {
     let m = mid_frame(state, dt);
-    let (llh1, q_nn) = position_and_frame_rotation(state, v1, dt);
+    let (llh1, q_nn) = position_and_frame_rotation(state, &m, v1, dt);
     // attitude: q1 = q_nn q0 q_bb with q_bb = exp(dtheta + prev x dtheta / 12)
     let q_bb = (q_nn * state.q_nb).inverse() * q1;
     let phi = q_bb.scaled_axis();
@@ -98,7 +117,7 @@ pub fn invert(state: &NavState, prev: &ImuSample, first: bool, v1: &Vector3<f64>
     };
     let dvel = a_v.lu().solve(&rhs).unwrap_or(rhs);
     let cur = ImuSample { t, dt, dtheta, dvel };
-    let mut q = q_nn * state.q_nb * quat_from_rotvec(&(dtheta + if first { Vector3::zeros() } else { prev.dtheta.cross(&dtheta) / 12.0 }));
+    let mut q = q_nn * state.q_nb * rotation(&(dtheta + if first { Vector3::zeros() } else { prev.dtheta.cross(&dtheta) / 12.0 }));
     q.renormalize();
     (cur, NavState { llh: llh1, v_ned: *v1, q_nb: q })
 }
@@ -106,7 +125,7 @@ pub fn invert(state: &NavState, prev: &ImuSample, first: bool, v1: &Vector3<f64>
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geodesy::earth::OMEGA_E;
+    use crate::geodesy::earth::{earth_rate_ned, normal_gravity, OMEGA_E};
 
     /// A stationary IMU must stay put: it senses -g (up) and Earth rotation only.
     #[test]

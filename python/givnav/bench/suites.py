@@ -68,6 +68,13 @@ def gins_suite(quick: bool = False):
         lambda: _core.gins_run(imu, gnss, empty, float(imu[0, 0]), init, cfg, 200),
         peer="numpy reference", peer_fn=ref, repeat=3, peer_repeat=1, peer_n=peer_n,
     )
+    fast = g.with_(cov_interval_s=0.02).to_core()
+    yield measure(
+        "gins.imu_epochs (1 core, 1 Hz output, covariance every 20 ms)", n,
+        lambda: _core.gins_run(imu, gnss, empty, float(imu[0, 0]), init, fast, 200),
+        peer="same, covariance every epoch", peer_fn=lambda: _core.gins_run(imu, gnss, empty, float(imu[0, 0]), init, cfg, 200),
+        repeat=3, peer_repeat=3,
+    )
     yield measure(
         "gins.imu_epochs (1 core, every epoch out)", n,
         lambda: _core.gins_run(imu, gnss, empty, float(imu[0, 0]), init, cfg, 1),

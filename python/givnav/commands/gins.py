@@ -47,6 +47,9 @@ def configure(p):
     p.add_argument("--mounting", type=float, nargs=3, metavar=("ROLL", "PITCH", "YAW"),
                    help="rotation of the IMU axes into the body FRD frame [deg] (x_body = R(roll, pitch, yaw) x_sensor)")
     p.add_argument("--lever", type=float, nargs=3, metavar=("F", "R", "D"), help="GNSS antenna in the body frame [m]")
+    p.add_argument("--repair", choices=("drop", "interpolate"), default="drop",
+                   help="IMU samples with non-finite values: drop them (default) or interpolate them from their "
+                        "neighbours; either way the reader says how many and where")
     p.add_argument("--imu-delay", type=float, default=None,
                    help="seconds added to the IMU time tags (RTKLIB logs: default -0.125, their author's logging delay)")
     p.add_argument("--estimate-time-offset", action="store_true",
@@ -56,6 +59,9 @@ def configure(p):
                    help="rotation of the body frame into the vehicle frame for the NHC [deg] (default 0 0 0)")
     p.add_argument("--no-zupt", action="store_true", help="no zero-velocity / zero-rate updates at standstill")
     p.add_argument("--smooth", action="store_true", help="RTS smoothing after the causal filter (post-processing)")
+    p.add_argument("--cov-interval", type=float, default=None, metavar="S",
+                   help="propagate the covariance once per S seconds with the summed increments (mechanization at "
+                        "every sample): 0.02 is ~2.5x faster at 200 Hz with the same accuracy (default 0: every sample)")
     p.add_argument("--yaw", type=float, default=None, metavar="DEG", help="the initial heading, for a log that never moves")
     p.add_argument("--outages", metavar="SCHEDULE", help="simulate GNSS outages and report the drift of each against the "
                    "withheld fixes (written beside -o as .outages.md): EVERY:LENGTH, START:EVERY:LENGTH [s], or a file of "
@@ -86,6 +92,10 @@ def _config(args) -> GinsConfig:
         d["zupt"] = False
     if args.smooth:
         d["smooth"] = True
+    if args.cov_interval is not None:
+        d["cov_interval_s"] = args.cov_interval
+    if args.yaw is not None:
+        d["yaw_deg"] = args.yaw
     if args.estimate_time_offset:
         d["estimate_time_offset"] = True
     return GinsConfig.from_dict(d)
@@ -126,6 +136,8 @@ def run(args) -> int:
         from givnav.gins.kfgins_run import run_config
 
         overrides = {"smooth": True} if args.smooth else {}
+        if args.cov_interval is not None:
+            overrides["cov_interval_s"] = args.cov_interval
         rep = run_config(args.kfgins, args.output, overrides=overrides)
         print(f"gins: {rep.summary()}", file=sys.stderr)
         for n in rep.notes:
@@ -145,14 +157,9 @@ def run(args) -> int:
     else:
         if not args.gnss:
             raise ConfigError("--gnss is required with --imu")
-        imu = read_imu(args.imu, delay_s=args.imu_delay)
+        imu = read_imu(args.imu, delay_s=args.imu_delay, repair=args.repair)
         fixes = _read_gnss(args.gnss, args.gnss_std)
     alignment = None
-    if args.yaw is not None:
-        from givnav.gins.alignment import align
-
-        body = imu.rotated(cfg.c_body_sensor) if np.any(cfg.mounting_rpy_deg) else imu
-        alignment = align(body, fixes, yaw_rad=float(np.radians(args.yaw)), use_static_start=cfg.static_start)
     at = None if args.every_imu_epoch else fixes.t
     if args.outages:
         from givnav.gins.outages import run_with_outages

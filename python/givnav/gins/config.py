@@ -157,6 +157,9 @@ class GinsConfig:
     #: propagate the covariance once per this interval with the summed increments (0: every
     #: IMU sample); the mechanization always runs at every sample
     cov_interval_s: float = 0.0
+    #: the initial heading [deg] for a log whose GNSS never moves fast enough to give one (a
+    #: static log); None: from the GNSS course once moving
+    yaw_deg: float | None = None
     #: start at the initial standstill (levelling, gyro bias, ZUPT/ZARU there) rather than at
     #: the first motion; the heading is set from the GNSS course once moving
     static_start: bool = True

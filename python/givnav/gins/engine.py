@@ -158,7 +158,8 @@ def _prepare(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None, alignment:
     if cfg.imu_time_offset_s:
         imu = imu.shifted(cfg.imu_time_offset_s)
     body = imu.rotated(cfg.c_body_sensor) if np.any(cfg.mounting_rpy_deg) else imu
-    al = alignment or align(body, gnss, use_static_start=cfg.static_start)
+    yaw = None if cfg.yaw_deg is None else float(np.radians(cfg.yaw_deg))
+    al = alignment or align(body, gnss, use_static_start=cfg.static_start, yaw_rad=yaw)
     notes += al.notes
     run_cfg = _effective_config(cfg, al, notes)
     if al.yaw_std_rad is not None:

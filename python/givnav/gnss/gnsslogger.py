@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from givnav.errors import format_error, read_lines
+from givnav.errors import Damaged, format_error, read_lines
 from givnav.gnss.constants import C_LIGHT
 from givnav.gnss.rinex_obs import ObsBlock, ObsData
 
@@ -62,25 +62,60 @@ def read_gnsslogger(path, min_cn0_dbhz: float = 0.0) -> ObsData:
     lines = read_lines(path)
     names = None
     rows, line_no = [], []
+    dmg = Damaged(path)
     for i, ln in enumerate(lines, 1):
+        ln = ln.lstrip("\ufeff")
         if ln.startswith("# Raw,"):
             names = [n.strip() for n in ln[2:].split(",")[1:]]
         elif ln.startswith("Raw,"):
             if names is None:
-                raise format_error(path, i, "a Raw line before the '# Raw,...' header that names its columns")
+                dmg.skip(i, "a Raw line before the '# Raw,...' header that names its columns")
+                continue
             parts = ln.split(",")[1:]
             if len(parts) < len(names) - 2:  # newer fields may be missing at the end of old rows
-                raise format_error(path, i, f"Raw line with {len(parts)} fields, the header names {len(names)}")
+                dmg.skip(i, f"Raw line with {len(parts)} fields, the header names {len(names)} (half-written?)")
+                continue
             rows.append(parts)
             line_no.append(i)
     if not rows:
-        raise format_error(path, None, "no 'Raw,' measurement lines (is this a GnssLogger log with raw measurements on?)")
+        why = f" ({dmg.message()})" if len(dmg) else " (is this a GnssLogger log with raw measurements on?)"
+        raise format_error(path, None, f"no 'Raw,' measurement lines to use{why}")
     col = {n: j for j, n in enumerate(names)}
     need = ["TimeNanos", "FullBiasNanos", "Svid", "State", "ReceivedSvTimeNanos", "Cn0DbHz", "ConstellationType",
             "PseudorangeRateMetersPerSecond"]
     miss = [n for n in need if n not in col]
     if miss:
         raise format_error(path, None, f"the Raw header lacks {miss}")
+    ints = ("TimeNanos", "FullBiasNanos", "ReceivedSvTimeNanos", "Svid", "State", "ConstellationType")
+    floats = ("BiasNanos", "TimeOffsetNanos", "Cn0DbHz", "PseudorangeRateMetersPerSecond", "CarrierFrequencyHz", "LeapSecond")
+
+    def bad_field(r):
+        for n in ints + floats:
+            j = col.get(n)
+            v = r[j].strip() if j is not None and j < len(r) else ""
+            if not v:
+                continue
+            try:
+                x = int(v) if n in ints else float(v)
+            except ValueError:
+                return f"{n} {v[:20]!r} is not a number"
+            if n not in ints and not np.isfinite(x):
+                return f"{n} {v[:20]!r} is not finite"
+            if n in ints and abs(x) >= 2**62:
+                return f"{n} {v[:20]!r} is out of range"
+        return None
+
+    good = []
+    for r, i in zip(rows, line_no):
+        why = bad_field(r)
+        if why:
+            dmg.skip(i, why)
+        else:
+            good.append(r)
+    dmg.report()
+    rows = good
+    if not rows:
+        raise format_error(path, None, "no readable 'Raw,' measurement line")
 
     def num(name, default=np.nan, as_int=False):
         j = col.get(name)
@@ -103,7 +138,7 @@ def read_gnsslogger(path, min_cn0_dbhz: float = 0.0) -> ObsData:
         cn0 = num("Cn0DbHz")
         prr = num("PseudorangeRateMetersPerSecond")
         freq = num("CarrierFrequencyHz", 1575.42e6)
-    except ValueError as e:
+    except (ValueError, OverflowError) as e:
         raise format_error(path, None, f"non-numeric value in a Raw line: {e}") from None
     freq = np.where(np.isfinite(freq), freq, 1575.42e6)
     # receiver time: integer nanoseconds kept apart from the sub-nanosecond parts

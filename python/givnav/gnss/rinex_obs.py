@@ -1,7 +1,10 @@
 """RINEX 2.10/2.11 and 3.0x observation files -> per-system observation blocks.
 
 Epoch times become GPS seconds (fractional epochs kept: phones do not steer their clocks).
-Event records (epoch flag > 1) are skipped with their special records and counted.
+Event records (epoch flag > 1) are skipped with their special records and counted. Damage
+costs only what it touches: an unreadable or truncated epoch, or a satellite record with a
+field that is not a number, is skipped (one warning names the first file:line and the count)
+and the reader resyncs at the next epoch record; the epochs before a cut are kept.
 """
 from __future__ import annotations
 
@@ -10,8 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from givnav.errors import format_error
-from givnav.gnss.rinex_text import BadField, fixed_floats, read_rinex_bytes, split_header
+import re
+
+from givnav.errors import Damaged, format_error
+from givnav.gnss.rinex_text import floats_of_good_rows, read_rinex_bytes, split_header
 from givnav.timeutil import gps_from_calendar
 
 SYSTEMS = "GRECJIS"
@@ -98,97 +103,140 @@ def read_obs(path) -> ObsData:
                     obs.glonass_slots[sv.decode()] = int(k)
                 except ValueError:
                     raise format_error(path, None, f"GLONASS SLOT / FRQ #: cannot read {sv!r} {k!r}") from None
+    dmg = Damaged(path)
     if version >= 3:
-        _read_v3(path, header, body, body_line0, obs)
+        _read_v3(path, header, body, body_line0, obs, dmg)
     else:
-        _read_v2(path, header, body, body_line0, obs)
+        _read_v2(path, header, body, body_line0, obs, dmg)
+    dmg.report()
+    if obs.t.size == 0:
+        raise format_error(path, None, "no readable epoch" + (f" ({dmg.message()})" if len(dmg) else ""))
     return obs
 
 
-def _epoch_time(path, lineno, y, mo, d, h, mi, s):
+class _BadEpoch(ValueError):
+    """An epoch record that cannot be read (its date or satellite count)."""
+
+
+def _epoch_time(y, mo, d, h, mi, s):
     try:
         y, mo, d, h, mi = int(y), int(mo), int(d), int(h), int(mi)
         sec = float(s)
+        if not np.isfinite(sec):
+            raise ValueError
     except ValueError:
-        raise format_error(path, lineno, "unreadable epoch date") from None
+        raise _BadEpoch("unreadable epoch date") from None
     if y < 100:
         y += 2000 if y < 80 else 1900
     try:
         return gps_from_calendar(y, mo, d, h, mi, sec)
-    except ValueError as e:
-        raise format_error(path, lineno, f"invalid epoch date: {e}") from None
+    except (ValueError, OverflowError) as e:
+        raise _BadEpoch(f"invalid epoch date: {e}") from None
 
 
-def _read_v3(path, header, body, line0, obs: ObsData):
+def _blocks(path, per_sys: dict, types_of, starts_of, dmg: Damaged, obs: ObsData, line_of_field=None):
+    """Per-system observation blocks from the collected records; a record with a field that
+    is not a number, or an unreadable satellite number, is skipped (named in `dmg`)."""
+    for s, (ep, prn, lines) in per_sys.items():
+        if not ep:
+            continue
+        types = types_of(s)
+        ok_prn = np.array([p.strip().isdigit() for p in prn], bool)
+        for k in np.flatnonzero(~ok_prn):
+            dmg.skip(lines[k][1], f"unreadable satellite number {prn[k]!r}")
+
+        def bad(row, bf, rows=np.flatnonzero(ok_prn)):
+            r = int(rows[row])
+            where = lines[r][1] + (line_of_field(bf.start) if line_of_field else 0)
+            dmg.skip(where, f"{s} observation {types[bf.col] if bf.col < len(types) else ''}: {bf}")
+
+        idx = np.flatnonzero(ok_prn)
+        vals, keep = floats_of_good_rows([lines[i][0] for i in idx], starts_of(s), 14, on_bad=bad)
+        idx = idx[keep]
+        if idx.size:
+            obs.blocks[s] = ObsBlock(s, list(types), np.array(ep, dtype=np.int64)[idx],
+                                     np.array([int(prn[i]) for i in idx]), vals)
+
+
+def _read_v3(path, header, body, line0, obs: ObsData, dmg: Damaged):
     types: dict = {}
     last = None
     for l in header:
         if l[60:].rstrip() == b"SYS / # / OBS TYPES":
             if l[0:1] != b" ":
-                last = l[0:1].decode()
+                last = l[0:1].decode(errors="replace")
                 types[last] = []
-            types[last] += [x.decode() for x in l[7:60].split()]
+            if last is None:
+                raise format_error(path, header.index(l) + 1, "'SYS / # / OBS TYPES' continuation before any system")
+            types[last] += [x.decode(errors="replace") for x in l[7:60].split()]
     if not types:
         raise format_error(path, None, "header has no 'SYS / # / OBS TYPES'")
     times = []
-    per_sys: dict = {s: ([], [], []) for s in types}  # epoch idx, prn, line
+    per_sys: dict = {s: ([], [], []) for s in types}  # epoch idx, prn, (line, line number)
     i, n = 0, len(body)
     while i < n:
         l = body[i]
         if not l.startswith(b">"):
-            if not l.strip():
-                i += 1
+            if l.strip():
+                # not where an epoch should start: skip to the next epoch record
+                j = i
+                while j < n and not body[j].startswith(b">"):
+                    j += 1
+                dmg.skip(line0 + i + 1, f"expected an epoch record starting with '>', got {l[:40]!r} "
+                                        f"({j - i} line(s) up to the next epoch skipped)")
+                i = j
                 continue
-            raise format_error(path, line0 + i + 1, f"expected an epoch record starting with '>', got {l[:40]!r}")
+            i += 1
+            continue
         flag = l[31:32]
         try:
             nsat = int(l[32:35])
-        except ValueError:
-            raise format_error(path, line0 + i + 1, "unreadable satellite count in epoch record") from None
-        if flag not in (b"0", b"1", b" ", b""):
-            obs.skipped_events += 1
-            i += 1 + nsat
+            if nsat < 0:
+                raise ValueError
+            if flag not in (b"0", b"1", b" ", b""):
+                obs.skipped_events += 1
+                i += 1 + nsat
+                continue
+            t = _epoch_time(l[2:6], l[7:9], l[10:12], l[13:15], l[16:18], l[18:29])
+        except (ValueError, _BadEpoch) as e:
+            why = str(e) if isinstance(e, _BadEpoch) else "unreadable satellite count in epoch record"
+            dmg.skip(line0 + i + 1, f"{why}; the epoch is skipped")
+            i += 1
             continue
-        t = _epoch_time(path, line0 + i + 1, l[2:6], l[7:9], l[10:12], l[13:15], l[16:18], l[18:29])
+        sat_lines = body[i + 1 : i + 1 + nsat]
+        cut = next((k for k, sl in enumerate(sat_lines) if sl.startswith(b">")), None)
+        if cut is not None or len(sat_lines) < nsat:
+            got = cut if cut is not None else len(sat_lines)
+            end = "the next epoch starts" if cut is not None else "the file ends"
+            dmg.skip(line0 + i + 1, f"truncated epoch: it announces {nsat} satellites, {end} after {got}; the epoch is skipped")
+            i += 1 + got
+            continue
         e = len(times)
         times.append(t)
-        if i + nsat >= n + 0 and i + nsat > n - 1 + 1:
-            raise format_error(path, line0 + i + 1, f"truncated: epoch announces {nsat} satellites, file ends first")
-        for j in range(i + 1, i + 1 + nsat):
-            sl = body[j]
-            s = sl[0:1].decode(errors="replace")
-            if s not in per_sys:
-                if s.strip() == "" or s not in SYSTEMS:
-                    raise format_error(path, line0 + j + 1, f"expected a satellite record 'Xnn', got {sl[:20]!r}")
+        for j, sl in enumerate(sat_lines, start=i + 1):
+            sy = sl[0:1].decode(errors="replace")
+            if sy not in per_sys:
+                if sy not in SYSTEMS or not sy.strip():
+                    dmg.skip(line0 + j + 1, f"expected a satellite record 'Xnn', got {sl[:20]!r}")
                 continue  # a system without observation types in the header
-            lst = per_sys[s]
+            lst = per_sys[sy]
             lst[0].append(e)
             lst[1].append(sl[1:3])
             lst[2].append((sl, line0 + j + 1))
         i += 1 + nsat
     obs.t = np.array(times)
-    for s, (ep, prn, lines) in per_sys.items():
-        if not ep:
-            continue
-        nt = len(types[s])
-        starts = [3 + 16 * k for k in range(nt)]
-        raw = [x[0] for x in lines]
-        try:
-            vals = fixed_floats(raw, starts, 14)
-            prns = np.array([int(p) for p in prn])
-        except BadField as bf:
-            raise format_error(path, lines[bf.row][1], f"{s} observation {types[s][bf.col] if bf.col < nt else ''}: {bf}") from None
-        except ValueError:
-            bad = next(k for k, p in enumerate(prn) if not p.strip().isdigit())
-            raise format_error(path, lines[bad][1], f"unreadable satellite number {prn[bad]!r}") from None
-        obs.blocks[s] = ObsBlock(s, types[s], np.array(ep, dtype=np.int64), prns, vals)
+    _blocks(path, per_sys, lambda sy: types[sy], lambda sy: [3 + 16 * k for k in range(len(types[sy]))], dmg, obs)
 
 
-def _read_v2(path, header, body, line0, obs: ObsData):
+#: a RINEX 2 epoch record: " yy mm dd hh mm ss.sssssss  f nnn" (what the reader resyncs on)
+_V2_EPOCH = re.compile(rb"^ [ \d]\d [ \d]\d [ \d]\d [ \d]\d [ \d]\d [ \d]\d\.\d{7}  [0-6][ \d]{2}\d")
+
+
+def _read_v2(path, header, body, line0, obs: ObsData, dmg: Damaged):
     types = []
     for l in header:
         if l[60:].rstrip() == b"# / TYPES OF OBSERV":
-            types += [x.decode() for x in l[6:60].split()]
+            types += [x.decode(errors="replace") for x in l[6:60].split()]
     if not types:
         raise format_error(path, None, "header has no '# / TYPES OF OBSERV'")
     nt = len(types)
@@ -196,6 +244,14 @@ def _read_v2(path, header, body, line0, obs: ObsData):
     times = []
     per_sys: dict = {}
     i, n = 0, len(body)
+
+    def resync(k, why):
+        j = k + 1
+        while j < n and not _V2_EPOCH.match(body[j]):
+            j += 1
+        dmg.skip(line0 + k + 1, f"{why} ({j - k} line(s) up to the next epoch skipped)")
+        return j
+
     while i < n:
         l = body[i]
         if not l.strip():
@@ -204,43 +260,47 @@ def _read_v2(path, header, body, line0, obs: ObsData):
         flag = l[28:29]
         try:
             nsat = int(l[29:32])
+            if nsat < 0:
+                raise ValueError
         except ValueError:
-            raise format_error(path, line0 + i + 1, f"expected an epoch record, got {l[:40]!r}") from None
+            i = resync(i, f"expected an epoch record, got {l[:40]!r}")
+            continue
         if flag not in (b"0", b"1", b" "):
             obs.skipped_events += 1
             i += 1 + nsat
             continue
-        t = _epoch_time(path, line0 + i + 1, l[1:3], l[4:6], l[7:9], l[10:12], l[13:15], l[15:26])
+        try:
+            t = _epoch_time(l[1:3], l[4:6], l[7:9], l[10:12], l[13:15], l[15:26])
+        except _BadEpoch as e:
+            i = resync(i, f"{e}; the epoch is skipped")
+            continue
         sats = []
         hdr_lines = (nsat + 11) // 12
         for k in range(hdr_lines):
             hl = body[i + k] if i + k < n else b""
             sats += [hl[32 + 3 * m : 35 + 3 * m] for m in range(min(12, nsat - 12 * k))]
+        start = i
         i += hdr_lines
+        if i + nsat * lines_per_sat > n:
+            dmg.skip(line0 + start + 1, f"truncated epoch: it announces {nsat} satellites, the file ends first; the epoch is skipped")
+            break
+        chunk_lines = body[i : i + nsat * lines_per_sat]
+        if any(_V2_EPOCH.match(c) for c in chunk_lines):
+            i = resync(start, f"epoch announces {nsat} satellites but the next epoch starts first; the epoch is skipped")
+            continue
         e = len(times)
         times.append(t)
-        if i + nsat * lines_per_sat > n:
-            raise format_error(path, line0 + i + 1, f"truncated: epoch announces {nsat} satellites, file ends first")
         for sv in sats:
             chunk = body[i : i + lines_per_sat]
             i += lines_per_sat
-            s = sv[0:1].decode()
-            s = "G" if s == " " else s
-            rec = b"".join(c[:80].ljust(80) for c in chunk)
+            sy = sv[0:1].decode(errors="replace")
+            sy = "G" if sy == " " else sy
             # lay the 5-per-line fields out as one long line so the v3 field maths applies
-            flat = b"".join(rec[80 * r : 80 * r + 80] for r in range(lines_per_sat))
-            lst = per_sys.setdefault(s, ([], [], []))
+            flat = b"".join(c[:80].ljust(80) for c in chunk)
+            lst = per_sys.setdefault(sy, ([], [], []))
             lst[0].append(e)
             lst[1].append(sv[1:3])
             lst[2].append((flat, line0 + i - lines_per_sat + 1))
     obs.t = np.array(times)
-    for s, (ep, prn, lines) in per_sys.items():
-        starts = [80 * (k // 5) + 16 * (k % 5) for k in range(nt)]
-        try:
-            vals = fixed_floats([x[0] for x in lines], starts, 14)
-            prns = np.array([int(p) for p in prn])
-        except BadField as bf:
-            raise format_error(path, lines[bf.row][1] + bf.start // 80, f"observation {types[bf.col]}: {bf}") from None
-        except ValueError:
-            raise format_error(path, None, "unreadable satellite number in an epoch record") from None
-        obs.blocks[s] = ObsBlock(s, list(types), np.array(ep, dtype=np.int64), prns, vals)
+    _blocks(path, per_sys, lambda sy: types, lambda sy: [80 * (k // 5) + 16 * (k % 5) for k in range(nt)], dmg, obs,
+            line_of_field=lambda start: start // 80)

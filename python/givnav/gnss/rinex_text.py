@@ -44,7 +44,7 @@ def fixed_floats(lines: list, starts: list, width: int, dexp: bool = False) -> n
     mat = np.frombuffer(buf, dtype=np.uint8).reshape(n, span)
     out = np.empty((n, len(starts)))
     for k, s in enumerate(starts):
-        block = np.ascontiguousarray(mat[:, s : s + width])
+        block = mat[:, s : s + width].copy()
         if dexp:
             block = np.where((block == ord("D")) | (block == ord("d")), ord("E"), block).astype(np.uint8)
         blank = np.all(block == 32, axis=1)
@@ -58,10 +58,10 @@ def fixed_floats(lines: list, starts: list, width: int, dexp: bool = False) -> n
         except ValueError:
             for i, s_ in enumerate(strs):
                 try:
-                    float(s_)
+                    np.array([s_]).astype(float)  # the same parser as the block's
                 except ValueError:
                     raise BadField(i, k, s, s_.decode(errors="replace")) from None
-            raise
+            raise BadField(0, k, s, "unparsable field") from None
     return out
 
 
@@ -71,3 +71,19 @@ class BadField(ValueError):
     def __init__(self, row: int, col: int, start: int, text: str):
         super().__init__(f"not a number: {text.strip()!r}")
         self.row, self.col, self.start, self.text = row, col, start, text
+
+
+def floats_of_good_rows(lines: list, starts: list, width: int, dexp: bool = False, on_bad=None) -> tuple:
+    """`fixed_floats` over the rows that parse: a row with a field that is not a number is
+    left out and reported through ``on_bad(row, BadField)``. Returns (values of the kept rows,
+    boolean mask of the rows kept)."""
+    keep = np.ones(len(lines), bool)
+    while True:
+        idx = np.flatnonzero(keep)
+        try:
+            return fixed_floats([lines[i] for i in idx], starts, width, dexp), keep
+        except BadField as bf:
+            row = int(idx[bf.row])
+            keep[row] = False
+            if on_bad is not None:
+                on_bad(row, bf)

@@ -94,15 +94,18 @@ def read_sp3(path) -> PreciseOrbits:
     velocity records (V) and correlation records are skipped."""
     import gzip
 
+    from givnav.errors import Damaged, read_bytes
+
     path = Path(path)
-    try:
-        raw = gzip.open(path, "rt") if path.suffix == ".gz" else open(path)
-        with raw as f:
-            lines = f.read().splitlines()
-    except OSError as e:
-        raise format_error(path, None, f"cannot read: {e}") from None
+    raw = read_bytes(path)
+    if raw[:2] == b"\x1f\x8b":
+        try:
+            raw = gzip.decompress(raw)
+        except (OSError, EOFError, ValueError) as e:
+            raise format_error(path, None, f"cannot decompress: {e}") from None
+    lines = raw.decode(errors="replace").splitlines()
     if not lines or not lines[0].startswith("#") or lines[0][1:2] not in "cdCD":
-        raise format_error(path, 1, f"not an SP3-c/d file (first line {lines[0][:20]!r} if any)")
+        raise format_error(path, 1, f"not an SP3-c/d file (first line {lines[0][:20] if lines else ''!r})")
     time_sys = "GPS"
     for ln in lines[:40]:
         if ln.startswith("%c") and len(ln) > 12 and ln[9:12].strip():
@@ -110,25 +113,38 @@ def read_sp3(path) -> PreciseOrbits:
             break
     if time_sys not in ("GPS", "ccc"):
         raise format_error(path, None, f"time system {time_sys!r}: only GPS time SP3 files are supported")
+    dmg = Damaged(path)
     epochs, recs = [], []
+    in_bad_epoch = False
     for i, ln in enumerate(lines, 1):
         if ln.startswith("*"):
             try:
                 y, mo, d, hh, mm = (int(v) for v in ln[1:].split()[:5])
                 ss = float(ln[1:].split()[5])
-            except (ValueError, IndexError):
-                raise format_error(path, i, f"cannot read the epoch line {ln!r}") from None
-            epochs.append(gps_from_calendar(y, mo, d, hh, mm, ss))
-        elif ln.startswith("P") and epochs:
+                t = gps_from_calendar(y, mo, d, hh, mm, ss)
+                if epochs and not t > epochs[-1]:
+                    raise ValueError(f"epoch {ln[1:].strip()!r} does not increase")
+            except (ValueError, IndexError, OverflowError) as e:
+                why = str(e) if "increase" in str(e) else f"cannot read the epoch line {ln[:40]!r}"
+                dmg.skip(i, f"{why}; its records are skipped")
+                in_bad_epoch = True
+                continue
+            in_bad_epoch = False
+            epochs.append(t)
+        elif ln.startswith("P") and epochs and not in_bad_epoch:
             try:
                 sat = ln[1:4].replace(" ", "0")
                 x, yv, z = float(ln[4:18]), float(ln[18:32]), float(ln[32:46])
                 c = float(ln[46:60]) if len(ln) >= 60 and ln[46:60].strip() else BAD_CLOCK
+                if not (np.isfinite([x, yv, z, c]).all() and max(abs(x), abs(yv), abs(z)) < 1e6):
+                    raise ValueError
             except ValueError:
-                raise format_error(path, i, f"cannot read the position record {ln[:60]!r}") from None
+                dmg.skip(i, f"cannot read the position record {ln[:60]!r}")
+                continue
             recs.append((len(epochs) - 1, sat, x, yv, z, c))
         elif ln.startswith("EOF"):
             break
+    dmg.report()
     if not epochs or not recs:
         raise format_error(path, None, "no epochs with position records")
     sats = sorted({r[1] for r in recs})
@@ -143,6 +159,4 @@ def read_sp3(path) -> PreciseOrbits:
         if c < BAD_CLOCK - 1:
             clk[e, col[s]] = c * 1e-6
     t = np.array(epochs, dtype=float)
-    if np.any(np.diff(t) <= 0):
-        raise format_error(path, None, "epochs are not in increasing time order")
     return PreciseOrbits(path, t, sats, pos, clk)

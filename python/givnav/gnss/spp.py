@@ -150,9 +150,12 @@ def _gather(obs: ObsData, nav: NavData, cfg: SppConfig, precise=None):
     have_orbits = lambda s: s in nav.tables or (precise is not None and precise.covers(s))
     systems = [s for s in "GRECJ" if s in cfg.systems and s in obs.blocks and have_orbits(s)]
     if not systems:
-        have_o = "".join(obs.blocks)
-        have_n = "".join(nav.tables) + (f" + precise {precise.systems}" if precise is not None else "")
-        raise DataError(f"no constellation in common: observations {have_o}, navigation {have_n}, requested {cfg.systems}")
+        have_o = "".join(obs.blocks) or "none"
+        have_n = ("".join(nav.tables) or "none") + (f" + precise {precise.systems}" if precise is not None else "")
+        nav_files = ", ".join(str(p) for p in nav.paths) or "no file"
+        empty = " (it holds no ephemeris record)" if not nav.tables else ""
+        raise DataError(f"no constellation in common: observations {have_o} in {obs.path}, navigation {have_n} in "
+                        f"{nav_files}{empty}, requested {cfg.systems}")
     parts, missing = [], {}
     for si, s in enumerate(systems):
         b = obs.blocks[s]

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from givnav.errors import format_error
+from givnav.errors import Damaged, GivnavError, format_error, read_lines
+from givnav.io.textrows import increasing
 from givnav.trajectory import Frame, Trajectory
 
 _POS = {"ecef": ["ecef_x", "ecef_y", "ecef_z"], "llh": ["lat_deg", "lon_deg", "h_m"],
@@ -74,12 +75,17 @@ def read_csv(path, name: str | None = None) -> Trajectory:
     frame = None
     header = None
     data_start = 0
-    lines = path.read_text().splitlines()
+    lines = read_lines(path)
     for i, line in enumerate(lines):
-        s = line.strip()
+        s = line.strip().lstrip("\ufeff")
         if s.startswith("#"):
             if s[1:].strip().startswith("frame:"):
-                frame = Frame.parse(s[1:].strip()[6:])
+                try:
+                    frame = Frame.parse(s[1:].strip()[6:])
+                except GivnavError:
+                    raise
+                except Exception as e:
+                    raise format_error(path, i + 1, f"unreadable frame line: {e}") from None
             continue
         if s:
             header = [c.strip() for c in s.split(",")]
@@ -89,18 +95,22 @@ def read_csv(path, name: str | None = None) -> Trajectory:
         raise format_error(path, None, "no header row")
     if "t_gps" not in header:
         raise format_error(path, data_start, f"header has no 't_gps' column: {header}")
-    rows = []
+    rows, line_of = [], []
+    dmg = Damaged(path)
     for j, line in enumerate(lines[data_start:], data_start + 1):
         if not line.strip() or line.lstrip().startswith("#"):
             continue
         parts = line.split(",")
         if len(parts) != len(header):
-            raise format_error(path, j, f"expected {len(header)} columns, got {len(parts)}")
+            dmg.skip(j, f"expected {len(header)} columns, got {len(parts)}")
+            continue
         try:
             rows.append([float(v) if v.strip() else np.nan for v in parts])
+            line_of.append(j)
         except ValueError:
-            raise format_error(path, j, f"non-numeric value in {line!r}") from None
+            dmg.skip(j, f"non-numeric value in {line[:60]!r}")
     a = np.array(rows, dtype=float).reshape(-1, len(header))
+    line_of = np.array(line_of, dtype=int)
     col = {c: a[:, k] for k, c in enumerate(header)}
     if frame is None:
         frame = Frame.ecef() if "ecef_x" in col else Frame.llh() if "lat_deg" in col else None
@@ -110,6 +120,20 @@ def read_csv(path, name: str | None = None) -> Trajectory:
     missing = [c for c in _POS[kind] if c not in col]
     if missing:
         raise format_error(path, data_start, f"frame {kind} needs columns {missing}")
+    # time and position must be numbers; other columns may be blank (NaN: not given)
+    need = np.column_stack([col["t_gps"]] + [col[c] for c in _POS[kind]])
+    bad = ~np.isfinite(need).all(axis=1)
+    for k in np.flatnonzero(bad):
+        dmg.skip(int(line_of[k]), "time or position is not a finite number")
+    dmg.report()
+    keep = ~bad
+    if keep.any():
+        _, kept = increasing(path, need[keep], line_of[keep])
+        keep &= np.isin(line_of, kept)
+    if not keep.any():
+        raise format_error(path, None, "no usable data row")
+    a = a[keep]
+    col = {c: a[:, k] for k, c in enumerate(header)}
     pos = np.column_stack([col[c] for c in _POS[kind]])
     if kind == "llh":
         pos[:, :2] = np.radians(pos[:, :2])

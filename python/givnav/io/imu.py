@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from givnav.errors import ConfigError, Damaged, format_error, read_lines
-from givnav.imulog import ImuLog
+from givnav.imulog import ImuLog, plausible
 from givnav.io.textrows import increasing
 
 CSV_COLUMNS = "t, gx, gy, gz [rad/s], ax, ay, az [m/s^2]"
@@ -36,9 +36,18 @@ def detect_format(path) -> str:
     return "csv"
 
 
-def read_imu(path, fmt: str | None = None, delay_s: float | None = None, notes: list | None = None) -> ImuLog:
+REPAIRS = ("drop", "interpolate")
+
+
+def read_imu(path, fmt: str | None = None, delay_s: float | None = None, notes: list | None = None,
+             repair: str = "drop") -> ImuLog:
     """An IMU log as an `ImuLog` in the sensor frame (see module). ``delay_s``: seconds added
-    to the time tags (RTKLIB logs default to the -0.125 s logging delay of their author)."""
+    to the time tags (RTKLIB logs default to the -0.125 s logging delay of their author).
+    ``repair``: samples with non-finite values are dropped (their interval joins the next
+    one's) or, "interpolate", filled from their neighbours; either way the reader says how
+    many and where. Duplicated or reversed time tags are always dropped and named."""
+    if repair not in REPAIRS:
+        raise ConfigError(f"repair: expected one of {REPAIRS}, got {repair!r}")
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"{p}: the IMU file does not exist")
@@ -50,16 +59,16 @@ def read_imu(path, fmt: str | None = None, delay_s: float | None = None, notes: 
     if fmt == "kfgins":
         from givnav.io import kfgins
 
-        imu = kfgins.read_imu(p)
+        imu = kfgins.read_imu(p, notes=notes, repair=repair)
     elif fmt == "csv":
-        imu = read_imu_csv(p, notes=notes)
+        imu = read_imu_csv(p, notes=notes, repair=repair)
     else:
         raise ConfigError(f"{p}: IMU format {fmt!r} is not one of 'csv', 'kfgins', 'rtklib'")
     return imu.shifted(delay_s) if delay_s else imu
 
 
-def read_imu_csv(path, notes: list | None = None) -> ImuLog:
-    """The givnav IMU CSV (rates, see module)."""
+def read_imu_csv(path, notes: list | None = None, repair: str = "drop") -> ImuLog:
+    """The givnav IMU CSV (rates, see module); ``repair`` as in `read_imu`."""
     p = Path(path)
     dmg = Damaged(p)
     rows, lines = [], []
@@ -76,7 +85,7 @@ def read_imu_csv(path, notes: list | None = None) -> ImuLog:
         except ValueError:
             dmg.skip(i, f"non-numeric value in {s[:60]!r}")
             continue
-        if not all(np.isfinite(v)):
+        if not np.isfinite(v[0]) or (repair == "drop" and not all(np.isfinite(v))):
             dmg.skip(i, "non-finite value")
             continue
         rows.append(v)
@@ -84,11 +93,16 @@ def read_imu_csv(path, notes: list | None = None) -> ImuLog:
     if len(rows) < 2:
         dmg.report(notes)
         raise format_error(p, None, f"fewer than two usable IMU samples ('{CSV_COLUMNS}')")
+    a, ln = np.array(rows), np.array(lines)
+    ok = plausible(a[:, 1:4], a[:, 4:7]) | (repair == "interpolate")
+    for k in np.flatnonzero(~ok):
+        dmg.skip(int(ln[k]), "a rate or force no IMU measures")
     dmg.report(notes)
-    a, _ = increasing(p, np.array(rows), np.array(lines), notes=notes)
+    a, ln = increasing(p, a[ok], ln[ok], notes=notes)
     if len(a) < 2:
         raise format_error(p, None, f"fewer than two IMU samples with increasing times ('{CSV_COLUMNS}')")
-    return ImuLog.from_rates(a[:, 0], a[:, 1:4], a[:, 4:7], name=p.stem)
+    imu = ImuLog.from_rates(a[:, 0], a[:, 1:4], a[:, 4:7], name=p.stem)
+    return imu.interpolated(p, ln, notes) if repair == "interpolate" else imu
 
 
 def write_imu_csv(path, imu: ImuLog, frame_note: str = "sensor axes"):

@@ -29,14 +29,15 @@ NAV_DECIMALS = [-1, 6, 10, 10, 4, 4, 4, 4, 6, 6, 6]
 
 def read_nav(path) -> Trajectory:
     path = Path(path)
-    a = read_rows(path, 11, "week sow lat lon h vN vE vD roll pitch yaw")
-    t = a[:, 0] * 604800.0 + a[:, 1]
+    a, lines = read_rows(path, 11, "week sow lat lon h vN vE vD roll pitch yaw", with_lines=True)
+    a = np.column_stack([a[:, 0] * 604800.0 + a[:, 1], a])
+    a, _ = increasing(path, a, lines)
+    t, a = a[:, 0], a[:, 1:]
     llh = np.column_stack([np.radians(a[:, 2]), np.radians(a[:, 3]), a[:, 4]])
     vel_enu = np.column_stack([a[:, 6], a[:, 5], -a[:, 7]])
     # attitude C_nb (NED) as a quaternion: the body-to-navigation rotation
     quat = dcm_to_quat(euler_to_dcm(np.radians(a[:, 8:11])))
-    tr = Trajectory(t, llh, Frame.llh(), vel=vel_enu, quat=quat, extra={"week": a[:, 0]}, name=path.stem)
-    return tr.select(np.argsort(t, kind="stable"))
+    return Trajectory(t, llh, Frame.llh(), vel=vel_enu, quat=quat, extra={"week": a[:, 0]}, name=path.stem)
 
 
 def nav_bytes(t_sow, llh_rad, v_ned, rpy_rad, week: int = 0) -> bytes:
@@ -55,41 +56,76 @@ def write_nav(path, t_sow, llh_rad, v_ned, rpy_rad, week: int = 0):
     write_bytes(path, nav_bytes(t_sow, llh_rad, v_ned, rpy_rad, week))
 
 
-def read_imu(path, columns: int = 7, notes: list | None = None):
-    """An IMU increment file as an `ImuLog` (times in seconds of week)."""
+def read_imu(path, columns: int = 7, notes: list | None = None, repair: str = "drop"):
+    """An IMU increment file as an `ImuLog` (times in seconds of week); ``repair`` as in
+    `givnav.io.imu.read_imu`."""
     from givnav.imulog import ImuLog
 
     path = Path(path)
     if columns < 7:
         raise ConfigError(f"imudatalen: KF-GINS IMU files have at least 7 columns, got {columns}")
-    a, lines = read_rows(path, 7, "sow dtheta_x dtheta_y dtheta_z dvel_x dvel_y dvel_z", notes=notes, with_lines=True)
-    a, _ = increasing(path, a, lines, notes=notes)
+    a, lines = read_rows(path, 7, "sow dtheta_x dtheta_y dtheta_z dvel_x dvel_y dvel_z", notes=notes, with_lines=True,
+                         finite_cols=1 if repair == "interpolate" else None)
+    a, lines = increasing(path, a, lines, notes=notes)
     if len(a) < 2:
         raise format_error(path, None, "fewer than two IMU samples with increasing times")
-    return ImuLog(a[:, 0], a[:, 1:4], a[:, 4:7], name=path.stem)
+    from givnav.errors import Damaged
+    from givnav.imulog import plausible
+
+    dt = np.diff(a[:, 0], prepend=a[0, 0] - np.median(np.diff(a[:, 0])))[:, None]
+    ok = plausible(a[:, 1:4] / dt, a[:, 4:7] / dt) | (repair == "interpolate")
+    if not ok.all():
+        if lines is None:
+            lines = np.arange(1, len(a) + 1)
+        dmg = Damaged(path)
+        for k in np.flatnonzero(~ok):
+            dmg.skip(int(lines[k]), "an increment no IMU measures")
+        dmg.report(notes)
+        a, lines = a[ok], lines[ok]
+        if len(a) < 2:
+            raise format_error(path, None, "fewer than two plausible IMU samples")
+    imu = ImuLog(a[:, 0], a[:, 1:4], a[:, 4:7], name=path.stem)
+    return imu.interpolated(path, lines, notes) if repair == "interpolate" else imu
 
 
 def read_gnss(path):
-    """A KF-GINS GNSS file (7 columns, or 13 with velocity) as `GnssFixes`."""
+    """A KF-GINS GNSS file (7 columns, or 13 with velocity) as `GnssFixes`. Fixes out of range
+    (latitude/longitude not in degrees, standard deviations <= 0) or not increasing in time
+    are skipped with one warning."""
+    from givnav.errors import Damaged
     from givnav.fixes import GnssFixes
 
     path = Path(path)
-    first = read_rows(path, 7, "sow lat lon h std_N std_E std_D")
     with_vel = _column_count(path) >= 13
-    a = read_rows(path, 13, "sow lat lon h std_N std_E std_D vN vE vD std_vN std_vE std_vD") if with_vel else first
+    n = 13 if with_vel else 7
+    layout = "sow lat lon h std_N std_E std_D" + (" vN vE vD std_vN std_vE std_vD" if with_vel else "")
+    a, lines = read_rows(path, n, layout, with_lines=True)
+    if lines is None or len(lines) != len(a):
+        from givnav.io.textrows import data_line_numbers
+
+        lines = data_line_numbers(path)
+        lines = lines if len(lines) == len(a) else np.arange(1, len(a) + 1)
+    dmg = Damaged(path)
+    ok = np.ones(len(a), bool)
+    for k in np.flatnonzero((np.abs(a[:, 1]) > 90) | (np.abs(a[:, 2]) > 360)):
+        ok[k] = False
+        dmg.skip(int(lines[k]), f"latitude/longitude {a[k, 1]!r} {a[k, 2]!r} out of range (KF-GINS gives degrees)")
+    std_cols = [4, 5, 6] + ([10, 11, 12] if with_vel else [])
+    for k in np.flatnonzero(ok & (a[:, std_cols] <= 0).any(axis=1)):
+        ok[k] = False
+        dmg.skip(int(lines[k]), "standard deviations must be > 0")
+    if not ok.any():
+        raise format_error(path, None, "no usable GNSS fix: " + dmg.message())
+    dmg.report()
+    a, _ = increasing(path, a[ok], lines[ok])
     llh = np.column_stack([np.radians(a[:, 1]), np.radians(a[:, 2]), a[:, 3]])
-    if np.any(np.abs(a[:, 1]) > 90) or np.any(np.abs(a[:, 2]) > 360):
-        raise format_error(path, None, "latitude/longitude out of range: KF-GINS GNSS files give them in degrees")
-    if np.any(a[:, 4:7] <= 0):
-        i = int(np.flatnonzero((a[:, 4:7] <= 0).any(axis=1))[0])
-        raise format_error(path, None, f"data row {i + 1}: position standard deviations must be > 0")
     if with_vel:
         return GnssFixes(a[:, 0], llh, a[:, 4:7].copy(), a[:, 7:10].copy(), a[:, 10:13].copy())
     return GnssFixes(a[:, 0], llh, a[:, 4:7].copy())
 
 
 def _column_count(path: Path) -> int:
-    with open(path) as f:
+    with open(path, errors="replace") as f:
         for line in f:
             s = line.strip()
             if s and s[0] not in "#%":
@@ -164,10 +200,10 @@ def read_config(path) -> KfginsConfig:
     from givnav.units import G0
 
     path = Path(path)
+    from givnav.errors import read_strict_text
+
     try:
-        d = yaml.safe_load(path.read_text())
-    except OSError as e:
-        raise ConfigError(f"{path}: cannot read: {e}") from None
+        d = yaml.safe_load(read_strict_text(path))
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         line = mark.line + 1 if mark is not None else None

@@ -3,7 +3,8 @@
 Reads latitude/longitude/height in degrees or ECEF x/y/z, times as ``yyyy/mm/dd hh:mm:ss.s``
 (GPST, or UTC when the header says so) or ``week tow``; the quality flag Q and satellite count
 go to ``extra``; sdn/sde/sdu (and sdne, sdeu, sdun) to an ENU covariance; vn/ve/vu, when
-present, to an ENU velocity.
+present, to an ENU velocity. Damaged solution lines (unreadable time, short, non-numeric or
+non-finite, time not increasing) are skipped with one warning naming the first file:line.
 """
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from givnav.errors import format_error, read_lines
+from givnav.errors import Damaged, FormatError, format_error, read_lines
+from givnav.io.textrows import increasing
 from givnav.timeutil import gps_from_calendar, gps_from_utc, gps_from_week_tow
 from givnav.trajectory import Frame, Trajectory
 
@@ -29,7 +31,7 @@ def _time(parts, utc: bool, path, line):
                 return gps_from_utc(base) + float(ss), 2
             return gps_from_calendar(y, mo, d, int(hh), int(mm), float(ss)), 2
         return float(gps_from_week_tow(int(parts[0]), float(parts[1]))), 2
-    except (ValueError, IndexError):
+    except (ValueError, IndexError, OverflowError):
         raise format_error(path, line, f"cannot read the time {' '.join(parts[:2])!r}") from None
 
 
@@ -38,9 +40,10 @@ def read_pos(path) -> Trajectory:
     lines = read_lines(path)
     utc = False
     cols = None
-    rows, q, ns = [], [], []
+    rows, lines_of = [], []
+    dmg = Damaged(path)
     for i, line in enumerate(lines, 1):
-        s = line.strip()
+        s = line.strip().lstrip("\ufeff")
         if not s:
             continue
         if s.startswith("%"):
@@ -52,14 +55,25 @@ def read_pos(path) -> Trajectory:
         parts = s.split()
         if cols is None:
             raise format_error(path, i, "no RTKLIB column header (% GPST latitude(deg) ... or x-ecef(m)) before the data")
-        t, k = _time(parts, utc, path, i)
+        try:
+            t, k = _time(parts, utc, path, i)
+        except FormatError as e:
+            dmg.skip(i, str(e).split(": ", 1)[-1])
+            continue
         try:
             vals = [float(v) for v in parts[k:]]
         except ValueError:
-            raise format_error(path, i, f"non-numeric value in {s!r}") from None
+            dmg.skip(i, f"non-numeric value in {s[:60]!r}")
+            continue
         if len(vals) < 5:
-            raise format_error(path, i, f"expected position, Q and ns after the time, got {len(vals)} values")
+            dmg.skip(i, f"expected position, Q and ns after the time, got {len(vals)} values")
+            continue
+        if not (np.isfinite(t) and np.all(np.isfinite(vals))):
+            dmg.skip(i, f"non-finite value in {s[:60]!r}")
+            continue
         rows.append([t] + vals)
+        lines_of.append(i)
+    dmg.report()
     if not rows:
         raise format_error(path, None, "no solutions in file")
     width = min(len(r) for r in rows)
@@ -94,6 +108,7 @@ def read_pos(path) -> Trajectory:
         extra["q"] = a[:, idx["q"]]
     if "ns" in idx:
         extra["ns"] = a[:, idx["ns"]]
-    order = np.argsort(a[:, 0], kind="stable")
+    _, kept = increasing(path, a[:, :1], np.array(lines_of))
+    keep = np.isin(np.array(lines_of), kept)
     tr = Trajectory(a[:, 0], pos, frame, vel=vel, cov=cov, extra=extra, name=path.stem)
-    return tr.select(order)
+    return tr.select(keep)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from givnav.errors import Damaged, format_error, read_bytes, read_lines
-from givnav.imulog import ImuLog
+from givnav.imulog import ImuLog, plausible
 from givnav.io.textrows import increasing
 from givnav.units import G0, GPS_MINUS_UNIX_S
 
@@ -28,7 +28,9 @@ def read_timetag(path) -> tuple:
         raise format_error(path, None, "not an RTKLIB time-tag file (expected a 'TIMETAG' header and records)")
     _, t_int = struct.unpack_from("<II", raw, 60)
     (t_frac,) = struct.unpack_from("<d", raw, 68)
-    n = (len(raw) - 76) // 8
+    if not (np.isfinite(t_frac) and 0.0 <= t_frac < 1.0):
+        raise format_error(path, None, f"time-tag start fraction {t_frac!r} is not a fraction of a second")
+    n = (len(raw) - 76) // 8  # a cut last record is left out
     last_tick, _ = struct.unpack_from("<II", raw, 76 + 8 * (n - 1))
     # the tag counts GPST seconds like Unix time
     return t_int + t_frac - GPS_MINUS_UNIX_S, last_tick / 1000.0
@@ -71,10 +73,33 @@ def read_imu(path, tag_path=None, delay_s: float = -0.125, notes: list | None = 
         a, nums = a[1:], nums[1:]
     if nums[-1] == len(lines):
         a, nums = a[:-1], nums[:-1]
+    ok = plausible(np.radians(a[:, 3:6]), a[:, 0:3] * G0)
+    for k in np.flatnonzero(~ok):
+        dmg.skip(int(nums[k]), "a rate or force no IMU measures")
+    if (~ok).any():
+        dmg.report(notes)
+    a, nums = a[ok], nums[ok]
     a, _ = increasing(path, a, nums, col=6, notes=notes, what="IMU millisecond tick")
     if len(a) < 2:
         raise format_error(path, None, "fewer than two IMU samples with increasing ticks")
     ms = a[:, 6]
     start, span = read_timetag(tag_path)
-    t = start + (ms - ms[0]) * (span / (ms[-1] - ms[0])) + delay_s
+    logged = (ms[-1] - ms[0]) / 1000.0
+    if not (np.isfinite(span) and span > 0):
+        raise format_error(tag_path, None, f"time-tag span {span!r} s is not a duration")
+    rate = span / logged
+    if abs(rate - 1.0) > 0.01:
+        # a cut log (or a damaged tag) covers only part of the tag's span: stretching it onto
+        # the whole span would put every sample at the wrong time, so its own clock is kept
+        msg = (f"{path}: the log spans {logged:.1f} s of its time tag's {span:.1f} s (truncated?); the IMU clock is "
+               "used as it is, not stretched onto the tag")
+        import warnings
+
+        from givnav.errors import DataWarning
+
+        warnings.warn(msg, DataWarning, stacklevel=2)
+        if notes is not None:
+            notes.append(msg)
+        rate = 1.0
+    t = start + (ms - ms[0]) / 1000.0 * rate + delay_s
     return ImuLog.from_rates(t, np.radians(a[:, 3:6]), a[:, 0:3] * G0, name=path.stem)

@@ -11,13 +11,14 @@ from givnav.errors import Damaged, format_error, read_lines
 
 
 def read_rows(path, n_cols: int, layout: str, comments: str = "#%", exact: bool = False, sep_comma: bool = False,
-              notes: list | None = None, with_lines: bool = False):
+              notes: list | None = None, with_lines: bool = False, finite_cols: int | None = None):
     """(N, n_cols) float64 of the data lines (and, with ``with_lines``, their 1-based line
     numbers). ``layout`` names the columns for messages; lines with more columns keep the
-    first ``n_cols`` unless ``exact``. Lines that are short, non-numeric or not finite are
-    skipped with one warning."""
+    first ``n_cols`` unless ``exact``. Lines that are short, non-numeric or not finite (in the
+    first ``finite_cols`` columns; default all) are skipped with one warning."""
     path = Path(path)
-    if not sep_comma:
+    nf = n_cols if finite_cols is None else finite_cols
+    if not sep_comma and nf == n_cols:
         fast = _read_fast(path, n_cols, comments, exact)
         if fast is not None:
             a, lines = fast
@@ -37,7 +38,7 @@ def read_rows(path, n_cols: int, layout: str, comments: str = "#%", exact: bool 
         except ValueError:
             dmg.skip(i, f"non-numeric value in {s[:60]!r}")
             continue
-        if not all(np.isfinite(v)):
+        if not all(np.isfinite(v[:nf])):
             dmg.skip(i, f"non-finite value in {s[:60]!r}")
             continue
         rows.append(v)

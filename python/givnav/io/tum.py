@@ -9,16 +9,15 @@ from pathlib import Path
 import numpy as np
 
 from givnav.errors import format_error
-from givnav.io.textrows import read_rows
+from givnav.io.textrows import increasing, read_rows
 from givnav.trajectory import Frame, Trajectory
 
 
 def read_tum(path, frame: Frame | None = None, name: str | None = None) -> Trajectory:
     """Reads a TUM file; ``frame`` defaults to a local frame (the file does not say)."""
     path = Path(path)
-    a = read_rows(path, 8, "t x y z qx qy qz qw", comments="#", exact=True, sep_comma=True)
-    order = np.argsort(a[:, 0], kind="stable")
-    a = a[order]
+    a, lines = read_rows(path, 8, "t x y z qx qy qz qw", comments="#", exact=True, sep_comma=True, with_lines=True)
+    a, _ = increasing(path, a, lines)
     quat = a[:, [7, 4, 5, 6]]
     return Trajectory(a[:, 0], a[:, 1:4], frame or Frame.local("tum"), quat=quat, name=name or path.stem)
 

@@ -74,6 +74,8 @@ class ImuSection:
     segment: Path | None = None
     #: seconds added to the IMU time tags (None: the reader's default)
     delay_s: float | None = None
+    #: samples with non-finite values: "drop" or "interpolate" (the reader says what it did)
+    repair: str = "drop"
 
 
 @dataclass
@@ -146,11 +148,11 @@ def load_config(path) -> tuple:
         import tomllib
     except ModuleNotFoundError:  # Python < 3.11
         import tomli as tomllib
+    from givnav.errors import read_strict_text
+
     p = Path(path)
     try:
-        cfg = tomllib.loads(p.read_text())
-    except OSError as e:
-        raise ConfigError(f"{p}: cannot read: {e}") from None
+        cfg = tomllib.loads(read_strict_text(p))
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{p}: not valid TOML: {e}") from None
     for s in cfg:
@@ -215,7 +217,10 @@ def parse(table: dict, base, source=None) -> RunConfig:
             file=_path(base, m["file"], "imu", "file") if "file" in m else None,
             segment=_path(base, m["segment"], "imu", "segment") if "segment" in m else None,
             delay_s=m.get("delay_s"),
+            repair=m.get("repair", "drop"),
         )
+        if imu.repair not in ("drop", "interpolate"):
+            raise ConfigError(f"[imu] repair: {imu.repair!r} is not 'drop' or 'interpolate'")
         if imu.format not in ("auto", "csv", "kfgins", "rtklib", "comma2k19"):
             raise ConfigError(f"[imu] format: {imu.format!r} is not one of 'auto', 'csv', 'kfgins', 'rtklib', 'comma2k19'")
         if imu.format == "comma2k19" and imu.segment is None:

@@ -47,7 +47,7 @@ def run_gnss(g, notes: list) -> Trajectory:
 
 
 def imu_key(m) -> str:
-    return stage_key("imu", file=file_digest(m.file if m.file is not None else m.segment), format=m.format, delay=m.delay_s)
+    return stage_key("imu", file=file_digest(m.file if m.file is not None else m.segment), format=m.format, delay=m.delay_s, repair=m.repair)
 
 
 def run_imu(m, notes: list):
@@ -60,7 +60,7 @@ def run_imu(m, notes: list):
         return ImuLog.from_rates(t, g, a, name="comma2k19")
     from givnav.io.imu import read_imu
 
-    return read_imu(m.file, fmt=None if m.format == "auto" else m.format, delay_s=m.delay_s, notes=notes)
+    return read_imu(m.file, fmt=None if m.format == "auto" else m.format, delay_s=m.delay_s, notes=notes, repair=m.repair)
 
 
 def gins_key(spp_key: str, imu_key_: str, cfg, default_std) -> str:

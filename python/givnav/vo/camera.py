@@ -80,26 +80,34 @@ _YAML_KEYS = {
 def read_orbslam_yaml(path) -> Camera:
     """An ORB-SLAM2 settings file (OpenCV YAML). Needs Camera.fx/fy/cx/cy; distortion,
     size and DepthMapFactor are optional (zero distortion, 640x480, 1000 per metre)."""
+    from givnav.errors import Damaged, read_lines
+
     path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as e:
-        raise format_error(path, None, f"cannot read: {e}") from None
+    lines = read_lines(path)
     vals = {}
+    dmg = Damaged(path)
     for i, line in enumerate(lines, 1):
-        s = line.split("#", 1)[0].strip()
+        s = line.split("#", 1)[0].strip().lstrip("\ufeff")
         m = re.match(r"^([A-Za-z][\w.]*)\s*:\s*(\S.*)?$", s)
         if not m or m.group(1) not in _YAML_KEYS:
             continue
         try:
-            vals[_YAML_KEYS[m.group(1)]] = float(m.group(2))
+            v = float(m.group(2))
+            if not np.isfinite(v):
+                raise ValueError
+            vals[_YAML_KEYS[m.group(1)]] = v
         except (TypeError, ValueError):
-            raise format_error(path, i, f"{m.group(1)}: expected a number, got {m.group(2)!r}") from None
+            dmg.skip(i, f"{m.group(1)}: expected a number, got {m.group(2)!r}")
+    dmg.report()
     missing = [k for k in ("Camera.fx", "Camera.fy", "Camera.cx", "Camera.cy") if _YAML_KEYS[k] not in vals]
     if missing:
-        raise format_error(path, None, f"not an ORB-SLAM2 camera file: missing {', '.join(missing)}")
+        why = f" ({dmg.message()})" if len(dmg) else ""
+        raise format_error(path, None, f"not an ORB-SLAM2 camera file: missing {', '.join(missing)}{why}")
     if vals["fx"] <= 0 or vals["fy"] <= 0:
         raise format_error(path, None, "Camera.fx and Camera.fy must be positive")
+    for key, lo, hi in (("width", 1, 100000), ("height", 1, 100000)):
+        if key in vals and not lo <= vals[key] <= hi:
+            raise format_error(path, None, f"Camera.{key} {vals[key]!r} is not an image size")
     factor = vals.get("depth_factor", 1000.0)
     if factor <= 0:
         raise format_error(path, None, f"DepthMapFactor must be positive, got {factor}")
@@ -131,14 +139,16 @@ def load_camera(path) -> Camera:
 
 
 def default_camera(seq_dir, seq) -> "Camera":
-    """The intrinsics beside a sequence (camera-intrinsics.txt), or TUM freiburg1's."""
+    """The intrinsics beside a sequence (camera-intrinsics.txt as 7-Scenes has it, or the
+    ORB-SLAM2 camera.yaml `givnav simulate` writes), or TUM freiburg1's."""
     from givnav.vo.sequence import TumRgbd
 
     seq_dir = Path(seq_dir)
-    for name in ("camera-intrinsics.txt",):
+    for name in ("camera-intrinsics.txt", "camera.yaml"):
         for d in (seq_dir, seq_dir / "frames", seq_dir.parent):
             if (d / name).exists():
                 return load_camera(d / name)
     if isinstance(seq, TumRgbd) and "freiburg1" in seq_dir.name:
         return TUM_FR1
-    raise ConfigError(f"{seq_dir}: no camera-intrinsics.txt and not a known TUM freiburg1 sequence; pass --intrinsics FILE")
+    raise ConfigError(f"{seq_dir}: no camera-intrinsics.txt or camera.yaml and not a known TUM freiburg1 sequence; "
+                      "pass --intrinsics FILE")

@@ -85,21 +85,26 @@ def run_vo(sequence, camera: Camera, config: VoConfig | None = None, progress=si
            start: int = 0, stop: int | None = None) -> VoResult:
     """Tracks frames ``start:stop`` of a sequence (``open_sequence``). A frame that cannot be
     read is recorded as lost with its reason; nothing raises mid-run."""
+    from givnav.errors import Damaged
+
     tracker = Tracker(camera, config)
     stop = len(sequence) if stop is None else min(stop, len(sequence))
     idx = range(start, stop)
     out = []
+    bad = Damaged(getattr(sequence, "root", "sequence"), "frame")
     t0 = time.perf_counter()
     for j, k in enumerate(idx):
         try:
             frame = sequence.read(k)
         except FrameError as e:
+            bad.skip(k, str(e))
             out.append(tracker.skip(k, float(sequence.t[k]), str(e)))
         else:
             out.append(tracker.track(frame))
         if (j + 1) % 10 == 0 or j + 1 == len(idx):
             progress(j + 1, len(idx), STATE_NAMES[out[-1].state])
     secs = time.perf_counter() - t0
+    bad.report()  # "<folder> (frame k): frame k: cannot read colour image <file>; skipped N ..."
     n = len(out)
     pose_cw = np.array([r.pose_cw for r in out]).reshape(n, 4, 4)
     return VoResult(

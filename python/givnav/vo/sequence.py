@@ -101,19 +101,31 @@ class FrameFolder:
 
 
 def _read_list(path: Path) -> tuple:
+    """(timestamps, file names) of a TUM list file; damaged lines are skipped and named."""
+    from givnav.errors import Damaged, read_lines
+
     ts, names = [], []
-    for i, line in enumerate(path.read_text().splitlines(), 1):
-        s = line.strip()
+    dmg = Damaged(path)
+    for i, line in enumerate(read_lines(path), 1):
+        s = line.strip().lstrip("\ufeff")
         if not s or s.startswith("#"):
             continue
         parts = s.split()
         if len(parts) < 2:
-            raise format_error(path, i, "expected 'timestamp filename'")
+            dmg.skip(i, "expected 'timestamp filename'")
+            continue
         try:
-            ts.append(float(parts[0]))
+            t = float(parts[0])
+            if not np.isfinite(t) or (ts and not t > ts[-1]):
+                raise ValueError
         except ValueError:
-            raise format_error(path, i, f"bad timestamp {parts[0]!r}") from None
+            dmg.skip(i, f"bad or non-increasing timestamp {parts[0]!r}")
+            continue
+        ts.append(t)
         names.append(parts[1])
+    dmg.report()
+    if not ts:
+        raise format_error(path, None, "no 'timestamp filename' lines")
     return np.array(ts), names
 
 
