@@ -80,30 +80,33 @@ def read_obs(path) -> ObsData:
     if not (2.0 <= version < 5.0):
         raise format_error(path, 1, f"unsupported RINEX version {version}")
     obs = ObsData(path, version, np.empty(0), {})
-    for l in header:
-        lab = l[60:].rstrip()
-        if lab == b"APPROX POSITION XYZ":
-            v = [float(x) for x in l[:42].split()]
-            if len(v) == 3 and any(v):
-                obs.approx_ecef = np.array(v)
-        elif lab == b"ANTENNA: DELTA H/E/N":
-            obs.antenna_delta_hen = np.array([float(x) for x in l[:42].split()])
-        elif lab == b"INTERVAL":
-            obs.interval = float(l[:10])
-        elif lab == b"MARKER NAME":
-            obs.marker = l[:60].decode(errors="replace").strip()
-        elif lab == b"GLONASS SLOT / FRQ #":
-            # "I3,1X,8(A3,1X,I2,1X)", but some writers (Google's GNSSToRINEX) shift the
-            # satellites by a column: read tokens, not columns
-            items = l[:60].split()
-            if items and items[0].isdigit():
-                items = items[1:]
-            for sv, k in zip(items[0::2], items[1::2]):
-                try:
-                    obs.glonass_slots[sv.decode()] = int(k)
-                except ValueError:
-                    raise format_error(path, None, f"GLONASS SLOT / FRQ #: cannot read {sv!r} {k!r}") from None
     dmg = Damaged(path)
+    for hl, l in enumerate(header, 1):
+        lab = l[60:].rstrip()
+        try:
+            if lab == b"APPROX POSITION XYZ":
+                v = [float(x) for x in l[:42].split()]
+                if len(v) == 3 and any(v) and all(np.isfinite(v)):
+                    obs.approx_ecef = np.array(v)
+            elif lab == b"ANTENNA: DELTA H/E/N":
+                v = [float(x) for x in l[:42].split()]
+                if len(v) == 3 and all(np.isfinite(v)):
+                    obs.antenna_delta_hen = np.array(v)
+            elif lab == b"INTERVAL":
+                obs.interval = float(l[:10])
+            elif lab == b"MARKER NAME":
+                obs.marker = l[:60].decode(errors="replace").strip()
+            elif lab == b"GLONASS SLOT / FRQ #":
+                # "I3,1X,8(A3,1X,I2,1X)", but some writers (Google's GNSSToRINEX) shift the
+                # satellites by a column: read tokens, not columns
+                items = l[:60].split()
+                if items and items[0].isdigit():
+                    items = items[1:]
+                for sv, k in zip(items[0::2], items[1::2]):
+                    obs.glonass_slots[sv.decode(errors="replace")] = int(k)
+        except ValueError:
+            # optional header values: a damaged one is named and left out, the data kept
+            dmg.skip(hl, f"unreadable {lab.decode(errors='replace')} header values")
     if version >= 3:
         _read_v3(path, header, body, body_line0, obs, dmg)
     else:

@@ -102,6 +102,18 @@ def read_imu_csv(path, notes: list | None = None, repair: str = "drop") -> ImuLo
     if len(a) < 2:
         raise format_error(p, None, f"fewer than two IMU samples with increasing times ('{CSV_COLUMNS}')")
     imu = ImuLog.from_rates(a[:, 0], a[:, 1:4], a[:, 4:7], name=p.stem)
+    # a garbled time tag a day or more ahead of its neighbour makes its interval (and the
+    # increment) absurd; real logging gaps are shorter and are propagated through
+    dt = np.diff(imu.t, prepend=imu.t[0])
+    odd = dt > 86400.0
+    if odd.any() and not odd.all():
+        gap = Damaged(p)
+        for k in np.flatnonzero(odd):
+            gap.skip(int(ln[k]), f"time {imu.t[k]!r} jumps {dt[k]:.3g} s from the sample before")
+        gap.report(notes)
+        keep = ~odd
+        imu = ImuLog.from_rates(a[keep, 0], a[keep, 1:4], a[keep, 4:7], name=p.stem)
+        ln = ln[keep]
     return imu.interpolated(p, ln, notes) if repair == "interpolate" else imu
 
 

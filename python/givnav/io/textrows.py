@@ -74,26 +74,48 @@ def data_line_numbers(path, comments: str = "#%") -> np.ndarray:
 
 
 def increasing(path, a: np.ndarray, lines: np.ndarray, col: int = 0, notes: list | None = None, what: str = "time"):
-    """The rows whose column `col` increases strictly (duplicated or reversed time tags are
-    skipped and named), with their line numbers (`lines` None: counted here if needed)."""
+    """The rows whose column `col` increases strictly, with their line numbers (`lines` None:
+    counted here if needed). Where the times do not increase, the longest strictly increasing
+    run of rows is kept -- one garbled time far ahead costs that row, not every row after it
+    -- and the rows left out are skipped and named."""
     t = a[:, col]
-    keep = np.ones(len(a), bool)
-    dmg = Damaged(path)
-    last = -np.inf
     bad = np.flatnonzero(np.diff(t) <= 0)
-    if bad.size:
-        if lines is None:
-            lines = data_line_numbers(path)
-            if len(lines) != len(a):
-                lines = np.arange(1, len(a) + 1)
-        for k in range(len(a)):
-            if t[k] <= last:
-                keep[k] = False
-                dmg.skip(int(lines[k]), f"{what} {t[k]!r} does not increase (previous {last!r})")
-            else:
-                last = t[k]
+    if not bad.size:
+        return a, lines
+    if lines is None:
+        lines = data_line_numbers(path)
+        if len(lines) != len(a):
+            lines = np.arange(1, len(a) + 1)
+    keep = np.zeros(len(a), bool)
+    keep[_longest_increasing(t)] = True
+    dmg = Damaged(path)
+    for k in np.flatnonzero(~keep):
+        dmg.skip(int(lines[k]), f"{what} {t[k]!r} out of order")
     dmg.report(notes)
-    return a[keep], (lines[keep] if lines is not None else None)
+    return a[keep], lines[keep]
+
+
+def _longest_increasing(t: np.ndarray) -> np.ndarray:
+    """Indices of a longest strictly increasing subsequence of `t` (patience sorting)."""
+    import bisect
+
+    tails, tails_idx = [], []
+    prev = np.full(t.size, -1)
+    for i, v in enumerate(t.tolist()):
+        j = bisect.bisect_left(tails, v)
+        if j == len(tails):
+            tails.append(v)
+            tails_idx.append(i)
+        else:
+            tails[j] = v
+            tails_idx[j] = i
+        prev[i] = tails_idx[j - 1] if j > 0 else -1
+    out = []
+    k = tails_idx[-1] if tails_idx else -1
+    while k >= 0:
+        out.append(k)
+        k = prev[k]
+    return np.array(out[::-1], dtype=int)
 
 
 def iter_row_chunks(path, n_cols: int, layout: str, chunk_lines: int = 100_000, comments: str = "#%",
