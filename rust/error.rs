@@ -40,7 +40,7 @@ pub fn config_err<T>(msg: impl Into<String>) -> CoreResult<T> {
 /// Checks that every value of a slice is finite, naming the array and the first bad row.
 pub fn ensure_finite(name: &str, values: &[f64], row_len: usize) -> CoreResult<()> {
     if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-        let row = if row_len > 0 { i / row_len } else { i };
+        let row = i.checked_div(row_len).unwrap_or(i);
         return data_err(format!("{name}: non-finite value {} at row {row}", values[i]));
     }
     Ok(())

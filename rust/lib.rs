@@ -2,6 +2,10 @@
 //! geodesy and rotations. This file only declares the modules; `bindings` is the Python face
 //! (feature `python`, turned on by maturin), so `cargo test` runs the numerics without libpython.
 
+// `!(x > y)` is how the core rejects NaN along with the values out of range; clippy's
+// preferred `partial_cmp` form would hide that intent
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod error;
 pub mod filter;
 pub mod geodesy;

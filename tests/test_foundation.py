@@ -79,7 +79,9 @@ def test_rotations_round_trip_and_agree():
     assert np.max(np.abs(rotations.dcm_to_euler(c) - rpy)) < 1e-9
     phi = rng.normal(0, 1, (500, 3))
     r = rotations.so3_exp(phi)
-    assert np.max(np.abs(rotations.so3_log(r) - phi * np.where(np.linalg.norm(phi, axis=1) > np.pi, np.nan, 1)[:, None]), initial=0, where=np.linalg.norm(phi, axis=1)[:, None] < 3.1) < 1e-9
+    small = np.linalg.norm(phi, axis=1)[:, None] < 3.1
+    expect = phi * np.where(np.linalg.norm(phi, axis=1) > np.pi, np.nan, 1)[:, None]
+    assert np.max(np.abs(rotations.so3_log(r) - expect), initial=0, where=small) < 1e-9
     q = rotations.dcm_to_quat(c)
     assert np.max(np.abs(rotations.quat_to_dcm(q) - c)) < 1e-12
 

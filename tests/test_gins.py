@@ -284,7 +284,7 @@ def test_kfgins_readers_on_kfgins_matlab_dataset2():
 
 
 def test_kfgins_config_errors_name_the_key(tmp_path):
-    from givnav.io import kfgins
+    from givnav.gins import kfgins_config as kfgins
 
     p = tmp_path / "bad.yaml"
     p.write_text('imupath: "a.txt"\ngnsspath: "b.txt"\ninitpos: [30, 114]\n')

@@ -193,4 +193,5 @@ def test_fused_beats_gnss_imu_on_full_walks_through_the_pipeline(tmp_path):
     with ProcessPoolExecutor(max_workers=2) as pool:
         recs = list(pool.map(simulate_and_process, jobs))
     for r in recs:
-        assert r["fused"]["rmse_m"]["h"] < r["gnss_imu"]["rmse_m"]["h"] < r["spp"]["rmse_m"]["h"], (r["name"], r["fused"]["rmse_m"], r["gnss_imu"]["rmse_m"])
+        h = {k: r[k]["rmse_m"]["h"] for k in ("fused", "gnss_imu", "spp")}
+        assert h["fused"] < h["gnss_imu"] < h["spp"], (r["name"], h)

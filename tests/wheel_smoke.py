@@ -1,6 +1,8 @@
-"""The release wheel on a clean machine (issue 15): build it with maturin, install it into a new
-virtual environment with plain `pip install` (no extras, no test dependencies), and run every
-subcommand once on small data. `.ci/run` runs this after the test suite.
+"""The release wheel on a clean machine (issues 15, 16): build it with maturin -- portable,
+manylinux2014 (glibc 2.17) through zig, checked with `auditwheel show` -- and the sdist, which
+must build too; install the wheel into a new virtual environment with plain `pip install` (no
+extras, no test dependencies), and run every subcommand once on small data. `.ci/run` runs
+this after the test suite.
 
     python tests/wheel_smoke.py [WHEEL]      (default: build one into dist/)
 
@@ -31,8 +33,27 @@ def main(argv) -> int:
         wheel = Path(argv[0])
     else:
         dist = ROOT / "dist"
-        sh([sys.executable, "-m", "maturin", "build", "--release", "-o", dist], cwd=ROOT)
+        try:
+            import ziglang  # noqa: F401  (the linker that targets glibc 2.17)
+
+            portable = ["--zig", "--compatibility", "manylinux2014"]
+        except ImportError:
+            portable = []
+            print("ziglang not installed: building for this machine's glibc (pip install ziglang for manylinux2014)")
+        sh([sys.executable, "-m", "maturin", "build", "--release", *portable, "-o", dist], cwd=ROOT)
         wheel = max(dist.glob("givnav-*.whl"), key=lambda p: p.stat().st_mtime)
+        if portable:
+            try:
+                show = sh([sys.executable, "-m", "auditwheel", "show", wheel])
+                if "manylinux_2_17" not in show:
+                    raise SystemExit(f"{wheel.name} is not manylinux_2_17:\n{show}")
+            except FileNotFoundError:
+                pass
+        # the source distribution builds a wheel on its own
+        sh([sys.executable, "-m", "maturin", "sdist", "-o", dist], cwd=ROOT)
+        sdist = max(dist.glob("givnav-*.tar.gz"), key=lambda p: p.stat().st_mtime)
+        with tempfile.TemporaryDirectory() as w:
+            sh([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--disable-pip-version-check", "-w", w, sdist])
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         venv.create(tmp / "venv", with_pip=True)

@@ -138,7 +138,7 @@ class Trajectory:
 
     # -- frames ------------------------------------------------------------------------------
     def to_ecef(self) -> "Trajectory":
-        from givnav import geodesy, rotations
+        from givnav import geodesy
 
         if self.frame.kind == "ecef":
             return self

@@ -55,8 +55,11 @@ pub fn rows<'a>(name: &str, a: &'a PyReadonlyArray2<'a, f64>, k: usize) -> PyRes
     Ok(s)
 }
 
+/// Three (N, k) float arrays (navigation, std, sensors and the like).
+pub type Arrays3<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
+
 pub fn to_2d<'py>(py: Python<'py>, v: Vec<f64>, cols: usize) -> Bound<'py, PyArray2<f64>> {
-    let n = if cols == 0 { 0 } else { v.len() / cols };
+    let n = v.len().checked_div(cols).unwrap_or(0);
     let mut v = v;
     v.truncate(n * cols);
     numpy::ndarray::Array2::from_shape_vec((n, cols), v).expect("rows of equal length").into_pyarray(py)

@@ -1,7 +1,7 @@
 //! Bindings of the GNSS/INS filter (`filter::gins_batch`, `filter::sequencer`): a typed
 //! configuration, whole-log runs (one, or many across cores), and the streaming filter.
 
-use super::convert::{flat, guarded, to_2d, to_py, vec3, ConfigError, DataError};
+use super::convert::{flat, guarded, to_2d, to_py, vec3, Arrays3, ConfigError, DataError};
 use crate::error::CoreResult;
 use crate::filter::adaptive::AdaptiveCounts;
 use crate::filter::config::{AdaptiveMode, GateConfig, GinsConfig, ImuNoise, NhcConfig, ZuptConfig};
@@ -202,7 +202,9 @@ pub struct GinsOutput {
     counters: Py<PyDict>,
 }
 
-fn track_arrays(py: Python<'_>, t: Track) -> (Py<PyArray2<f64>>, Py<PyArray2<f64>>, Py<PyArray2<f64>>) {
+type PyArrays3 = (Py<PyArray2<f64>>, Py<PyArray2<f64>>, Py<PyArray2<f64>>);
+
+fn track_arrays(py: Python<'_>, t: Track) -> PyArrays3 {
     (
         to_2d(py, t.nav, gins_batch::NAV_COLS).unbind(),
         to_2d(py, t.std, gins_batch::STD_COLS).unbind(),
@@ -432,7 +434,7 @@ impl GinsStream {
 
     /// The RTS-smoothed solution at every update epoch recorded since `record_for_smoothing`:
     /// (nav (K, len(NAV_COLUMNS)), std (K, 21), sensors (K, 12)); the recording ends.
-    fn smoothed_updates<'py>(&mut self, py: Python<'py>) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+    fn smoothed_updates<'py>(&mut self, py: Python<'py>) -> PyResult<Arrays3<'py>> {
         let Some(mut store) = self.seq.nodes.take() else {
             return Err(DataError::new_err("smoothed_updates: call record_for_smoothing before pushing data"));
         };

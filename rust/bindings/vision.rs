@@ -1,6 +1,7 @@
 //! Bindings of `vision::pnp`: Gauss-Newton PnP on SE(3) (paper eq. 1-6), one frame or many.
 
 use super::convert::{guarded, rows, to_2d, to_py, DataError};
+use crate::vision::matching;
 use crate::vision::pnp::{self, Intrinsics, PnpConfig, PnpStatus};
 use crate::vision::se3::Pose;
 use nalgebra::{Matrix3, Vector3};
@@ -21,7 +22,10 @@ fn pose_to_4x4(p: &Pose, out: &mut Vec<f64>) {
     out.extend_from_slice(&[0.0, 0.0, 0.0, 1.0]);
 }
 
-fn inputs<'a>(points: &'a PyReadonlyArray2<'a, f64>, pixels: &'a PyReadonlyArray2<'a, f64>, weights: &'a Option<PyReadonlyArray1<'a, f64>>, k: &[f64]) -> PyResult<(&'a [f64], &'a [f64], &'a [f64], Intrinsics)> {
+/// (points, pixels, weights, intrinsics) checked and flat.
+type PnpInputs<'a> = (&'a [f64], &'a [f64], &'a [f64], Intrinsics);
+
+fn inputs<'a>(points: &'a PyReadonlyArray2<'a, f64>, pixels: &'a PyReadonlyArray2<'a, f64>, weights: &'a Option<PyReadonlyArray1<'a, f64>>, k: &[f64]) -> PyResult<PnpInputs<'a>> {
     let pts = rows("points", points, 3)?;
     let uv = rows("pixels", pixels, 2)?;
     let w: &[f64] = match weights {
@@ -145,7 +149,40 @@ fn pnp_refine_batch<'py>(
     })
 }
 
+fn desc_rows<'a>(name: &str, a: &'a PyReadonlyArray2<'a, u8>) -> PyResult<&'a [u8]> {
+    let shape = a.shape();
+    if shape[0] > 0 && shape[1] != matching::DESC_BYTES {
+        return Err(DataError::new_err(format!("{name}: expected shape (N, 32) uint8 ORB descriptors, got {shape:?}")));
+    }
+    a.as_slice().map_err(|_| DataError::new_err(format!("{name}: array must be C-contiguous")))
+}
+
+/// Guided matching (ORB-SLAM2's SearchByProjection): projected map points (M,2) with their
+/// descriptors (M,32) uint8 against features (N,2), (N,32); the best feature within
+/// `radius_px` under `max_hamming` and the ratio test, one-to-one. Returns (map index (K,),
+/// feature index (K,), Hamming distance (K,)), sorted by feature. GIL released.
+#[pyfunction]
+#[pyo3(signature = (proj_uv, map_desc, feat_uv, feat_desc, radius_px, max_hamming=50, ratio=0.9))]
+#[allow(clippy::too_many_arguments)]
+fn match_projected<'py>(py: Python<'py>, proj_uv: PyReadonlyArray2<'py, f64>, map_desc: PyReadonlyArray2<'py, u8>,
+                        feat_uv: PyReadonlyArray2<'py, f64>, feat_desc: PyReadonlyArray2<'py, u8>, radius_px: f64,
+                        max_hamming: u32, ratio: f64) -> PyResult<MatchArrays<'py>> {
+    let pu = super::convert::flat("proj_uv", &proj_uv, 2)?;
+    let fu = super::convert::flat("feat_uv", &feat_uv, 2)?;
+    let md = desc_rows("map_desc", &map_desc)?;
+    let fd = desc_rows("feat_desc", &feat_desc)?;
+    let out = guarded(py, "match_projected", || matching::match_projected(pu, md, fu, fd, radius_px, max_hamming, ratio))?;
+    let mi: Vec<i64> = out.iter().map(|m| m.0 as i64).collect();
+    let fi: Vec<i64> = out.iter().map(|m| m.1 as i64).collect();
+    let d: Vec<i32> = out.iter().map(|m| m.2 as i32).collect();
+    Ok((mi.into_pyarray(py), fi.into_pyarray(py), d.into_pyarray(py)))
+}
+
+/// (map index, feature index, distance) arrays of `match_projected`.
+type MatchArrays<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<i32>>);
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(match_projected, m)?)?;
     m.add_class::<PnpOutput>()?;
     m.add_class::<PnpBatchOutput>()?;
     m.add_function(wrap_pyfunction!(pnp_refine, m)?)?;

@@ -85,10 +85,13 @@ fn visual_run<'py>(py: Python<'py>, rows: PyReadonlyArray2<'py, f64>, config: &P
 /// the scale of the VO's variance over the grids, the filter run for each candidate across
 /// cores; returns (sigma_h, tau, white, VO variance scale, -2 log L, table (C,5) of every
 /// candidate).
+/// (sigma_h, tau, white, VO variance scale, -2 log L, candidate table)
+type FitTuple<'py> = (f64, f64, f64, f64, f64, Bound<'py, PyArray2<f64>>);
+
 #[pyfunction]
 #[pyo3(signature = (rows, config, sigmas_m, taus_s, whites_m, vo_var_scales=vec![1.0]))]
 fn visual_fit<'py>(py: Python<'py>, rows: PyReadonlyArray2<'py, f64>, config: &PyVisualConfig, sigmas_m: Vec<f64>, taus_s: Vec<f64>,
-                   whites_m: Vec<f64>, vo_var_scales: Vec<f64>) -> PyResult<(f64, f64, f64, f64, f64, Bound<'py, PyArray2<f64>>)> {
+                   whites_m: Vec<f64>, vo_var_scales: Vec<f64>) -> PyResult<FitTuple<'py>> {
     let r = flat("rows", &rows, visual::IN_COLS)?;
     let cfg = &config.inner;
     let f = guarded(py, "visual_fit", || visual::fit(cfg, r, &sigmas_m, &taus_s, &whites_m, &vo_var_scales))?;

@@ -243,7 +243,7 @@ impl GinsConfig {
                     return config_err(format!("{name} must be finite and > 0, got {v}"));
                 }
             }
-            if !(h.min_speed.is_finite() && h.min_speed >= 0.0) || !h.c_vb.iter().all(|v| v.is_finite()) {
+            if !(h.min_speed.is_finite() && h.min_speed >= 0.0 && h.c_vb.iter().all(|v| v.is_finite())) {
                 return config_err("nhc_min_speed must be >= 0 and the vehicle mounting finite");
             }
             let ortho = (h.c_vb * h.c_vb.transpose() - Matrix3::identity()).abs().max();

@@ -5,12 +5,15 @@
 use nalgebra::Vector3;
 use std::collections::VecDeque;
 
+/// One sample in the window: dt [s], specific force f, f squared (per axis), angular rate w.
+type WindowSample = (f64, Vector3<f64>, Vector3<f64>, Vector3<f64>);
+
 #[derive(Clone, Debug)]
 pub struct StaticDetector {
     window_s: f64,
     accel_std_max: f64,
     gyro_rate_max: f64,
-    buf: VecDeque<(f64, Vector3<f64>, Vector3<f64>, Vector3<f64>)>, // dt, f, f^2, w
+    buf: VecDeque<WindowSample>,
     span: f64,
     sum_f: Vector3<f64>,
     sum_f2: Vector3<f64>,

@@ -380,3 +380,77 @@ impl Sequencer {
         (self.pos.len(), self.vel.len() + self.aided.len())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::filter::config::{AdaptiveMode, GinsConfig, ImuNoise};
+    use crate::filter::gins::kind;
+    use crate::ins::state::NavState;
+    use nalgebra::Vector3;
+
+    fn sequencer(t0: f64) -> Sequencer {
+        let noise = ImuNoise { arw: 2e-4, vrw: 2e-3, gyro_bias_std: 1e-3, accel_bias_std: 1e-2, gyro_scale_std: 1e-4, accel_scale_std: 1e-4, corr_time: 3600.0 };
+        let mut cfg = GinsConfig::with_noise(noise);
+        cfg.adaptive = AdaptiveMode::Off;
+        cfg.gate.chi2 = 0.0;
+        let nav = NavState::new(Vector3::new(0.6, 1.0, 50.0), Vector3::zeros(), Vector3::zeros());
+        let kf = GinsFilter::new(cfg, nav, t0).unwrap();
+        Sequencer::new(kf, t0, Some(0.01))
+    }
+
+    /// A level IMU at rest, 0.01 s samples from t0.
+    fn rest_row(t: f64) -> [f64; 7] {
+        let g = crate::geodesy::earth::normal_gravity(0.6, 50.0);
+        [t, 0.0, 0.0, 0.0, 0.0, 0.0, -g * 0.01]
+    }
+
+    fn fix(t: f64) -> Fix {
+        Fix { t, value: Vector3::new(0.6, 1.0, 50.0), std: Vector3::new(0.5, 0.5, 1.0) }
+    }
+
+    #[test]
+    fn a_fix_inside_an_interval_splits_it_and_is_applied_at_its_own_time() {
+        let mut seq = sequencer(0.0);
+        seq.push_position(fix(0.0437)).unwrap();
+        for k in 1..=10 {
+            seq.push_imu(&rest_row(k as f64 * 0.01)).unwrap();
+        }
+        assert_eq!(seq.updates.len(), 1);
+        assert!((seq.updates[0].t - 0.0437).abs() < 1e-12, "applied at {}", seq.updates[0].t);
+        // the split loses no time: the filter ends at the last sample
+        assert!((seq.kf.t - 0.1).abs() < 1e-12);
+        assert_eq!(seq.imu_used, 10);
+    }
+
+    #[test]
+    fn fixes_at_one_instant_go_position_velocity_aiding_in_that_order() {
+        let mut seq = sequencer(0.0);
+        seq.push_aided_velocity(Fix { t: 0.05, value: Vector3::zeros(), std: Vector3::new(0.1, 0.1, 0.1) }).unwrap();
+        seq.push_velocity(Fix { t: 0.05, value: Vector3::zeros(), std: Vector3::new(0.1, 0.1, 0.1) }).unwrap();
+        seq.push_position(fix(0.05)).unwrap();
+        seq.push_position(fix(0.08)).unwrap();
+        for k in 1..=10 {
+            seq.push_imu(&rest_row(k as f64 * 0.01)).unwrap();
+        }
+        let kinds: Vec<u8> = seq.updates.iter().map(|u| u.kind).collect();
+        assert_eq!(kinds, vec![kind::POSITION, kind::VELOCITY, kind::AIDED_VELOCITY, kind::POSITION]);
+        let times: Vec<f64> = seq.updates.iter().map(|u| u.t).collect();
+        assert!(times.windows(2).all(|w| w[1] >= w[0]));
+    }
+
+    #[test]
+    fn late_or_unordered_fixes_are_counted_or_refused() {
+        let mut seq = sequencer(0.0);
+        for k in 1..=5 {
+            seq.push_imu(&rest_row(k as f64 * 0.01)).unwrap();
+        }
+        // a fix for a time the filter has passed is counted, not applied
+        seq.push_position(fix(0.02)).unwrap();
+        assert_eq!(seq.late, 1);
+        seq.push_position(fix(0.09)).unwrap();
+        assert!(seq.push_position(fix(0.07)).is_err(), "times must increase within a stream");
+        assert!(seq.push_imu(&rest_row(0.04)).is_err(), "IMU times must increase");
+        assert_eq!(seq.pending(), (1, 0));
+    }
+}

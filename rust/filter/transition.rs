@@ -190,8 +190,8 @@ impl TransitionRows {
                 pm[c][i] = v;
                 pm[i][c] = v;
             }
-            for i in 9..N {
-                pm[c][i] *= d * d;
+            for v in pm[c].iter_mut().skip(9) {
+                *v *= d * d;
             }
         }
         for i in 0..3 {
@@ -220,8 +220,8 @@ impl TransitionRows {
     pub fn transpose_times(&self, y: &Vec21) -> Vec21 {
         // Phi^T y = y + A^T y on the nav columns; the sensor part decays
         let mut e = [[0.0f64; N]; N];
-        for i in 0..N {
-            e[i][i] = 1.0;
+        for (i, row) in e.iter_mut().enumerate() {
+            row[i] = 1.0;
         }
         // rows of A (nav rows only) applied to the identity give A's nav rows
         let mut a_rows = [[0.0f64; N]; 9];
@@ -249,8 +249,8 @@ fn axpy<const L: usize>(y: &mut [f64; L], a: f64, x: &[f64; L]) {
 /// The dense Phi = I + A (tests and the smoother's intermediate epochs).
 pub fn dense_phi(a: &TransitionRows) -> Mat21 {
     let mut m = [[0.0f64; N]; N];
-    for i in 0..N {
-        m[i][i] = 1.0;
+    for (i, row) in m.iter_mut().enumerate() {
+        row[i] = 1.0;
     }
     a.premultiply(&mut m);
     let mut out = Mat21::zeros();

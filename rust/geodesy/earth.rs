@@ -36,7 +36,7 @@ impl LocalEarth {
         let sw = w.sqrt();
         let rn = WGS84_A / sw;
         let rm = WGS84_A * (1.0 - WGS84_E2) / (w * sw);
-        let g0 = 9.780_325_3359 * (1.0 + 0.001_931_852_652_41 * s2) / sw;
+        let g0 = 9.780_325_335_9 * (1.0 + 0.001_931_852_652_41 * s2) / sw;
         let g = g0 + (-3.087_691_089e-6 + 4.397_731e-9 * s2) * h + 0.721e-12 * h * h;
         LocalEarth { sin_lat: s, cos_lat: c, rm, rn, h, g }
     }
@@ -75,7 +75,7 @@ pub fn prime_vertical_radius(lat: f64) -> f64 {
 #[inline]
 pub fn normal_gravity(lat: f64, h: f64) -> f64 {
     let s2 = lat.sin().powi(2);
-    let g0 = 9.780_325_3359 * (1.0 + 0.001_931_852_652_41 * s2) / (1.0 - WGS84_E2 * s2).sqrt();
+    let g0 = 9.780_325_335_9 * (1.0 + 0.001_931_852_652_41 * s2) / (1.0 - WGS84_E2 * s2).sqrt();
     g0 + (-3.087_691_089e-6 + 4.397_731e-9 * s2) * h + 0.721e-12 * h * h
 }
 

@@ -1,3 +1,6 @@
-//! Visual odometry numerics: SE(3) helpers and Gauss-Newton PnP refinement (paper eq. 1-6).
+//! Visual odometry numerics: SE(3) helpers, guided descriptor matching, Gauss-Newton PnP
+//! refinement (paper eq. 1-6) and windowed bundle adjustment.
+pub mod matching;
 pub mod pnp;
+pub mod ba;
 pub mod se3;

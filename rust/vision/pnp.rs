@@ -245,6 +245,66 @@ pub fn refine(k: &Intrinsics, pts: &[f64], uv: &[f64], inv_sigma2: &[f64], init:
     Ok(PnpResult { pose, inliers, n_inliers: n_in, iterations, rms_px, status, information: info })
 }
 
+impl PnpConfig {
+    /// A checked configuration (`huber_delta` None: sqrt of the 95 % chi-square for 2 dof).
+    pub fn checked(max_iterations: usize, rounds: usize, chi2_outlier: f64, huber_delta: Option<f64>, min_inliers: usize, step_tolerance: f64) -> CoreResult<PnpConfig> {
+        if !(chi2_outlier > 0.0) || max_iterations == 0 || rounds == 0 {
+            return crate::error::config_err("pnp: max_iterations and rounds must be >= 1 and chi2_outlier > 0");
+        }
+        let huber_delta = huber_delta.unwrap_or(5.991f64.sqrt());
+        if !(huber_delta > 0.0) || !(step_tolerance >= 0.0) {
+            return crate::error::config_err("pnp: huber_delta must be > 0 and step_tolerance >= 0");
+        }
+        Ok(PnpConfig { max_iterations, rounds, huber_delta, chi2_outlier, step_tolerance, min_inliers })
+    }
+}
+
+impl Intrinsics {
+    /// From [fx, fy, cx, cy], checked.
+    pub fn from_slice(k: &[f64]) -> CoreResult<Intrinsics> {
+        if k.len() != 4 || k.iter().any(|v| !v.is_finite()) || k[0] <= 0.0 || k[1] <= 0.0 {
+            return data_err("k: expected [fx, fy, cx, cy] with fx, fy > 0");
+        }
+        Ok(Intrinsics { fx: k[0], fy: k[1], cx: k[2], cy: k[3] })
+    }
+}
+
+/// Checks one frame's correspondences: points (N,3) and pixels (N,2) of equal length, and
+/// weights empty or one positive finite value per point.
+pub fn check_inputs(pts: &[f64], uv: &[f64], w: &[f64]) -> CoreResult<()> {
+    if pts.len() % 3 != 0 || uv.len() % 2 != 0 || pts.len() / 3 != uv.len() / 2 {
+        return data_err(format!("points has {} rows but pixels has {}", pts.len() / 3, uv.len() / 2));
+    }
+    if !w.is_empty() && (w.len() != pts.len() / 3 || w.iter().any(|v| !(v.is_finite() && *v > 0.0))) {
+        return data_err("weights: expected one positive finite weight per point");
+    }
+    Ok(())
+}
+
+/// Refines many frames across cores (`threads` None: all). Frame f owns rows
+/// offsets[f]..offsets[f+1] of the point, pixel and weight arrays; `seeds` are the initial poses.
+#[allow(clippy::too_many_arguments)]
+pub fn refine_batch(k: &Intrinsics, pts: &[f64], uv: &[f64], w: &[f64], offsets: &[usize], seeds: &[Pose], cfg: &PnpConfig, threads: Option<usize>) -> CoreResult<Vec<CoreResult<PnpResult>>> {
+    check_inputs(pts, uv, w)?;
+    let n = pts.len() / 3;
+    let f = seeds.len();
+    if offsets.len() != f + 1 || offsets[0] != 0 || offsets[f] != n || offsets.windows(2).any(|p| p[1] < p[0]) {
+        return data_err(format!("offsets: expected F+1 = {} non-decreasing values from 0 to {n}", f + 1));
+    }
+    use rayon::prelude::*;
+    let work = || -> Vec<CoreResult<PnpResult>> {
+        (0..f)
+            .into_par_iter()
+            .map(|i| {
+                let (a, b) = (offsets[i], offsets[i + 1]);
+                let wi = if w.is_empty() { &[][..] } else { &w[a..b] };
+                refine(k, &pts[3 * a..3 * b], &uv[2 * a..2 * b], wi, &seeds[i], cfg)
+            })
+            .collect()
+    };
+    crate::parallel::on_local_pool(threads, work)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -321,64 +381,4 @@ mod tests {
         assert!(r2.pose.t.iter().all(|v| v.is_finite()));
         assert!(refine(&k, &pts[..6], &uv[..2], &[], &seed, &PnpConfig::default()).is_err());
     }
-}
-
-impl PnpConfig {
-    /// A checked configuration (`huber_delta` None: sqrt of the 95 % chi-square for 2 dof).
-    pub fn checked(max_iterations: usize, rounds: usize, chi2_outlier: f64, huber_delta: Option<f64>, min_inliers: usize, step_tolerance: f64) -> CoreResult<PnpConfig> {
-        if !(chi2_outlier > 0.0) || max_iterations == 0 || rounds == 0 {
-            return crate::error::config_err("pnp: max_iterations and rounds must be >= 1 and chi2_outlier > 0");
-        }
-        let huber_delta = huber_delta.unwrap_or(5.991f64.sqrt());
-        if !(huber_delta > 0.0) || !(step_tolerance >= 0.0) {
-            return crate::error::config_err("pnp: huber_delta must be > 0 and step_tolerance >= 0");
-        }
-        Ok(PnpConfig { max_iterations, rounds, huber_delta, chi2_outlier, step_tolerance, min_inliers })
-    }
-}
-
-impl Intrinsics {
-    /// From [fx, fy, cx, cy], checked.
-    pub fn from_slice(k: &[f64]) -> CoreResult<Intrinsics> {
-        if k.len() != 4 || k.iter().any(|v| !v.is_finite()) || k[0] <= 0.0 || k[1] <= 0.0 {
-            return data_err("k: expected [fx, fy, cx, cy] with fx, fy > 0");
-        }
-        Ok(Intrinsics { fx: k[0], fy: k[1], cx: k[2], cy: k[3] })
-    }
-}
-
-/// Checks one frame's correspondences: points (N,3) and pixels (N,2) of equal length, and
-/// weights empty or one positive finite value per point.
-pub fn check_inputs(pts: &[f64], uv: &[f64], w: &[f64]) -> CoreResult<()> {
-    if pts.len() % 3 != 0 || uv.len() % 2 != 0 || pts.len() / 3 != uv.len() / 2 {
-        return data_err(format!("points has {} rows but pixels has {}", pts.len() / 3, uv.len() / 2));
-    }
-    if !w.is_empty() && (w.len() != pts.len() / 3 || w.iter().any(|v| !(v.is_finite() && *v > 0.0))) {
-        return data_err("weights: expected one positive finite weight per point");
-    }
-    Ok(())
-}
-
-/// Refines many frames across cores (`threads` None: all). Frame f owns rows
-/// offsets[f]..offsets[f+1] of the point, pixel and weight arrays; `seeds` are the initial poses.
-#[allow(clippy::too_many_arguments)]
-pub fn refine_batch(k: &Intrinsics, pts: &[f64], uv: &[f64], w: &[f64], offsets: &[usize], seeds: &[Pose], cfg: &PnpConfig, threads: Option<usize>) -> CoreResult<Vec<CoreResult<PnpResult>>> {
-    check_inputs(pts, uv, w)?;
-    let n = pts.len() / 3;
-    let f = seeds.len();
-    if offsets.len() != f + 1 || offsets[0] != 0 || offsets[f] != n || offsets.windows(2).any(|p| p[1] < p[0]) {
-        return data_err(format!("offsets: expected F+1 = {} non-decreasing values from 0 to {n}", f + 1));
-    }
-    use rayon::prelude::*;
-    let work = || -> Vec<CoreResult<PnpResult>> {
-        (0..f)
-            .into_par_iter()
-            .map(|i| {
-                let (a, b) = (offsets[i], offsets[i + 1]);
-                let wi = if w.is_empty() { &[][..] } else { &w[a..b] };
-                refine(k, &pts[3 * a..3 * b], &uv[2 * a..2 * b], wi, &seeds[i], cfg)
-            })
-            .collect()
-    };
-    crate::parallel::on_local_pool(threads, work)
 }

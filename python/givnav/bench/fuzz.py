@@ -235,11 +235,9 @@ def readers(data_root: Path | None) -> list:
     from givnav.gnss.rinex_nav import read_nav
     from givnav.gnss.rinex_obs import read_obs
     from givnav.gnss.sp3 import read_sp3
-    from givnav.io import kfgins, read_csv, read_tum
-    from givnav.io.imu import read_imu_csv
+    from givnav.io import kfgins, read_tum
     from givnav.io.rtklib import read_pos
     from givnav.io.rtklib_imu import read_imu as read_rtklib_imu
-    from givnav.vo.camera import read_orbslam_yaml
 
     out = []
     root = Path(data_root) if data_root is not None else None
@@ -348,7 +346,8 @@ def _own_writers() -> list:
 
     from givnav.vo.sequence import _read_list
 
-    return [Reader("TUM RGB-D list", tum_list, _read_list, ".txt"), Reader("givnav CSV", csv, read_csv, ".csv"), Reader("IMU CSV", imu_csv, read_imu_csv, ".csv"),
+    return [Reader("TUM RGB-D list", tum_list, _read_list, ".txt"), Reader("givnav CSV", csv, read_csv, ".csv"),
+            Reader("IMU CSV", imu_csv, read_imu_csv, ".csv"),
             Reader("KF-GINS IMU", kf_imu, kfgins.read_imu, ".txt"), Reader("ORB-SLAM2 YAML", cam_yaml, read_orbslam_yaml, ".yaml"),
             Reader("run TOML", toml, read_toml, ".toml")]
 

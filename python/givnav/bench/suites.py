@@ -317,10 +317,10 @@ def pnp_suite(quick: bool = False):
         seeds = [(cv2.Rodrigues(p[3][:3, :3])[0], p[3][:3, 3].reshape(3, 1).copy()) for p in probs]
         res_ours, res_lm = [], []
 
-        def ours():
+        def ours(res_ours=res_ours, probs=probs):
             res_ours[:] = [pnp.refine(p[0], p[1], k, p[3]).pose_cw for p in probs]
 
-        def lm():
+        def lm(res_lm=res_lm, probs=probs, seeds=seeds):
             out = []
             for p, (rv, tv) in zip(probs, seeds):
                 r, t = cv2.solvePnPRefineLM(p[0], p[1], kmat, None, rv.copy(), tv.copy())

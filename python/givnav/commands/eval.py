@@ -29,7 +29,8 @@ def run(args) -> int:
         results[key] = {"file": str(f), **m}
         trajs[Path(f).stem] = est
         s, r = m["std_m"], m["rmse_m"]
-        print(f"{key[:28]:28s} {m['n']:7d} {s['e']:8.3f} {s['n']:8.3f} {s['h']:8.3f} {r['e']:8.3f} {r['n']:8.3f} {r['h']:8.3f} {m['ate_rmse_m']:8.4f}")
+        print(f"{key[:28]:28s} {m['n']:7d} {s['e']:8.3f} {s['n']:8.3f} {s['h']:8.3f} {r['e']:8.3f} {r['n']:8.3f} {r['h']:8.3f} "
+              f"{m['ate_rmse_m']:8.4f}")
     if args.output:
         out = Path(args.output)
         out.mkdir(parents=True, exist_ok=True)

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from givnav import _core
+from givnav import _core, rotations
 from givnav.errors import ConfigError, DataError
 from givnav.fusion.timealign import check_overlap, interpolate
 from givnav.trajectory import Frame, Trajectory
@@ -209,5 +209,5 @@ def vo_velocity_updates(vo_enu: Trajectory, pos_std_m: float = 0.05, keyframes_o
     tm = 0.5 * (t[1:] + t[:-1])
     # an average velocity from two VO positions of relative std s has std sqrt(2) s / dt
     s = np.sqrt(2.0) * pos_std_m / dt
-    out = np.column_stack([tm, v[:, 1], v[:, 0], -v[:, 2], s, s, s])[same]
+    out = np.column_stack([tm, rotations.enu_to_ned(v), s, s, s])[same]
     return np.ascontiguousarray(out)

@@ -182,7 +182,9 @@ def _result(out, al: Alignment, cfg: GinsConfig, notes: list) -> GinsResult:
     if counters.get("gaps"):
         notes.append(f"propagated through {counters['gaps']} IMU gap(s)")
     fwd = NavSolution.from_core(out.nav, out.std, out.sensors)
-    sm = NavSolution.from_core(out.smoothed_nav, out.smoothed_std, out.smoothed_sensors, "gnss_imu_smoothed") if out.smoothed_nav is not None else None
+    sm = None
+    if out.smoothed_nav is not None:
+        sm = NavSolution.from_core(out.smoothed_nav, out.smoothed_std, out.smoothed_sensors, "gnss_imu_smoothed")
     nodes = None
     if out.node_nav is not None:
         nodes = NavSolution.from_core(out.node_nav, out.node_std, np.zeros((out.node_nav.shape[0], 12)), "gnss_imu_smoothed")

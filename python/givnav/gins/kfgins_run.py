@@ -11,6 +11,7 @@ import numpy as np
 from givnav.errors import DataError
 from givnav.gins.alignment import Alignment
 from givnav.gins.engine import GinsResult, run
+from givnav.gins.kfgins_config import KfginsConfig, read_config
 from givnav.io import kfgins
 
 
@@ -49,14 +50,14 @@ def _windowed(cfg, imu, gnss):
 
 
 def run_config(config, output=None, overrides: dict | None = None, chunk_rows: int = 100_000) -> KfginsRunReport:
-    """``config``: a path to the YAML or a `kfgins.KfginsConfig`. ``output`` defaults to
+    """``config``: a path to the YAML or a `KfginsConfig`. ``output`` defaults to
     KF-GINS's own name, ``<outputpath>/KF_GINS_Navresult.nav``. ``overrides``: GinsConfig
     keys on top of the YAML's (e.g. ``smooth=True``).
 
     The log is streamed: read in chunks of `chunk_rows` lines, filtered and written as it goes,
     so memory does not grow with its length. Smoothing and the time-offset search need the
     whole log and hold it in memory (the smoother's nodes spill to disk)."""
-    cfg = config if isinstance(config, kfgins.KfginsConfig) else kfgins.read_config(config)
+    cfg = config if isinstance(config, KfginsConfig) else read_config(config)
     gcfg = cfg.gins.with_(**(overrides or {}))
     notes = list(cfg.notes)
     out = Path(output) if output else cfg.output_dir / "KF_GINS_Navresult.nav"

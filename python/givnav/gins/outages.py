@@ -62,7 +62,8 @@ class OutageReport:
         lines = [head, "|" + "---|" * (head.count("|") - 1)]
         t0 = self.result.t[0]
         for i, o in enumerate(self.outages, 1):
-            row = f"| {i} | {o.start - t0:.1f} | {o.length_s:.1f} | {o.speed_mps:.1f} | {o.drift_end_m:.2f} | {o.drift_max_m:.2f} | {o.drift_up_end_m:+.2f} |"
+            row = (f"| {i} | {o.start - t0:.1f} | {o.length_s:.1f} | {o.speed_mps:.1f} | {o.drift_end_m:.2f} | {o.drift_max_m:.2f} "
+                   f"| {o.drift_up_end_m:+.2f} |")
             if sm:
                 row += f" {sm[i - 1].drift_max_m:.3f} |"
             lines.append(row)

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from givnav import _core
+from givnav import _core, rotations
 from givnav.gins.alignment import Alignment
 from givnav.gins.config import GinsConfig
 from givnav.fixes import GnssFixes

@@ -165,7 +165,6 @@ def read_gnsslogger(path, min_cn0_dbhz: float = 0.0) -> ObsData:
     dropped = int(np.sum(~ok))
 
     # epochs: one per TimeNanos (rows of one measurement event share it)
-    t_gps = (t_rx_int.astype(np.float64) + t_rx_frac) * 1e-9
     ev_key = time_ns * 0 + time_ns  # events are identified by the hardware clock reading
     uniq, ev = np.unique(ev_key[ok], return_inverse=True)
     # the epoch time: receiver time of the event (TimeOffsetNanos excluded: it is per signal)

@@ -205,7 +205,8 @@ def _read_one(path: Path) -> NavData:
         fstarts = [19 * k for k in range(3)] + [57 + 76 * ((k - 3) // 4) + 19 * ((k - 3) % 4) for k in range(3, nfields)]
         vals, keep = floats_of_good_rows(
             flat, fstarts, 19, dexp=True,
-            on_bad=lambda row, bf: dmg.skip(lines_no[row], f"{sy} ephemeris field {names[bf.col]}: {bf}"))
+            on_bad=lambda row, bf, lines_no=lines_no, sy=sy, names=names:
+            dmg.skip(lines_no[row], f"{sy} ephemeris field {names[bf.col]}: {bf}"))
         if not keep.any():
             continue
         toc = np.array(tocs)[keep]

@@ -148,12 +148,13 @@ def _blocks(path, per_sys: dict, types_of, starts_of, dmg: Damaged, obs: ObsData
         for k in np.flatnonzero(~ok_prn):
             dmg.skip(lines[k][1], f"unreadable satellite number {prn[k]!r}")
 
-        def bad(row, bf, rows=np.flatnonzero(ok_prn)):
+        idx = np.flatnonzero(ok_prn)
+
+        def bad(row, bf, rows=idx, lines=lines, s=s, types=types):
             r = int(rows[row])
             where = lines[r][1] + (line_of_field(bf.start) if line_of_field else 0)
             dmg.skip(where, f"{s} observation {types[bf.col] if bf.col < len(types) else ''}: {bf}")
 
-        idx = np.flatnonzero(ok_prn)
         vals, keep = floats_of_good_rows([lines[i][0] for i in idx], starts_of(s), 14, on_bad=bad)
         idx = idx[keep]
         if idx.size:

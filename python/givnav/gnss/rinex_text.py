@@ -12,7 +12,8 @@ def read_rinex_bytes(path) -> bytes:
     """The plain RINEX text of ``path``: gzip/Z/bz2/zip and Hatanaka (.crx, .##d) undone."""
     path = Path(path)
     raw = read_bytes(path)
-    if raw[:2] == b"\x1f\x8b" or raw[:2] == b"\x1f\x9d" or raw[:3] == b"BZh" or raw[:4] == b"PK\x03\x04" or b"CRINEX" in raw[:200] or b"COMPACT RINEX" in raw[:200]:
+    packed = raw[:2] in (b"\x1f\x8b", b"\x1f\x9d") or raw[:3] == b"BZh" or raw[:4] == b"PK\x03\x04"
+    if packed or b"CRINEX" in raw[:200] or b"COMPACT RINEX" in raw[:200]:
         import hatanaka
 
         try:

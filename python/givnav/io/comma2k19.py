@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 
-from givnav import geodesy
 from givnav.errors import format_error
 from givnav.timeutil import gps_from_unix, gps_from_week_tow
 from givnav.trajectory import Frame, Trajectory

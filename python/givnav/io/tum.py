@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 
-from givnav.errors import format_error
 from givnav.io.textrows import increasing, read_rows
 from givnav.trajectory import Frame, Trajectory
 

@@ -124,7 +124,7 @@ def simulate_drive(s: DriveScenario | None = None, seed: int = 0) -> DriveData:
 
 def _offset_ned(llh, d_ned):
     """Geodetic positions moved by NED offsets [m] (exact through ECEF)."""
-    enu = np.column_stack([d_ned[:, 1], d_ned[:, 0], -d_ned[:, 2]])
+    enu = rotations.ned_to_enu(d_ned)
     out = np.empty_like(llh)
     for i in range(0, llh.shape[0], 4096):  # rows carry their own reference point
         sl = slice(i, i + 4096)

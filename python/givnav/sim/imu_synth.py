@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from givnav import geodesy, rotations
+from givnav import rotations
 from givnav.imulog import ImuLog
 
 OMEGA_E = 7.2921151467e-5

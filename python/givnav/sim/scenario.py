@@ -136,14 +136,14 @@ def build(s: Scenario, seed: int = 0) -> SimData:
     imu = _phone_imu(clean, s, rng)
     c_nb = rotations.euler_to_dcm(rpy)
     quat = rotations.dcm_to_quat(c_nb)
-    vel_enu = np.column_stack([v_ned[:, 1], v_ned[:, 0], -v_ned[:, 2]])
+    vel_enu = rotations.ned_to_enu(v_ned)
     truth = Trajectory(t0 + tr, llh, Frame.llh(), vel=vel_enu, quat=quat, name="truth")
     # GNSS at 1 Hz on the receiver's own (unaligned) sampling phase
     tg = np.arange(1.0, dur - 0.5, 1.0 / s.gnss_rate_hz) + 0.4299
     llh_g, v_g = kinematics(motion, tg, ref)[:2]
     ecef = geodesy.llh_to_ecef(llh_g)
     rot = geodesy.enu_rotation(llh_g)  # v_enu = R v_ecef
-    v_enu = np.column_stack([v_g[:, 1], v_g[:, 0], -v_g[:, 2]])
+    v_enu = rotations.ned_to_enu(v_g)
     v_ecef = np.einsum("nji,nj->ni", rot, v_enu)
     tables = ephemerides(nominal_satellites("GEC"), t0 + 0.5 * dur, rng)  # toe mid-run
     raw = simulate_raw(t0 + tg, ecef, v_ecef, tables, s.gnss, rng)

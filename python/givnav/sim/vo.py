@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from givnav.rotations import dcm_to_quat, quat_to_dcm
+from givnav.rotations import dcm_to_quat
 from givnav.trajectory import Frame, Trajectory
 
 

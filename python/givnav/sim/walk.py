@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from givnav import _core, geodesy
+from givnav import _core, geodesy, rotations
 from givnav.gins import GnssFixes, ImuLog
 from givnav.gins.config import BMI260, ImuSpec
 from givnav.trajectory import Frame, Trajectory
@@ -59,22 +59,21 @@ def _loop(s: WalkScenario, t: np.ndarray):
 
 def simulate_walk(s: WalkScenario, seed: int = 0, t0_gps: float = 1.3e9) -> WalkData:
     rng = np.random.default_rng(seed)
-    perim = np.pi * (3 * (s.half_length_m + s.half_width_m) - np.sqrt((3 * s.half_length_m + s.half_width_m) * (s.half_length_m + 3 * s.half_width_m)))
+    a, b = s.half_length_m, s.half_width_m
+    perim = np.pi * (3 * (a + b) - np.sqrt((3 * a + b) * (a + 3 * b)))  # Ramanujan
     dur = s.laps * perim / s.speed_mps
     dt = 1.0 / s.imu_rate_hz
     t = np.arange(0.0, dur, dt)
     ref = np.array([np.radians(s.ref_llh_deg[0]), np.radians(s.ref_llh_deg[1]), s.ref_llh_deg[2]])
     pos, vel, acc = _loop(s, t)
     llh = geodesy.ecef_to_llh(geodesy.enu_to_ecef(pos, ref))
-    yaw_enu = np.arctan2(vel[:, 1], vel[:, 0])
-    yaw = np.pi / 2 - yaw_enu  # NED heading from north
     # IMU synthesis at interval midpoints (second-order accurate increments)
     tm = t[1:] - 0.5 * dt
     pm, vm, am = _loop(s, tm)
     llh_m = geodesy.ecef_to_llh(geodesy.enu_to_ecef(pm, ref))
     lat = llh_m[:, 0]
-    v_ned = np.column_stack([vm[:, 1], vm[:, 0], -vm[:, 2]])
-    a_ned = np.column_stack([am[:, 1], am[:, 0], -am[:, 2]])
+    v_ned = rotations.enu_to_ned(vm)
+    a_ned = rotations.enu_to_ned(am)
     rm = np.array([_core.radii(x)[0] for x in lat[:: max(1, len(lat) // 50)]]).mean()
     rn = np.array([_core.radii(x)[1] for x in lat[:: max(1, len(lat) // 50)]]).mean()
     h = llh_m[:, 2]

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from givnav import _core
 from givnav.vo.camera import Camera
 
 _POPCOUNT = np.array([bin(i).count("1") for i in range(256)], dtype=np.uint8)
@@ -88,9 +89,21 @@ class OrbExtractor:
 
 
 def match_projected(proj_uv: np.ndarray, map_desc: np.ndarray, feats: Features, radius_px: float,
-                    max_hamming: int = 50, ratio: float = 0.9, cell_px: float | None = None):
+                    max_hamming: int = 50, ratio: float = 0.9):
     """For each projected map point (M,2) find the best feature within ``radius_px``.
-    Returns (map_idx, feat_idx, distance), one-to-one (a feature keeps its best map point)."""
+    Returns (map_idx, feat_idx, distance), one-to-one (a feature keeps its best map point).
+    The Rust matcher (grid buckets, u64 popcounts); `match_projected_numpy` is its reference."""
+    if len(proj_uv) == 0 or len(feats) == 0:
+        z = np.zeros(0, int)
+        return z, z, z
+    return _core.match_projected(np.ascontiguousarray(proj_uv, dtype=np.float64), np.ascontiguousarray(map_desc, dtype=np.uint8),
+                                 np.ascontiguousarray(feats.uv, dtype=np.float64), np.ascontiguousarray(feats.desc, dtype=np.uint8),
+                                 float(radius_px), int(max_hamming), float(ratio))
+
+
+def match_projected_numpy(proj_uv: np.ndarray, map_desc: np.ndarray, feats: Features, radius_px: float,
+                          max_hamming: int = 50, ratio: float = 0.9, cell_px: float | None = None):
+    """The same matching in vectorised numpy (the reference the Rust matcher is tested against)."""
     m, n = len(proj_uv), len(feats)
     if m == 0 or n == 0:
         z = np.zeros(0, int)

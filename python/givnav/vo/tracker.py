@@ -12,7 +12,7 @@ anchors to GNSS. Poses are ``T_cw`` internally; results are reported as ``T_wc``
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
