@@ -240,3 +240,104 @@ def test_gnsslogger_bad_input(tmp_path):
     p.write_text("# Fix,Provider\nFix,GPS,1,2\n")
     with pytest.raises(givnav.FormatError, match="no 'Raw,'"):
         read_gnsslogger(p)
+
+
+def _phone_log_with_imu(src, dst, rate_hz=100.0, seed=0):
+    """A real GnssLogger 1.4 log (Raw lines, ElapsedRealtimeMillis boot clock) with simulated
+    Accel/Gyro lines of a phone lying still and flat (BMI260-class noise) written in, stamped
+    on the boot clock with a 3 ms accelerometer/gyro skew, as a phone logs them."""
+    lines = src.read_text().splitlines()
+    head = next(ln for ln in lines if ln.startswith("# Raw,"))
+    col = {n.strip(): j for j, n in enumerate(head[2:].split(","))}
+    el_ms = np.array([float(ln.split(",")[col["ElapsedRealtimeMillis"]]) for ln in lines if ln.startswith("Raw,")])
+    rng = np.random.default_rng(seed)
+    t = np.arange(el_ms.min() - 500, el_ms.max() + 500, 1000.0 / rate_hz) * 1e6  # boot ns
+    utc0 = 1471877150000  # any wall-clock value: the tie does not use it for 1.x logs
+    out = list(lines)
+    out += ["# Accel,utcTimeMillis,elapsedRealtimeNanos,AccelXMps2,AccelYMps2,AccelZMps2",
+            "# Gyro,utcTimeMillis,elapsedRealtimeNanos,GyroXRadPerSec,GyroYRadPerSec,GyroZRadPerSec"]
+    acc = np.array([0.0, 0.0, 9.80]) + 0.02 * rng.standard_normal((len(t), 3))
+    gyr = 0.002 * rng.standard_normal((len(t), 3))
+    for k, tn in enumerate(t):
+        out.append(f"Gyro,{utc0 + int(tn / 1e6)},{int(tn)},{gyr[k, 0]:.6f},{gyr[k, 1]:.6f},{gyr[k, 2]:.6f}")
+        out.append(f"Accel,{utc0 + int(tn / 1e6)},{int(tn + 3e6)},{acc[k, 0]:.6f},{acc[k, 1]:.6f},{acc[k, 2]:.6f}")
+    dst.write_text("\n".join(out) + "\n")
+    return t
+
+
+def test_phone_log_imu_lines_on_gps_time_and_through_givnav_run(tmp_path):
+    """GnssLogger IMU lines -> an ImuLog on GPS time (the boot clock tied to the Raw lines'
+    receiver clock), and one phone log through `givnav run` ([phone] log): GNSS from its Raw
+    lines, IMU from its sensor lines. The static phone's GNSS/IMU solution stays within the
+    SPP's bound of the Charleston Park point (SPP measured 7.0 m horizontal RMSE)."""
+    from givnav.cli import main
+    from givnav.gnss.gnsslogger import read_gnsslogger
+    from givnav.io.gnsslogger_imu import read_gnsslogger_imu
+    from givnav.io.imu import detect_format
+
+    d = data_path("gnss", "gmt_demo_2016_static")
+    log = tmp_path / "phone.txt"
+    _phone_log_with_imu(d / "pseudoranges_log_2016_08_22_14_45_50.txt", log)
+    assert detect_format(log) == "gnsslogger"
+    imu, rep = read_gnsslogger_imu(log)
+    obs = read_gnsslogger(log)
+    assert rep.clock == "chipset" and rep.gyro_stream == "Gyro" and not rep.gaps
+    assert rep.gyro_rate_hz == pytest.approx(100.0, rel=1e-3)
+    # the IMU spans the GNSS epochs on the same (GPS) time scale, to the 1 ms of the boot stamps
+    assert imu.t[0] < obs.t[0] < obs.t[-1] < imu.t[-1] and imu.t[-1] - obs.t[-1] < 1.0
+    f = imu.dvel / np.diff(imu.t, prepend=imu.t[0] - 0.01)[:, None]
+    assert np.median(f[:, 2]) == pytest.approx(9.80, abs=0.01)
+    (tmp_path / "run.toml").write_text(f"""
+[run]
+name = "static phone log"
+[phone]
+log = "phone.txt"
+[gnss]
+nav = "{d / 'hour2350.16n'}"
+systems = "G"
+[gins]
+imu = "bmi260"
+mounting_rpy_deg = [180.0, 0.0, 90.0]
+yaw_deg = 0.0
+""")
+    out = tmp_path / "out"
+    assert main(["run", str(tmp_path / "run.toml"), "-o", str(out)]) == 0
+    llh0 = np.array([[np.radians(37.422578), np.radians(-122.081678), -28.0]])
+    rot = geodesy.enu_rotation(llh0)[0]
+    rms = {}
+    for name in ("spp", "gnss_imu"):
+        a = np.loadtxt(out / f"{name}.csv", delimiter=",", comments="#", skiprows=2, usecols=(1, 2, 3))
+        ecef = geodesy.llh_to_ecef(np.column_stack([np.radians(a[:, 0]), np.radians(a[:, 1]), a[:, 2]]))
+        enu = (ecef - geodesy.llh_to_ecef(llh0)[0]) @ rot.T
+        rms[name] = float(np.sqrt(np.mean(enu[:, 0] ** 2 + enu[:, 1] ** 2)))
+        assert len(a) > 100
+    assert rms["gnss_imu"] < 12.0 and rms["gnss_imu"] <= 1.05 * rms["spp"], rms
+
+
+def test_pixel5_doppler_aided_pv_smoother_and_the_challenge_metric():
+    """Issue #18: the Pixel 5 drive's SPP (SP3, G+R+E) through the Doppler-aided
+    position-velocity smoother that `givnav spp --phone` applies: horizontal RMSE 6.21 ->
+    3.25 m, GSDC score (mean of p50 and p95) 8.11 -> 4.01 m (target 4.0), every epoch kept.
+    The acceleration PSD is the a-priori 1 m^2/s^3, not fitted."""
+    from givnav.evaluation.metrics import challenge_metric
+    from givnav.gnss.pv_smoother import smooth_pv
+    from givnav.gnss.sp3 import read_sp3
+
+    d = data_path("gnss", "gsdc2021_mtv1_pixel5")
+    res = solve_spp(read_obs(d / "Pixel5_GnssLog.21o"), read_nav(d / "hour1180.21n"), SppConfig.smartphone(systems="GRE"),
+                    precise=read_sp3(d / "COD0MGXFIN_20211180000_01D_05M_ORB.SP3"))
+    truth, llh = _pixel_truth_ecef(res.t)
+    fixes = np.where(res.solved[:, None], res.ecef, np.nan)
+    e, _, _, used = smooth_pv(res.t, fixes, res.cov_ecef, res.vel_ecef, res.vel_cov_ecef)
+    assert used[res.solved].mean() >= 0.99
+
+    def scores(ecef):
+        ok = np.isfinite(ecef).all(axis=1) & np.isfinite(truth).all(axis=1)
+        enu = np.einsum("nij,nj->ni", geodesy.enu_rotation(llh[ok]), ecef[ok] - truth[ok])
+        return ok.mean(), float(np.sqrt(np.mean(enu[:, 0] ** 2 + enu[:, 1] ** 2))), challenge_metric(enu)["score_m"]
+
+    a0, rmse0, score0 = scores(fixes)
+    a1, rmse1, score1 = scores(e)
+    assert a1 >= 0.99 and a1 >= a0
+    assert rmse1 <= 3.5 and rmse1 < 0.6 * rmse0, (rmse0, rmse1)
+    assert score1 <= 4.1 and score1 < 0.55 * score0, (score0, score1)

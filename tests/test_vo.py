@@ -172,3 +172,65 @@ def test_tum_ate_agrees_with_evo():
     assert a.n_pairs == 785
     assert a.rmse_m == pytest.approx(0.01347, abs=5e-6)  # evo_ape -a: 0.01347 m
     assert ate(est, gt, align="sim3").rmse_m == pytest.approx(0.01339, abs=5e-6)
+
+
+def test_local_ba_on_a_real_window_lowers_the_cost_and_the_dense_peer_agrees(monkeypatch):
+    """A 7-Scenes local window as the tracker meets it (10 free + 10 fixed keyframes, ~2200
+    points, mono + RGB-D 'stereo' observations): LM with the Schur complement lowers the robust
+    cost (measured 1515.9 -> 1384.6 on GTSAM's objective, -8.7 %, the same final cost as
+    GTSAM's LM to 1e-8), and the dense full normal equations take the same steps."""
+    monkeypatch.setenv("GIVNAV_SHARED", str(data_path("vo").parents[1]))
+    from givnav.bench.suites import ba_window
+    from givnav.vo.local_ba import solve
+
+    win, bf = ba_window(120)
+    out = solve(win, SEVEN_SCENES.k, bf, iterations=20, rounds=1)
+    assert out.robust_cost < 0.95 * out.initial_cost, (out.initial_cost, out.robust_cost)
+    assert out.inliers.all()  # one robust round flags nothing
+    c = out.covariance
+    assert c is not None and np.all(np.linalg.eigvalsh(c) > 0)
+    small, bf = ba_window(120, points=150)
+    a = solve(small, SEVEN_SCENES.k, bf, iterations=10, rounds=1)
+    b = solve(small, SEVEN_SCENES.k, bf, iterations=10, rounds=1, dense=True)
+    assert a.robust_cost == pytest.approx(b.robust_cost, rel=1e-9)
+    assert np.abs(a.poses - b.poses).max() < 1e-8
+    # the ORB-SLAM2 schedule (robust round, outliers flagged, plain round): the observations
+    # are tracking inliers already and none is flagged; 2 % spoiled by 40 px all are
+    assert solve(win, SEVEN_SCENES.k, bf).inliers.all()
+    bad = np.arange(0, len(win.obs), 50)
+    win.obs[bad, 0] += 40.0
+    full = solve(win, SEVEN_SCENES.k, bf)
+    # a point seen once fits its one (spoiled) observation exactly: only re-observed points
+    # can expose an outlier
+    seen = np.bincount(win.obs_index[:, 1])[win.obs_index[bad, 1]]
+    assert not full.inliers[bad[seen >= 2]].any()
+    assert full.inliers.sum() >= len(full.inliers) - len(bad) - 0.01 * len(full.inliers)
+
+
+def test_bundle_adjust_rejects_bad_input():
+    poses = np.stack([np.eye(4), np.eye(4)])
+    pts = np.array([[0.0, 0.0, 2.0]])
+    obs = np.array([[320.0, 240.0, np.nan], [320.0, 240.0, np.nan]])
+    idx = np.array([[0, 0], [1, 5]], dtype=np.int64)  # point 5 does not exist
+    with pytest.raises(DataError, match="observation 1"):
+        _core.bundle_adjust(poses, np.array([True, False]), pts, idx, obs, np.ones(2), [500.0, 500.0, 320.0, 240.0])
+    with pytest.raises(DataError, match="fixed"):
+        _core.bundle_adjust(poses, np.array([True]), pts, idx[:1], obs[:1], np.ones(1), [500.0, 500.0, 320.0, 240.0])
+
+
+def test_vo_with_local_ba_keeps_tracking_and_reports_its_covariance():
+    """BA on (opt-in): 7-Scenes 0-99 stays tracked; ATE measured 0.86 cm (0.73 without BA);
+    each adjusted keyframe gets the window's marginal covariance."""
+    from givnav.vo.tracker import Tracker, VoConfig
+
+    seq = open_sequence(data_path("vo", "sevenscenes_redkitchen_300"))
+    res = run_vo(seq, SEVEN_SCENES, VoConfig(local_ba=True), stop=100)
+    assert (res.state != TRACK_LOST).all()
+    assert ate(res.trajectory(), seq.truth()).rmse_m <= 0.010
+    kf_cov = res.cov[res.keyframe][1:]
+    assert np.isfinite(kf_cov).all() and all(np.linalg.eigvalsh(c).min() > 0 for c in kf_cov)
+    tr = Tracker(SEVEN_SCENES, VoConfig(local_ba=True))
+    for i in range(100):
+        tr.track(seq.read(i))
+    pairs = [(p, b) for p, b in tr.ba_stats if p is not None and b is not None]
+    assert len(pairs) >= 5

@@ -43,6 +43,8 @@ __all__ = [
     'imu_from_truth',
     'PnpOutput',
     'PnpBatchOutput',
+    'BaOutput',
+    'bundle_adjust',
     'match_projected',
     'pnp_refine',
     'pnp_refine_batch',
@@ -313,14 +315,57 @@ class PnpBatchOutput:
     @property
     def iterations(self) -> NDArray[np.int64]: ...
 
+@final
+class BaOutput:
+    """A bundle-adjustment window's solution."""
+
+    @property
+    def poses(self) -> _F64: ...
+    @property
+    def points(self) -> _F64: ...
+    @property
+    def inliers(self) -> NDArray[np.bool_]: ...
+    @property
+    def initial_cost(self) -> float: ...
+    @property
+    def robust_cost(self) -> float: ...
+    @property
+    def final_chi2(self) -> float: ...
+    @property
+    def dof(self) -> int: ...
+    @property
+    def iterations(self) -> int: ...
+    @property
+    def covariance(self) -> Optional[_F64]: ...
+
+def bundle_adjust(
+    poses: _F64,
+    fixed: NDArray[np.bool_],
+    points: _F64,
+    obs_index: NDArray[np.int64],
+    obs: _F64,
+    inv_sigma2: _F64,
+    k: list[float],
+    bf: float = 40.0,
+    iterations: int = 5,
+    rounds: int = 2,
+    chi2_mono: float = 5.991,
+    chi2_stereo: float = 7.815,
+    dense: bool = False,
+) -> BaOutput:
+    """Windowed bundle adjustment: poses (K,4,4) T_cw, fixed (K,), points (P,3) [m],
+    obs_index (M,2) [keyframe, point], obs (M,3) [u, v, u_r] px (u_r NaN = monocular),
+    inv_sigma2 (M,). LM with the points eliminated by the Schur complement (faer Cholesky)."""
+    ...
+
 def match_projected(
     proj_uv: _F64,
     map_desc: NDArray[np.uint8],
     feat_uv: _F64,
     feat_desc: NDArray[np.uint8],
     radius_px: float,
-    max_hamming: int,
-    ratio: float,
+    max_hamming: int = 50,
+    ratio: float = 0.9,
 ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int32]]:
     """Guided ORB matching: each projected map point (N, 2) px against the features within
     radius_px; Hamming distance on 32-byte descriptors with the ratio test, one-to-one.

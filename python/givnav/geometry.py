@@ -40,6 +40,17 @@ class Similarity:
         return float(np.arctan2(self.r[1, 0], self.r[0, 0]))
 
 
+def se3_adjoint(t_wc: np.ndarray) -> np.ndarray:
+    """Adjoint of a pose for [rho, phi] perturbations: [[R, [t]x R], [0, R]]."""
+    r, t = t_wc[:3, :3], t_wc[:3, 3]
+    tx = np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
+    ad = np.zeros((6, 6))
+    ad[:3, :3] = r
+    ad[:3, 3:] = tx @ r
+    ad[3:, 3:] = r
+    return ad
+
+
 def umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool = False, yaw_only: bool = False,
             weights: np.ndarray | None = None) -> Similarity:
     """Least-squares (s,) R, t with dst ~ s R src + t (Umeyama 1991), as evo aligns.

@@ -1,6 +1,7 @@
 //! Bindings of `vision::pnp`: Gauss-Newton PnP on SE(3) (paper eq. 1-6), one frame or many.
 
-use super::convert::{guarded, rows, to_2d, to_py, DataError};
+use super::convert::{flat, guarded, rows, to_2d, to_py, DataError};
+use crate::vision::ba::{self, BaConfig, Observation};
 use crate::vision::matching;
 use crate::vision::pnp::{self, Intrinsics, PnpConfig, PnpStatus};
 use crate::vision::se3::Pose;
@@ -167,8 +168,8 @@ fn desc_rows<'a>(name: &str, a: &'a PyReadonlyArray2<'a, u8>) -> PyResult<&'a [u
 fn match_projected<'py>(py: Python<'py>, proj_uv: PyReadonlyArray2<'py, f64>, map_desc: PyReadonlyArray2<'py, u8>,
                         feat_uv: PyReadonlyArray2<'py, f64>, feat_desc: PyReadonlyArray2<'py, u8>, radius_px: f64,
                         max_hamming: u32, ratio: f64) -> PyResult<MatchArrays<'py>> {
-    let pu = super::convert::flat("proj_uv", &proj_uv, 2)?;
-    let fu = super::convert::flat("feat_uv", &feat_uv, 2)?;
+    let pu = flat("proj_uv", &proj_uv, 2)?;
+    let fu = flat("feat_uv", &feat_uv, 2)?;
     let md = desc_rows("map_desc", &map_desc)?;
     let fd = desc_rows("feat_desc", &feat_desc)?;
     let out = guarded(py, "match_projected", || matching::match_projected(pu, md, fu, fd, radius_px, max_hamming, ratio))?;
@@ -181,7 +182,95 @@ fn match_projected<'py>(py: Python<'py>, proj_uv: PyReadonlyArray2<'py, f64>, ma
 /// (map index, feature index, distance) arrays of `match_projected`.
 type MatchArrays<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<i32>>);
 
+/// A bundle-adjustment window's solution: poses (K,4,4) T_cw, points (P,3) [m], per-observation
+/// inlier flags, the robust cost before and after the robust round, the plain chi-square of the
+/// inliers with its degrees of freedom, the LM iterations, and the 6x6 marginal covariance of
+/// the newest free pose ([rho, phi], in units of the weights) or None.
+#[pyclass(module = "givnav._core", frozen, get_all)]
+pub struct BaOutput {
+    poses: Py<PyArray3<f64>>,
+    points: Py<PyArray2<f64>>,
+    inliers: Py<PyArray1<bool>>,
+    initial_cost: f64,
+    robust_cost: f64,
+    final_chi2: f64,
+    dof: usize,
+    iterations: usize,
+    covariance: Option<Py<PyArray2<f64>>>,
+}
+
+/// Windowed bundle adjustment (Levenberg-Marquardt, points eliminated by the Schur complement,
+/// the reduced camera system solved with faer's Cholesky). poses (K,4,4) T_cw with `fixed`
+/// (K,) flags; points (P,3) world [m]; obs_index (M,2) int64 [keyframe, point]; obs (M,3)
+/// [u, v, u_r] px (u_r NaN: no depth); inv_sigma2 (M,). `dense` solves the full normal
+/// equations instead (the benchmark's peer). GIL released.
+#[pyfunction]
+#[pyo3(signature = (poses, fixed, points, obs_index, obs, inv_sigma2, k, bf=40.0, iterations=5, rounds=2, chi2_mono=5.991, chi2_stereo=7.815, dense=false))]
+#[allow(clippy::too_many_arguments)]
+fn bundle_adjust<'py>(
+    py: Python<'py>,
+    poses: PyReadonlyArray3<'py, f64>,
+    fixed: PyReadonlyArray1<'py, bool>,
+    points: PyReadonlyArray2<'py, f64>,
+    obs_index: PyReadonlyArray2<'py, i64>,
+    obs: PyReadonlyArray2<'py, f64>,
+    inv_sigma2: PyReadonlyArray1<'py, f64>,
+    k: Vec<f64>,
+    bf: f64,
+    iterations: usize,
+    rounds: usize,
+    chi2_mono: f64,
+    chi2_stereo: f64,
+    dense: bool,
+) -> PyResult<BaOutput> {
+    let kk = Intrinsics::from_slice(&k).map_err(to_py)?;
+    let shape = poses.shape();
+    if shape.len() != 3 || shape[1] != 4 || shape[2] != 4 {
+        return Err(DataError::new_err(format!("poses: expected shape (K, 4, 4), got {shape:?}")));
+    }
+    let ps = poses.as_slice().map_err(|_| DataError::new_err("poses: array must be C-contiguous"))?;
+    let init: Vec<Pose> = (0..shape[0]).map(|i| pose_from_4x4(&format!("poses[{i}]"), &ps[16 * i..16 * i + 16])).collect::<PyResult<_>>()?;
+    let fx = fixed.as_slice().map_err(|_| DataError::new_err("fixed: array must be contiguous"))?.to_vec();
+    let pts: Vec<Vector3<f64>> = rows("points", &points, 3)?.chunks_exact(3).map(|p| Vector3::new(p[0], p[1], p[2])).collect();
+    let oi_shape = obs_index.shape();
+    if oi_shape[1] != 2 {
+        return Err(DataError::new_err(format!("obs_index: expected shape (M, 2), got {oi_shape:?}")));
+    }
+    let oi = obs_index.as_slice().map_err(|_| DataError::new_err("obs_index: array must be C-contiguous"))?;
+    let ov = flat("obs", &obs, 3)?;
+    let w = inv_sigma2.as_slice().map_err(|_| DataError::new_err("inv_sigma2: array must be contiguous"))?;
+    let m = oi.len() / 2;
+    if ov.len() != 3 * m || w.len() != m {
+        return Err(DataError::new_err(format!("bundle_adjust: {m} observation indices but {} observations and {} weights", ov.len() / 3, w.len())));
+    }
+    if oi.iter().any(|&i| i < 0) {
+        return Err(DataError::new_err("obs_index: negative index"));
+    }
+    let observations: Vec<Observation> = (0..m)
+        .map(|i| Observation { kf: oi[2 * i] as usize, point: oi[2 * i + 1] as usize, u: ov[3 * i], v: ov[3 * i + 1], ur: ov[3 * i + 2], inv_sigma2: w[i] })
+        .collect();
+    let cfg = BaConfig::checked(bf, iterations, rounds, chi2_mono, chi2_stereo, dense).map_err(to_py)?;
+    let r = guarded(py, "bundle_adjust", || ba::solve(&kk, &init, &fx, &pts, &observations, &cfg))?;
+    let mut out_pose = Vec::with_capacity(16 * r.poses.len());
+    r.poses.iter().for_each(|p| pose_to_4x4(p, &mut out_pose));
+    let n = r.poses.len();
+    let pv: Vec<f64> = r.points.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+    Ok(BaOutput {
+        poses: numpy::ndarray::Array3::from_shape_vec((n, 4, 4), out_pose).map_err(|e| DataError::new_err(e.to_string()))?.into_pyarray(py).unbind(),
+        points: to_2d(py, pv, 3).unbind(),
+        inliers: PyArray1::from_vec(py, r.inliers).unbind(),
+        initial_cost: r.initial_cost,
+        robust_cost: r.robust_cost,
+        final_chi2: r.final_chi2,
+        dof: r.dof,
+        iterations: r.iterations,
+        covariance: r.covariance.map(|c| to_2d(py, c.transpose().as_slice().to_vec(), 6).unbind()),
+    })
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<BaOutput>()?;
+    m.add_function(wrap_pyfunction!(bundle_adjust, m)?)?;
     m.add_function(wrap_pyfunction!(match_projected, m)?)?;
     m.add_class::<PnpOutput>()?;
     m.add_class::<PnpBatchOutput>()?;

@@ -16,13 +16,18 @@
 
 use super::pnp::Intrinsics;
 use super::se3::Pose;
-use crate::error::{data_err, CoreResult};
+use crate::error::{config_err, data_err, CoreResult};
 use crate::rotation::skew;
 use faer::linalg::solvers::DenseSolveCore;
 use faer::prelude::*;
 use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
 
 type Matrix6x3 = SMatrix<f64, 6, 3>;
+/// (pose steps 6 n_free, point steps; None where a point is held)
+type StepVectors = (Vec<f64>, Vec<Option<Vector3<f64>>>);
+
+/// smallest/largest eigenvalue of a point's information below which the point is held fixed
+const POINT_CONDITION: f64 = 1e-6;
 
 /// One observation of point `point` by keyframe `kf`: pixel (u, v) [px], u_r [px] or NaN when
 /// the keyframe had no depth there (a monocular observation), weight 1/sigma^2 [px^-2].
@@ -51,11 +56,29 @@ pub struct BaConfig {
     pub bf: f64,
     /// stop when the relative decrease of the cost falls below this
     pub cost_tolerance: f64,
+    /// solve the full normal equations densely instead of by the Schur complement (the
+    /// benchmark's peer; O((6K + 3P)^3))
+    pub dense: bool,
 }
 
 impl Default for BaConfig {
     fn default() -> Self {
-        BaConfig { iterations: 5, rounds: 2, chi2_mono: 5.991, chi2_stereo: 7.815, bf: 40.0, cost_tolerance: 1e-6 }
+        BaConfig { iterations: 5, rounds: 2, chi2_mono: 5.991, chi2_stereo: 7.815, bf: 40.0, cost_tolerance: 1e-6, dense: false }
+    }
+}
+
+impl BaConfig {
+    pub fn checked(bf: f64, iterations: usize, rounds: usize, chi2_mono: f64, chi2_stereo: f64, dense: bool) -> CoreResult<BaConfig> {
+        if !(bf.is_finite() && bf > 0.0) {
+            return config_err(format!("bundle adjustment: bf must be > 0 px m, got {bf}"));
+        }
+        if !(chi2_mono > 0.0 && chi2_stereo > 0.0) {
+            return config_err("bundle adjustment: chi-square thresholds must be > 0");
+        }
+        if iterations == 0 || !(1..=2).contains(&rounds) {
+            return config_err(format!("bundle adjustment: iterations must be >= 1 and rounds 1 or 2, got {iterations} and {rounds}"));
+        }
+        Ok(BaConfig { iterations, rounds, chi2_mono, chi2_stereo, bf, dense, ..Default::default() })
     }
 }
 
@@ -225,6 +248,104 @@ impl Problem<'_> {
 
     /// The reduced camera system S, rhs with the points eliminated (damping `lambda` added to
     /// every diagonal first), and the damped inverse point blocks.
+    /// One LM step by the Schur complement: (pose steps, point steps; None = point held).
+    fn step_schur(&self, lin: &Linearized, active: &[bool], lambda: f64) -> Option<StepVectors> {
+        let (s, rhs, hinv) = self.reduce(lin, active, lambda);
+        let dc = if self.n_free > 0 {
+            let llt = s.llt(faer::Side::Lower).ok()?;
+            let x = llt.solve(Mat::<f64>::from_fn(rhs.len(), 1, |i, _| rhs[i]));
+            (0..rhs.len()).map(|i| x[(i, 0)]).collect::<Vec<f64>>()
+        } else {
+            vec![]
+        };
+        let dp = hinv
+            .iter()
+            .enumerate()
+            .map(|(j, inv)| {
+                let inv = (*inv)?;
+                let mut b = lin.bp[j];
+                for &oi in &self.by_point[self.by_point_start[j]..self.by_point_start[j + 1]] {
+                    if active[oi] {
+                        if let Some(f) = self.free_index[self.obs[oi].kf] {
+                            b -= lin.hcp[oi].transpose() * Vector6::from_column_slice(&dc[6 * f..6 * f + 6]);
+                        }
+                    }
+                }
+                Some(inv * b)
+            })
+            .collect();
+        Some((dc, dp))
+    }
+
+    /// The same step from the full (poses + points) normal equations solved densely: the peer
+    /// the Schur complement is measured against (same points held, same damping).
+    fn step_dense(&self, lin: &Linearized, active: &[bool], lambda: f64) -> Option<StepVectors> {
+        let hinv = self.held_points(lin, lambda);
+        let mut col = vec![None; lin.hpp.len()];
+        let mut n = 6 * self.n_free;
+        for (j, h) in hinv.iter().enumerate() {
+            if h.is_some() {
+                col[j] = Some(n);
+                n += 3;
+            }
+        }
+        let mut h = Mat::<f64>::zeros(n, n);
+        let mut g = Mat::<f64>::zeros(n, 1);
+        for f in 0..self.n_free {
+            for a in 0..6 {
+                for b in 0..6 {
+                    h[(6 * f + a, 6 * f + b)] = lin.hcc[f][(a, b)];
+                }
+                h[(6 * f + a, 6 * f + a)] += lambda;
+                g[(6 * f + a, 0)] = lin.bc[f][a];
+            }
+        }
+        for (j, c) in col.iter().enumerate() {
+            let Some(c) = *c else { continue };
+            for a in 0..3 {
+                for b in 0..3 {
+                    h[(c + a, c + b)] = lin.hpp[j][(a, b)];
+                }
+                h[(c + a, c + a)] += lambda;
+                g[(c + a, 0)] = lin.bp[j][a];
+            }
+        }
+        for (oi, o) in self.obs.iter().enumerate() {
+            let (Some(f), Some(c)) = (self.free_index[o.kf], col[o.point]) else { continue };
+            if !active[oi] {
+                continue;
+            }
+            for a in 0..6 {
+                for b in 0..3 {
+                    h[(6 * f + a, c + b)] += lin.hcp[oi][(a, b)];
+                    h[(c + b, 6 * f + a)] += lin.hcp[oi][(a, b)];
+                }
+            }
+        }
+        let x = h.llt(faer::Side::Lower).ok()?.solve(g);
+        let dc = (0..6 * self.n_free).map(|i| x[(i, 0)]).collect();
+        let dp = col.iter().map(|c| c.map(|c| Vector3::new(x[(c, 0)], x[(c + 1, 0)], x[(c + 2, 0)]))).collect();
+        Some((dc, dp))
+    }
+
+    /// Which points are eliminated (the condition test of `reduce`), without the Schur work.
+    fn held_points(&self, lin: &Linearized, lambda: f64) -> Vec<Option<Matrix3<f64>>> {
+        lin.hpp.iter().map(|h| Self::point_inverse(h, lambda)).collect()
+    }
+
+    /// The damped inverse of a point block, or None when the point is held (see `reduce`).
+    fn point_inverse(hpp: &Matrix3<f64>, lambda: f64) -> Option<Matrix3<f64>> {
+        // a point its observations do not fix in 3-D (one monocular ray, or rays from
+        // nearly the same centre) is held where it is: along the ray it has no information,
+        // and a damped step there is noise
+        let eig = hpp.symmetric_eigenvalues();
+        let (lo, hi) = (eig.min(), eig.max());
+        if !(hi > 0.0 && lo > POINT_CONDITION * hi) {
+            return None;
+        }
+        (hpp + Matrix3::identity() * lambda).try_inverse()
+    }
+
     fn reduce(&self, lin: &Linearized, active: &[bool], lambda: f64) -> (Mat<f64>, Vec<f64>, Vec<Option<Matrix3<f64>>>) {
         let n = 6 * self.n_free;
         let mut s = Mat::<f64>::zeros(n, n);
@@ -240,11 +361,7 @@ impl Problem<'_> {
         }
         let mut hinv = vec![None; lin.hpp.len()];
         for (j, slot) in hinv.iter_mut().enumerate() {
-            let h = lin.hpp[j] + Matrix3::identity() * lambda;
-            let Some(inv) = h.try_inverse() else { continue };
-            if lin.hpp[j].trace() <= 0.0 {
-                continue;
-            }
+            let Some(inv) = Self::point_inverse(&lin.hpp[j], lambda) else { continue };
             *slot = Some(inv);
             let obs = &self.by_point[self.by_point_start[j]..self.by_point_start[j + 1]];
             // Y_i = H_ip H_pp^-1 for each free observer i of point j
@@ -339,21 +456,9 @@ pub fn solve(k: &Intrinsics, poses: &[Pose], fixed: &[bool], points: &[Vector3<f
             iterations += 1;
             let mut accepted = false;
             for _ in 0..8 {
-                let (s, rhs, hinv) = prob.reduce(&lin, &active, lambda);
-                let dc = if n_free > 0 {
-                    match s.llt(faer::Side::Lower) {
-                        Ok(llt) => {
-                            let b = Mat::<f64>::from_fn(rhs.len(), 1, |i, _| rhs[i]);
-                            let x = llt.solve(&b);
-                            (0..rhs.len()).map(|i| x[(i, 0)]).collect::<Vec<f64>>()
-                        }
-                        Err(_) => {
-                            lambda *= 10.0;
-                            continue;
-                        }
-                    }
-                } else {
-                    vec![]
+                let Some((dc, dp)) = (if cfg.dense { prob.step_dense(&lin, &active, lambda) } else { prob.step_schur(&lin, &active, lambda) }) else {
+                    lambda *= 10.0;
+                    continue;
                 };
                 let mut new_poses = poses.clone();
                 for (i, p) in new_poses.iter_mut().enumerate() {
@@ -363,19 +468,10 @@ pub fn solve(k: &Intrinsics, poses: &[Pose], fixed: &[bool], points: &[Vector3<f
                     }
                 }
                 let mut new_points = points.clone();
-                for (j, p) in new_points.iter_mut().enumerate() {
-                    let Some(inv) = hinv[j] else { continue };
-                    let mut b = lin.bp[j];
-                    for &oi in &prob.by_point[prob.by_point_start[j]..prob.by_point_start[j + 1]] {
-                        if !active[oi] {
-                            continue;
-                        }
-                        if let Some(f) = prob.free_index[obs[oi].kf] {
-                            let xi = Vector6::from_column_slice(&dc[6 * f..6 * f + 6]);
-                            b -= lin.hcp[oi].transpose() * xi;
-                        }
+                for (p, d) in new_points.iter_mut().zip(&dp) {
+                    if let Some(d) = d {
+                        *p += d;
                     }
-                    *p += inv * b;
                 }
                 let new_cost = prob.cost(&new_poses, &new_points, &active, robust);
                 if new_cost < cost {
@@ -553,6 +649,24 @@ mod tests {
                 let d = inv[(12 + a, 12 + b)];
                 assert!((c[(a, b)] - d).abs() <= 1e-6 * d.abs().max(1e-9), "{a},{b}: {} vs {d}", c[(a, b)]);
             }
+        }
+    }
+
+    #[test]
+    fn the_dense_peer_takes_the_same_steps() {
+        let (k, truth, pts, obs) = window(4, 0.7, 5);
+        let mut init = truth.clone();
+        for p in init.iter_mut().skip(1) {
+            *p = p.left_update(&Vector6::new(0.01, 0.0, -0.01, 0.002, 0.0, 0.001));
+        }
+        let fixed = [true, false, false, false];
+        let cfg = BaConfig { rounds: 1, iterations: 4, ..Default::default() };
+        let a = solve(&k, &init, &fixed, &pts, &obs, &cfg).unwrap();
+        let b = solve(&k, &init, &fixed, &pts, &obs, &BaConfig { dense: true, ..cfg }).unwrap();
+        assert_eq!(a.iterations, b.iterations);
+        assert!((a.robust_cost - b.robust_cost).abs() <= 1e-7 * a.robust_cost.max(1.0));
+        for (p, q) in a.poses.iter().zip(&b.poses) {
+            assert!((p.t - q.t).norm() < 1e-9);
         }
     }
 

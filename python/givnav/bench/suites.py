@@ -157,7 +157,7 @@ def spp_suite(quick: bool = False):
 
     from givnav.gnss import SppConfig, read_nav, read_obs, solve_spp
 
-    root = Path(os.environ.get("GIVNAV_SHARED", Path(__file__).resolve().parents[2].parent / "shared"))
+    root = Path(os.environ.get("GIVNAV_SHARED", Path(__file__).resolve().parents[3].parent / "shared"))
     d = root / "data" / "gnss" / "esbc00dnk_2020177"
     obs_f = d / ("DERIVED_ESBC00DNK_20201770200-0400_30S_MO.rnx" if quick else "ESBC00DNK_R_20201770000_01D_30S_MO.crx.gz")
     nav_f = d / "ESBC00DNK_R_20201770000_01D_MN.rnx.gz"
@@ -205,7 +205,7 @@ def _shared_gnss():
     import os
     from pathlib import Path
 
-    root = Path(os.environ.get("GIVNAV_SHARED", Path(__file__).resolve().parents[2].parent / "shared"))
+    root = Path(os.environ.get("GIVNAV_SHARED", Path(__file__).resolve().parents[3].parent / "shared"))
     return root / "data" / "gnss"
 
 
@@ -375,3 +375,131 @@ def batch_suite(quick: bool = False):
 
 
 SUITES["batch"] = batch_suite
+
+
+def ba_window(frames: int = 120, points: int | None = None):
+    """A real bundle-adjustment window as the tracker meets it: 7-Scenes redkitchen tracked with
+    local BA for `frames` frames, then on to the next keyframe, whose window is returned before
+    it is adjusted (../shared/data); optionally cut to `points` points."""
+    from givnav.vo import SEVEN_SCENES, open_sequence
+    from givnav.vo.local_ba import Window, build_window
+    from givnav.vo.tracker import Tracker, VoConfig
+
+    seq = open_sequence(_shared_gnss().parent / "vo" / "sevenscenes_redkitchen_300")
+    cfg = VoConfig(local_ba=True)
+    tr = Tracker(SEVEN_SCENES, cfg)
+    for i in range(frames):
+        tr.track(seq.read(i))
+    tr.cfg.local_ba = False
+    i = frames
+    while not tr.track(seq.read(i)).keyframe:
+        i += 1
+    win = build_window(tr.keyframes, tr.map, cfg.ba_window, cfg.ba_max_fixed)
+    bf = SEVEN_SCENES.fx * cfg.ba_baseline_m
+    if points is None or points >= len(win.point_ids):
+        return win, bf
+    keep = np.zeros(len(win.point_ids), bool)
+    keep[np.linspace(0, len(win.point_ids) - 1, points).astype(int)] = True
+    remap = np.cumsum(keep) - 1
+    m = keep[win.obs_index[:, 1]]
+    idx = win.obs_index[m].copy()
+    idx[:, 1] = remap[idx[:, 1]]
+    return Window(win.keyframes, win.fixed, win.point_ids[keep], win.poses_cw, win.points_w[keep], idx,
+                  win.obs[m], win.inv_sigma2[m], []), bf
+
+
+def _gtsam_graph(win, k, bf):
+    import gtsam
+
+    fx, fy, cx, cy = k
+    mono_k = gtsam.Cal3_S2(fx, fy, 0.0, cx, cy)
+    stereo_k = gtsam.Cal3_S2Stereo(fx, fy, 0.0, cx, cy, bf / fx)
+    graph = gtsam.NonlinearFactorGraph()
+    values = gtsam.Values()
+    X = lambda i: gtsam.symbol("x", i)  # noqa: E731
+    L = lambda j: gtsam.symbol("l", j)  # noqa: E731
+    for i, (t, fixed) in enumerate(zip(win.poses_cw, win.fixed)):
+        pose = gtsam.Pose3(np.linalg.inv(t))
+        values.insert(X(i), pose)
+        if fixed:
+            graph.add(gtsam.NonlinearEqualityPose3(X(i), pose))
+    for j, p in enumerate(win.points_w):
+        values.insert(L(j), gtsam.Point3(*p))
+    for (i, j), (u, v, ur), w in zip(win.obs_index, win.obs, win.inv_sigma2):
+        sigma = 1.0 / np.sqrt(w)
+        if np.isfinite(ur):
+            noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(np.sqrt(7.815)),
+                                                   gtsam.noiseModel.Isotropic.Sigma(3, sigma))
+            graph.add(gtsam.GenericStereoFactor3D(gtsam.StereoPoint2(u, ur, v), noise, X(int(i)), L(int(j)), stereo_k))
+        else:
+            noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(np.sqrt(5.991)),
+                                                   gtsam.noiseModel.Isotropic.Sigma(2, sigma))
+            graph.add(gtsam.GenericProjectionFactorCal3_S2(gtsam.Point2(u, v), noise, X(int(i)), L(int(j)), mono_k))
+    return graph, values, X, L
+
+
+def _as_values(out, X, L):
+    import gtsam
+
+    v = gtsam.Values()
+    for i, t in enumerate(out.poses):
+        v.insert(X(i), gtsam.Pose3(np.linalg.inv(t)))
+    for j, p in enumerate(out.points):
+        v.insert(L(j), gtsam.Point3(*p))
+    return v
+
+
+def ba_suite(quick: bool = False):
+    """One real local-BA window (7-Scenes, 10 free + fixed keyframes, robust, no outlier
+    removal so both solve the same factors): the Rust LM with the Schur complement against
+    GTSAM's LevenbergMarquardtOptimizer on the same factors and initial values (its
+    optimize() only, graph building excluded), both scored by GTSAM's own objective; and
+    against the dense solve of the full normal equations on a window cut to 300 points."""
+    from givnav.vo import SEVEN_SCENES
+    from givnav.vo.local_ba import solve
+
+    from givnav.errors import GivnavError
+
+    try:
+        win, bf = ba_window(60 if quick else 120)
+    except GivnavError as e:
+        yield {"name": "ba.window", "n": 0, "seconds": None, "rate": None, "peer": f"skipped: {e}", "peer_seconds": None, "ratio": None}
+        return
+    k = SEVEN_SCENES.k
+    iters = 20
+    res = {}
+
+    def ours():
+        res["ours"] = solve(win, k, bf, iterations=iters, rounds=1)
+
+    try:
+        import gtsam
+    except ImportError:
+        yield peer_missing("ba.window (LM, Schur + faer Cholesky)", "gtsam")
+        peer_fn = None
+    else:
+        graph, init, X, L = _gtsam_graph(win, k, bf)
+        params = gtsam.LevenbergMarquardtParams()
+        params.setMaxIterations(iters)
+        params.setRelativeErrorTol(1e-6)
+
+        def peer_fn():
+            res["gtsam"] = gtsam.LevenbergMarquardtOptimizer(graph, init, params).optimize()
+
+    rec = measure(f"ba.window {int((~win.fixed).sum())}+{int(win.fixed.sum())} kf, {len(win.point_ids)} pts, {len(win.obs)} obs",
+                  1, ours, peer="gtsam LevenbergMarquardtOptimizer" if peer_fn else None, peer_fn=peer_fn, repeat=3)
+    out = res["ours"]
+    rec["iterations"] = out.iterations
+    if peer_fn is not None:
+        rec["initial_cost_gtsam_objective"] = graph.error(init)
+        rec["final_cost_gtsam_objective"] = graph.error(_as_values(out, X, L))
+        rec["peer_final_cost_gtsam_objective"] = graph.error(res["gtsam"])
+    yield rec
+    small, bf = ba_window(60 if quick else 120, points=300)
+    yield measure(f"ba.window cut to {len(small.point_ids)} pts: Schur complement", 1,
+                  lambda: solve(small, k, bf, iterations=iters, rounds=1),
+                  peer="dense full normal equations (faer Cholesky)",
+                  peer_fn=lambda: solve(small, k, bf, iterations=iters, rounds=1, dense=True), repeat=3)
+
+
+SUITES["ba"] = ba_suite

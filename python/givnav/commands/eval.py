@@ -21,7 +21,8 @@ def run(args) -> int:
     truth = load(args.truth)
     results = {}
     trajs = {}
-    print(f"{'estimate':28s} {'epochs':>7s} {'STD E':>8s} {'STD N':>8s} {'STD H':>8s} {'RMSE E':>8s} {'RMSE N':>8s} {'RMSE H':>8s} {'ATE':>8s}")
+    print(f"{'estimate':28s} {'epochs':>7s} {'STD E':>8s} {'STD N':>8s} {'STD H':>8s} {'RMSE E':>8s} {'RMSE N':>8s} "
+          f"{'RMSE H':>8s} {'ATE':>8s} {'GSDC':>8s} {'avail':>6s}")
     for f in args.estimates:
         est = load(f)
         m = evaluate(est, truth, max_diff_s=args.max_diff)
@@ -30,7 +31,7 @@ def run(args) -> int:
         trajs[Path(f).stem] = est
         s, r = m["std_m"], m["rmse_m"]
         print(f"{key[:28]:28s} {m['n']:7d} {s['e']:8.3f} {s['n']:8.3f} {s['h']:8.3f} {r['e']:8.3f} {r['n']:8.3f} {r['h']:8.3f} "
-              f"{m['ate_rmse_m']:8.4f}")
+              f"{m['ate_rmse_m']:8.4f} " + (f"{m['challenge']['score_m']:8.3f} {100 * m['availability']:5.1f}%" if "challenge" in m else ""))
     if args.output:
         out = Path(args.output)
         out.mkdir(parents=True, exist_ok=True)

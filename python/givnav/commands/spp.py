@@ -9,6 +9,8 @@ import time
 
 from pathlib import Path
 
+import numpy as np
+
 from givnav.gnss import SppConfig, read_nav, read_obs, solve_spp
 from givnav.gnss.sp3 import read_sp3
 from givnav.io import save
@@ -22,6 +24,11 @@ def configure(p):
     p.add_argument("--systems", default="GRECJ", help="constellations to use (default GRECJ: all with nav data)")
     p.add_argument("--phone", action="store_true", help="smartphone noise model (C/N0 weighting)")
     p.add_argument("--mask", type=float, default=10.0, help="elevation mask [deg] (default 10)")
+    p.add_argument("--smooth", choices=("auto", "on", "off"), default="auto",
+                   help="Doppler-aided position-velocity smoother over the whole log (forward filter + RTS); "
+                        "auto: on with --phone (default auto)")
+    p.add_argument("--accel-psd", type=float, default=1.0,
+                   help="its white-acceleration PSD [m^2/s^3] (default 1: a vehicle's or walker's manoeuvres)")
     p.add_argument("--all-epochs", action="store_true", help="also write unsolved epochs (NaN, status 0)")
 
 
@@ -38,6 +45,16 @@ def run(args) -> int:
     t1 = time.perf_counter()
     res = solve_spp(obs, nav, cfg, precise=precise)
     print(f"spp [{res.systems}]: {res.summary()} ({time.perf_counter() - t1:.2f} s)", file=sys.stderr)
+    if args.smooth == "on" or (args.smooth == "auto" and args.phone):
+        from dataclasses import replace
+
+        from givnav.gnss.pv_smoother import smooth_pv
+
+        fixes = np.where(res.solved[:, None], res.ecef, np.nan)
+        e, c, v, used = smooth_pv(res.t, fixes, res.cov_ecef, res.vel_ecef, res.vel_cov_ecef, accel_psd=args.accel_psd)
+        res = replace(res, ecef=np.where(res.solved[:, None], e, np.nan), cov_ecef=c, vel_ecef=v)
+        print(f"smoothed: Doppler-aided PV filter + RTS, {used[res.solved].mean():.1%} of the fixes used "
+              f"(--smooth off for plain SPP)", file=sys.stderr)
     save(res.to_trajectory(include_unsolved=args.all_epochs), args.output)
     print(f"wrote {args.output}", file=sys.stderr)
     return 0 if res.solved.any() else 1

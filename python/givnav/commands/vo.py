@@ -25,6 +25,8 @@ def configure(p):
     p.add_argument("--stop", type=int, default=None, help="stop before this frame index")
     p.add_argument("--features", type=int, default=1000, help="ORB features per frame (default 1000)")
     p.add_argument("--keyframes", help="also write the keyframe trajectory (TUM) here")
+    p.add_argument("--local-ba", action="store_true",
+                   help="windowed bundle adjustment after each keyframe (Rust, faer); off by default, see README")
     p.add_argument("--quiet", action="store_true", help="no progress output")
 
 
@@ -34,7 +36,7 @@ def run(args) -> int:
     cam = load_camera(args.intrinsics) if args.intrinsics else default_camera(seq_dir, seq)
     print(f"vo: {len(seq)} frames, fx={cam.fx:g} fy={cam.fy:g} cx={cam.cx:g} cy={cam.cy:g}, depth {cam.depth_factor:g}/m",
           file=sys.stderr)
-    res = run_vo(seq, cam, VoConfig(n_features=args.features), progress=Progress("vo", enabled=not args.quiet),
+    res = run_vo(seq, cam, VoConfig(n_features=args.features, local_ba=args.local_ba), progress=Progress("vo", enabled=not args.quiet),
                  start=args.start, stop=args.stop)
     print(f"vo: {res.summary()}", file=sys.stderr)
     out = Path(args.output)

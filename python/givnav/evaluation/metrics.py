@@ -36,6 +36,14 @@ def horizontal_metrics(err_enu: np.ndarray) -> dict:
     }
 
 
+def challenge_metric(err_enu: np.ndarray) -> dict:
+    """The Google Smartphone Decimeter Challenge score: the mean of the 50th and 95th
+    percentile horizontal errors [m] (beside eq. 14's RMSE, which one bad stretch dominates)."""
+    h = np.hypot(err_enu[:, 0], err_enu[:, 1])
+    p50, p95 = (float(np.percentile(h, q)) for q in (50, 95))
+    return {"p50_m": p50, "p95_m": p95, "score_m": 0.5 * (p50 + p95)}
+
+
 def improvement_pct(base: float, new: float) -> float:
     """How much smaller `new` is than `base`, in percent of `base` (the paper's tables)."""
     return float(100.0 * (base - new) / base) if base > 0 else float("nan")

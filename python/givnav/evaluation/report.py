@@ -11,7 +11,7 @@ import numpy as np
 
 from givnav.errors import DataError
 from givnav.evaluation.ate import ate
-from givnav.evaluation.metrics import enu_errors, horizontal_metrics, improvement_pct
+from givnav.evaluation.metrics import challenge_metric, enu_errors, horizontal_metrics, improvement_pct
 from givnav.trajectory import Trajectory
 
 #: the solutions of the paper's tables, in column order, with their headings
@@ -32,6 +32,10 @@ def evaluate(est: Trajectory, truth: Trajectory, max_gap_s: float = 1.0, max_dif
         m["ate_rmse_m"] = float(np.sqrt(np.mean(np.sum(err * err, axis=1))))
         m["rmse_m"]["u"] = float(np.sqrt(np.mean(err[:, 2] ** 2)))
         m["std_m"]["u"] = float(np.std(err[:, 2]))
+        m["challenge"] = challenge_metric(err)
+        # of the truth epochs inside the estimate's span, the share scored (no gap, an estimate)
+        span = (truth.t >= est.t[0]) & (truth.t <= est.t[-1])
+        m["availability"] = float(min(1.0, len(t) / max(int(span.sum()), 1)))
         m["frame"] = "enu"
         return m
     a = ate(est, truth, max_diff=max_diff_s)

@@ -3,7 +3,9 @@
 * the givnav CSV (``t, gx, gy, gz [rad/s], ax, ay, az [m/s^2]``, one header or ``#`` lines),
   as `givnav simulate` writes it (`write_imu_csv`);
 * KF-GINS text increments (``sow dtheta xyz [rad] dvel xyz [m/s]``, whitespace columns);
-* RTKLIB demo5 IMU logs with their ``.tag`` time-tag file (rtklibexplorer's GNSS_IMU data).
+* RTKLIB demo5 IMU logs with their ``.tag`` time-tag file (rtklibexplorer's GNSS_IMU data);
+* Android GnssLogger text logs (``UncalAccel``/``UncalGyro``/``Accel``/``Gyro`` lines, put on
+  GPS time through the ``Raw`` lines; `gnsslogger_imu`).
 
 Damaged lines are skipped with one warning naming file:line; a file with no usable sample
 raises a `FormatError` naming it."""
@@ -29,6 +31,8 @@ def detect_format(path) -> str:
         with open(p, errors="replace") as f:
             for line in f:
                 s = line.strip()
+                if s.startswith("# Raw,") or s.split(",", 1)[0] in ("UncalAccel", "UncalGyro", "Accel", "Gyro"):
+                    return "gnsslogger"
                 if s and s[0] not in "#%" and not s[0].isalpha():
                     return "csv" if "," in s else ("kfgins" if len(s.split()) >= 7 else "csv")
     except OSError as e:
@@ -62,8 +66,14 @@ def read_imu(path, fmt: str | None = None, delay_s: float | None = None, notes: 
         imu = kfgins.read_imu(p, notes=notes, repair=repair)
     elif fmt == "csv":
         imu = read_imu_csv(p, notes=notes, repair=repair)
+    elif fmt == "gnsslogger":
+        from givnav.io.gnsslogger_imu import read_gnsslogger_imu
+
+        imu, rep = read_gnsslogger_imu(p)
+        if notes is not None:
+            notes.append(f"{p.name}: phone IMU {rep.summary()}")
     else:
-        raise ConfigError(f"{p}: IMU format {fmt!r} is not one of 'csv', 'kfgins', 'rtklib'")
+        raise ConfigError(f"{p}: IMU format {fmt!r} is not one of 'csv', 'kfgins', 'rtklib', 'gnsslogger'")
     return imu.shifted(delay_s) if delay_s else imu
 
 

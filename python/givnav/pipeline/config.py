@@ -12,6 +12,9 @@ from givnav.errors import ConfigError
 from givnav.units import nearest_key
 
 SECTIONS = ("run", "gnss", "imu", "gins", "vo", "fusion", "truth")
+#: tables a run file may hold: the sections, and [phone] (log = one GnssLogger text log that
+#: supplies both [gnss] obs and [imu] file)
+TABLES = SECTIONS + ("phone",)
 
 
 def _check_keys(section: str, table: dict, known) -> None:
@@ -69,7 +72,7 @@ class GnssSection:
 
 @dataclass
 class ImuSection:
-    format: str = "auto"  # auto (by content), csv, kfgins, rtklib, comma2k19
+    format: str = "auto"  # auto (by content), csv, kfgins, rtklib, comma2k19, gnsslogger
     file: Path | None = None
     segment: Path | None = None
     #: seconds added to the IMU time tags (None: the reader's default)
@@ -156,9 +159,31 @@ def load_config(path) -> tuple:
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{p}: not valid TOML: {e}") from None
     for s in cfg:
-        if s not in SECTIONS:
-            raise ConfigError(f"{p}: unknown section [{s}]{nearest_key(s, SECTIONS)}")
+        if s not in TABLES:
+            raise ConfigError(f"{p}: unknown section [{s}]{nearest_key(s, TABLES)}")
     return cfg, p.resolve().parent
+
+
+def _phone_log(table: dict) -> dict:
+    """[phone] log = F: F is [gnss] obs (phone defaults) and [imu] file (format gnsslogger),
+    unless those tables name their own."""
+    if "phone" not in table:
+        return table
+    ph = dict(table["phone"])
+    _check_keys("phone", ph, {"log"})
+    if "log" not in ph:
+        raise ConfigError("[phone] log: missing; expected an Android GnssLogger text log")
+    out = {k: v for k, v in table.items() if k != "phone"}
+    g = dict(out.get("gnss", {}))
+    g.setdefault("obs", ph["log"])
+    g.setdefault("phone", True)
+    out["gnss"] = g
+    m = dict(out.get("imu", {}))
+    if "file" not in m and "segment" not in m:
+        m["file"] = ph["log"]
+        m.setdefault("format", "gnsslogger")
+    out["imu"] = m
+    return out
 
 
 def parse(table: dict, base, source=None) -> RunConfig:
@@ -170,8 +195,9 @@ def parse(table: dict, base, source=None) -> RunConfig:
 
     base = Path(base)
     for s in table:
-        if s not in SECTIONS:
-            raise ConfigError(f"unknown section [{s}]{nearest_key(s, SECTIONS)}")
+        if s not in TABLES:
+            raise ConfigError(f"unknown section [{s}]{nearest_key(s, TABLES)}")
+    table = _phone_log(table)
     run = _dataclass_from(RunSection, "run", dict(table.get("run", {})))
 
     gnss = None
@@ -221,8 +247,8 @@ def parse(table: dict, base, source=None) -> RunConfig:
         )
         if imu.repair not in ("drop", "interpolate"):
             raise ConfigError(f"[imu] repair: {imu.repair!r} is not 'drop' or 'interpolate'")
-        if imu.format not in ("auto", "csv", "kfgins", "rtklib", "comma2k19"):
-            raise ConfigError(f"[imu] format: {imu.format!r} is not one of 'auto', 'csv', 'kfgins', 'rtklib', 'comma2k19'")
+        if imu.format not in ("auto", "csv", "kfgins", "rtklib", "comma2k19", "gnsslogger"):
+            raise ConfigError(f"[imu] format: {imu.format!r} is not one of 'auto', 'csv', 'kfgins', 'rtklib', 'comma2k19', 'gnsslogger'")
         if imu.format == "comma2k19" and imu.segment is None:
             raise ConfigError("[imu] segment: missing; expected a comma2k19 segment folder")
         if imu.format != "comma2k19" and imu.file is None:

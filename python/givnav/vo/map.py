@@ -17,6 +17,18 @@ class Keyframe:
     #: every feature of the keyframe that has a map point, for relocalisation
     desc: np.ndarray = field(repr=False, default=None)
     desc_point_ids: np.ndarray = field(repr=False, default=None)
+    #: the observation of each of point_ids: undistorted pixel (n,2) [px], virtual right
+    #: coordinate u_r = u - bf/z (n,) [px] (NaN: no usable depth), weight 1/sigma^2 (n,) [px^-2]
+    obs_uv: np.ndarray = field(repr=False, default=None)
+    obs_ur: np.ndarray = field(repr=False, default=None)
+    obs_w: np.ndarray = field(repr=False, default=None)
+    #: 6x6 covariance of the keyframe pose in the VO world frame ([rho, phi] of T_wc)
+    cov: np.ndarray = field(repr=False, default=None)
+
+    def drop_observations(self, keep: np.ndarray) -> None:
+        """Keeps the observations where `keep` (flags over point_ids) is true."""
+        self.point_ids = self.point_ids[keep]
+        self.obs_uv, self.obs_ur, self.obs_w = self.obs_uv[keep], self.obs_ur[keep], self.obs_w[keep]
 
 
 class PointMap:

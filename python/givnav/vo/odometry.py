@@ -3,6 +3,8 @@ recorded rather than raised, progress reported."""
 from __future__ import annotations
 
 import time
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -82,9 +84,10 @@ class VoResult:
 
 
 def run_vo(sequence, camera: Camera, config: VoConfig | None = None, progress=silent,
-           start: int = 0, stop: int | None = None) -> VoResult:
+           start: int = 0, stop: int | None = None, prefetch: int = 3) -> VoResult:
     """Tracks frames ``start:stop`` of a sequence (``open_sequence``). A frame that cannot be
-    read is recorded as lost with its reason; nothing raises mid-run."""
+    read is recorded as lost with its reason; nothing raises mid-run. `prefetch` frames are
+    decoded and their ORB features extracted ahead, in a worker thread."""
     from givnav.errors import Damaged
 
     tracker = Tracker(camera, config)
@@ -93,16 +96,30 @@ def run_vo(sequence, camera: Camera, config: VoConfig | None = None, progress=si
     out = []
     bad = Damaged(getattr(sequence, "root", "sequence"), "frame")
     t0 = time.perf_counter()
-    for j, k in enumerate(idx):
+
+    def load(k: int):
+        # decoding and ORB extraction release the GIL: a worker thread runs them ahead of
+        # tracking on a second core (only this thread uses the extractor)
         try:
             frame = sequence.read(k)
         except FrameError as e:
-            bad.skip(k, str(e))
-            out.append(tracker.skip(k, float(sequence.t[k]), str(e)))
-        else:
-            out.append(tracker.track(frame))
-        if (j + 1) % 10 == 0 or j + 1 == len(idx):
-            progress(j + 1, len(idx), STATE_NAMES[out[-1].state])
+            return k, e, None
+        return k, frame, tracker.extract(frame.gray)
+
+    ahead = max(1, prefetch)
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="givnav-vo-decode") as pool:
+        pending = deque(pool.submit(load, k) for k in idx[:ahead])
+        for j, k in enumerate(idx):
+            _, frame, feats = pending.popleft().result()
+            if j + ahead < len(idx):
+                pending.append(pool.submit(load, idx[j + ahead]))
+            if isinstance(frame, FrameError):
+                bad.skip(k, str(frame))
+                out.append(tracker.skip(k, float(sequence.t[k]), str(frame)))
+            else:
+                out.append(tracker.track(frame, feats))
+            if (j + 1) % 10 == 0 or j + 1 == len(idx):
+                progress(j + 1, len(idx), STATE_NAMES[out[-1].state])
     secs = time.perf_counter() - t0
     bad.report()  # "<folder> (frame k): frame k: cannot read colour image <file>; skipped N ..."
     n = len(out)

@@ -7,8 +7,10 @@
 * when the frame is lost: relocalisation against recent keyframes;
 * keyframe insertion when tracking weakens, creating new points from depth.
 
-There is no bundle adjustment or loop closing: this is odometry, which the fusion filter
-anchors to GNSS. Poses are ``T_cw`` internally; results are reported as ``T_wc``.
+* after each keyframe, a windowed local bundle adjustment (`local_ba`, in Rust) refines the
+  recent keyframes and their points, as ORB-SLAM2's local mapping does.
+
+There is no loop closing: this is odometry, which the fusion filter anchors to GNSS. Poses are ``T_cw`` internally; results are reported as ``T_wc``.
 """
 from __future__ import annotations
 
@@ -17,8 +19,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from givnav.geometry import inv_pose
-from givnav.vo import pnp
+from givnav.geometry import inv_pose, se3_adjoint
+from givnav.vo import local_ba, pnp
 from givnav.vo.camera import Camera
 from givnav.vo.features import Features, OrbExtractor, match_bruteforce, match_projected
 from givnav.vo.map import Keyframe, PointMap
@@ -57,6 +59,22 @@ class VoConfig:
     #: after this many frames lost in a row, start a new map (a new VO segment, with its own
     #: start frame); 0 never gives up on relocalising
     reinit_after_lost: int = 5
+    #: windowed bundle adjustment after each keyframe insertion. Off by default: on 7-Scenes
+    #: (colour not registered to depth, nominal intrinsics) it raised ATE 0-299 from 2.38 to
+    #: 3.50 cm (2.00 monocular), the BA optimum fitting the camera-model error (issue #17)
+    local_ba: bool = False
+    #: keyframes refined by it (older ones that see their points are held fixed)
+    ba_window: int = 10
+    #: at most this many fixed keyframes
+    ba_max_fixed: int = 10
+    #: LM iterations of each of its two rounds (ORB-SLAM2 runs 5 + 10)
+    ba_iterations: int = 5
+    #: virtual stereo baseline of the RGB-D observation u_r = u - fx b / z [m]: ORB-SLAM2's
+    #: RGB-D settings use Camera.bf = 40 at fx = 517 px (7.7 cm, the Kinect's projector
+    #: baseline)
+    ba_baseline_m: float = 0.08
+    #: depth beyond this counts as a monocular observation [m] (ORB-SLAM2's ThDepth: 40 baselines)
+    ba_stereo_max_depth_m: float = 3.2
 
     @classmethod
     def from_dict(cls, d: dict) -> "VoConfig":
@@ -97,17 +115,6 @@ class _Track:
     rms_px: float = 1.0
 
 
-def se3_adjoint(t_wc: np.ndarray) -> np.ndarray:
-    """Adjoint of a pose for [rho, phi] perturbations: [[R, [t]x R], [0, R]]."""
-    r, t = t_wc[:3, :3], t_wc[:3, 3]
-    tx = np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
-    ad = np.zeros((6, 6))
-    ad[:3, :3] = r
-    ad[:3, 3:] = tx @ r
-    ad[3:, 3:] = r
-    return ad
-
-
 def pose_covariance(tr: _Track, map_cov: np.ndarray) -> np.ndarray | None:
     """World-frame covariance of a tracked camera: the map's own (the reference keyframe's
     error, carried by every point it created) plus this frame's Gauss-Newton covariance
@@ -143,10 +150,13 @@ class Tracker:
         self.lost_run = 0
         #: covariance of the current map (of the newest keyframe's pose), world frame
         self.map_cov = np.zeros((6, 6))
+        #: (chained PnP covariance, BA marginal covariance) of each adjusted keyframe
+        self.ba_stats: list = []
 
     # -- public ------------------------------------------------------------------------------
-    def track(self, frame: RgbdFrame) -> FrameResult:
-        res = self._track(frame)
+    def track(self, frame: RgbdFrame, feats: Features | None = None) -> FrameResult:
+        """Tracks one frame; `feats` are its ORB features when already extracted."""
+        res = self._track(frame, feats)
         self.lost_run = self.lost_run + 1 if res.state == TRACK_LOST else 0
         if self.cfg.reinit_after_lost and self.lost_run >= self.cfg.reinit_after_lost and self.keyframes:
             # relocalisation keeps failing (the camera has moved on): a fresh map and segment
@@ -159,8 +169,9 @@ class Tracker:
         res.segment = self.segment
         return res
 
-    def _track(self, frame: RgbdFrame) -> FrameResult:
-        feats = self.extract(frame.gray)
+    def _track(self, frame: RgbdFrame, feats: Features | None = None) -> FrameResult:
+        if feats is None:
+            feats = self.extract(frame.gray)
         if not self.keyframes:
             return self._initialize(frame, feats)
         pred = self.last_pose if self.velocity is None else self.velocity @ self.last_pose
@@ -190,12 +201,32 @@ class Tracker:
             try:
                 self._insert_keyframe(frame, feats, tr)
                 res.keyframe = True
+                self.keyframes[-1].cov = res.cov
+                if self.cfg.local_ba:
+                    self._local_ba(res)
                 if res.cov is not None:
                     # the new points carry this keyframe's error: the map's from now on
                     self.map_cov = res.cov
             except FrameError as e:
                 res.note = str(e)
         return res
+
+    def _local_ba(self, res: FrameResult) -> None:
+        win = local_ba.build_window(self.keyframes, self.map, self.cfg.ba_window, self.cfg.ba_max_fixed)
+        if win is None:
+            return
+        out = local_ba.solve(win, self.camera.k, self.camera.fx * self.cfg.ba_baseline_m, self.cfg.ba_iterations)
+        local_ba.apply(win, out, self.map)
+        newest = self.keyframes[-1]
+        anchors = [kf.cov for kf, fx in zip(win.keyframes, win.fixed) if fx and kf.cov is not None]
+        cov = local_ba.world_covariance(out, newest.pose_cw, anchors[-1] if anchors else None)
+        self.ba_stats.append((res.cov, cov))
+        if cov is not None:
+            newest.cov = res.cov = cov
+        # the current frame is the keyframe: track on from its refined pose
+        if self.velocity is not None and self.last_pose is not None:
+            self.velocity = newest.pose_cw @ inv_pose(self.last_pose) @ self.velocity
+        self.last_pose = res.pose_cw = newest.pose_cw.copy()
 
     def skip(self, index: int, t: float, reason: str) -> FrameResult:
         """Records an unusable frame (unreadable, bad depth): the motion model is dropped."""
@@ -329,7 +360,14 @@ class Tracker:
         new_ids = self.map.add(pw, feats.desc[new], kf_id)
         ids = np.concatenate([tr.point_ids, new_ids])
         fids = np.concatenate([tr.feat_ids, new])
-        self.keyframes.append(Keyframe(kf_id, frame.index, frame.t, tr.pose_cw.copy(), ids, feats.desc[fids], ids))
+        uv = feats.uv[fids]
+        zf = z[fids]
+        bf = self.camera.fx * self.cfg.ba_baseline_m
+        stereo = np.isfinite(zf) & (zf <= self.cfg.ba_stereo_max_depth_m)
+        ur = np.where(stereo, uv[:, 0] - bf / np.where(stereo, zf, 1.0), np.nan)
+        w = self.extract.inv_sigma2[np.minimum(feats.octave[fids], len(self.extract.inv_sigma2) - 1)]
+        self.keyframes.append(Keyframe(kf_id, frame.index, frame.t, tr.pose_cw.copy(), ids, feats.desc[fids], ids,
+                                       obs_uv=uv, obs_ur=ur, obs_w=w))
         self.frames_since_kf = 0
         self.ref_tracked = None
         self.map.cull(kf_id)
