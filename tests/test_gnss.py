@@ -158,8 +158,9 @@ def test_spp_cli_writes_csv(tmp_path):
 
 def test_pixel5_with_precise_orbits_reaches_the_target():
     """Issue 3: Pixel 5 drive with the CODE MGEX SP3 (G+R+E; the broadcast file is GPS-only):
-    >= 97 % of epochs solved with horizontal RMSE <= 12 m. Measured 100 %, 6.21 m (median
-    4.3 m); RTKLIB 12.8 m on 71 %, gnss_lib_py 17.6 m."""
+    >= 97 % of epochs solved with horizontal RMSE <= 12 m. Measured 100 %, 6.21 m on L1
+    (median 4.3 m), 4.33 m with L5/E5a (the phone preset since #18); RTKLIB 12.8 m on 71 %,
+    gnss_lib_py 17.6 m."""
     from givnav.gnss.sp3 import read_sp3
 
     d = data_path("gnss", "gsdc2021_mtv1_pixel5")
@@ -315,10 +316,10 @@ yaw_deg = 0.0
 
 
 def test_pixel5_doppler_aided_pv_smoother_and_the_challenge_metric():
-    """Issue #18: the Pixel 5 drive's SPP (SP3, G+R+E) through the Doppler-aided
-    position-velocity smoother that `givnav spp --phone` applies: horizontal RMSE 6.21 ->
-    3.25 m, GSDC score (mean of p50 and p95) 8.11 -> 4.01 m (target 4.0), every epoch kept.
-    The acceleration PSD is the a-priori 1 m^2/s^3, not fitted."""
+    """Issue #18 targets: the Pixel 5 drive, `givnav spp --phone` defaults (SP3, G+R+E, L1 +
+    L5/E5a, then the Doppler-aided position-velocity smoother): horizontal RMSE 6.21 (L1
+    only) -> 4.33 (L1+L5) -> 2.85 m smoothed; GSDC score (mean of p50 and p95) 8.11 -> 5.61
+    -> 3.55 m; every epoch kept. The acceleration PSD is the a-priori 1 m^2/s^3, not fitted."""
     from givnav.evaluation.metrics import challenge_metric
     from givnav.gnss.pv_smoother import smooth_pv
     from givnav.gnss.sp3 import read_sp3
@@ -339,5 +340,93 @@ def test_pixel5_doppler_aided_pv_smoother_and_the_challenge_metric():
     a0, rmse0, score0 = scores(fixes)
     a1, rmse1, score1 = scores(e)
     assert a1 >= 0.99 and a1 >= a0
-    assert rmse1 <= 3.5 and rmse1 < 0.6 * rmse0, (rmse0, rmse1)
-    assert score1 <= 4.1 and score1 < 0.55 * score0, (score0, score1)
+    assert rmse1 <= 3.5 and rmse1 < 0.8 * rmse0, (rmse0, rmse1)
+    assert score1 <= 4.0 and score1 < 0.8 * score0, (score0, score1)
+    single = solve_spp(read_obs(d / "Pixel5_GnssLog.21o"), read_nav(d / "hour1180.21n"),
+                       SppConfig.smartphone(systems="GRE", dual_frequency=False), precise=read_sp3(d / "COD0MGXFIN_20211180000_01D_05M_ORB.SP3"))
+    assert rmse0 < 0.8 * scores(np.where(single.solved[:, None], single.ecef, np.nan))[1]  # L5 helps
+
+
+def test_gsdc_device_gnss_agrees_with_the_gnsslogger_log_of_the_same_epochs():
+    """GSDC 2023 Pixel 7 Pro: device_gnss.csv and the GnssLogger log it was derived from give
+    the same measurements -- pseudoranges equal to 1e-7 m once the per-epoch common clock
+    offset (181 ns: Google's epoch time convention) is removed. Rows without a time of arrival
+    are counted as unusable, not reported as damaged."""
+    import warnings
+
+    from givnav.gnss.gnsslogger import read_gnsslogger
+    from givnav.gnss.gsdc import read_device_gnss
+    from givnav.gnss.observations import read_observations
+
+    d = data_path("gnss", "glp_android_fixtures", "gsdc2023_pixel7pro")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        g = read_device_gnss(d / "device_gnss.csv")
+    raw = read_gnsslogger(d / "gnss_log.txt")
+    assert g.obs.n_epochs == raw.n_epochs == 5 and np.abs(g.obs.t - raw.t).max() < 1e-5
+    assert g.obs.skipped_events == 11 and g.states.shape == (169, 7) and np.isfinite(g.baseline_wls).all()
+    for s in ("G", "R"):
+        a, b = g.obs.blocks[s], raw.blocks[s]
+        ka = {(e, p): v for e, p, v in zip(a.epoch, a.prn, a.column("C1C"))}
+        kb = {(e, p): v for e, p, v in zip(b.epoch, b.prn, b.column("C1C"))}
+        common = sorted(set(ka) & set(kb))
+        assert len(common) >= 25
+        diff = np.array([ka[k] - kb[k] for k in common])
+        ep = np.array([k[0] for k in common])
+        med = {e: np.median(diff[ep == e]) for e in set(ep)}
+        assert np.abs(diff - np.array([med[e] for e in ep])).max() < 1e-6
+    assert read_observations(d / "device_gnss.csv").n_epochs == 5
+
+
+def test_gsdc_ground_truth_readers_and_the_2021_height_pitfall(tmp_path):
+    import warnings
+
+    from givnav.io import load
+
+    fx = data_path("gnss", "glp_android_fixtures")
+    with pytest.warns(givnav.DataWarning, match="heights"):
+        t21 = load(fx / "gsdc2021" / "Pixel4_ground_truth.csv")
+    assert not t21.height_reliable and len(t21) == 199
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        t23 = load(fx / "gsdc2023_pixel7pro" / "ground_truth.csv")
+    assert t23.height_reliable
+    # 2023 truth is on UTC milliseconds: on GPS time it meets device_gnss's epochs (1 Hz)
+    from givnav.gnss.gsdc import read_device_gnss
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        g = read_device_gnss(fx / "gsdc2023_pixel7pro" / "device_gnss.csv")
+    assert np.abs(t23.t[:, None] - g.obs.t[None, :]).min(axis=0).max() < 0.01
+    # Google's baseline WLS lies within tens of metres of the truth (horizontal)
+    llh = t23.pos[0:1]
+    enu = (g.baseline_wls[0] - geodesy.llh_to_ecef(llh)[0]) @ geodesy.enu_rotation(llh)[0].T
+    assert np.hypot(enu[0], enu[1]) < 30.0
+    bad = tmp_path / "ground_truth.csv"
+    bad.write_text("MessageType,Provider,LatitudeDegrees,LongitudeDegrees,AltitudeMeters,UnixTimeMillis\n"
+                   "Fix,GT,37.1,-122.1,5.0,1694113198000\nFix,GT,abc,-122.1,5.0,1694113199000\n"
+                   "Fix,GT,37.1,-122.1,5.0,1694113200000\n")
+    with pytest.warns(givnav.DataWarning, match=r"ground_truth.csv:3"):
+        assert len(load(bad)) == 2
+
+
+def test_gsdc_device_imu_and_gnsslogger_imu_errors(tmp_path):
+    from givnav.gnss.gsdc import read_device_imu
+    from givnav.io.gnsslogger_imu import read_gnsslogger_imu
+
+    p = tmp_path / "device_imu.csv"
+    lines = ["MessageType,utcTimeMillis,elapsedRealtimeNanos,MeasurementX,MeasurementY,MeasurementZ,BiasX,BiasY,BiasZ"]
+    for k in range(400):
+        ms = 1694113198000 + 10 * k
+        lines.append(f"UncalGyro,{ms},{k * 10_000_000},0.01,0.0,-0.01,0,0,0")
+        lines.append(f"UncalAccel,{ms + 2},{k * 10_000_000 + 2_000_000},0.0,0.0,9.81,0,0,0")
+    lines.insert(50, "UncalGyro,xx,1,2,3")
+    p.write_text("\n".join(lines) + "\n")
+    with pytest.warns(givnav.DataWarning, match=r"device_imu.csv:51"):
+        imu, rep = read_device_imu(p)
+    assert rep["gyro_rate_hz"] == pytest.approx(100.0, rel=1e-6) and len(imu) >= 390
+    assert imu.t[0] == pytest.approx(1378148416.0 + 0.01 * 1, abs=0.02)  # GPS = UTC + 18 s
+    q = tmp_path / "log.txt"
+    q.write_text("# Raw,utcTimeMillis,TimeNanos,FullBiasNanos\nRaw,1,2,3\n")
+    with pytest.raises(givnav.FormatError, match="no accel lines"):
+        read_gnsslogger_imu(q)

@@ -195,3 +195,27 @@ def test_fused_beats_gnss_imu_on_full_walks_through_the_pipeline(tmp_path):
     for r in recs:
         h = {k: r[k]["rmse_m"]["h"] for k in ("fused", "gnss_imu", "spp")}
         assert h["fused"] < h["gnss_imu"] < h["spp"], (r["name"], h)
+
+
+def test_a_simulated_phone_log_runs_the_chain_like_its_rinex_twin(tmp_path):
+    """`givnav simulate --phone-log` writes GNSS and IMU as one GnssLogger log (Raw lines
+    inverting the reader's clock arithmetic; UncalAccel/UncalGyro with boot-clock stamps,
+    jitter and an asynchronous accelerometer). Through [phone] log it gives the RINEX + CSV
+    twin's figures: SPP to 1e-3 (measured 9.0677 vs 9.0674 m), GNSS/IMU within 10 % (6.94 vs
+    7.04 m: the phone's stamp jitter)."""
+    from givnav.cli import main
+
+    out = {}
+    for key, extra in (("rinex", []), ("phone", ["--phone-log"])):
+        d = tmp_path / key
+        assert main(["simulate", "--scenario", "obstructed", "--seed", "3", "--laps", "0.4", "-o", str(d), "--quiet",
+                     "--no-frames", *extra]) == 0
+        toml = (d / "run.toml").read_text()
+        toml = toml[: toml.index("[vo]")] + toml[toml.index("[fusion]"):]  # no frames written: GNSS/IMU only
+        (d / "run.toml").write_text(toml)
+        assert main(["run", str(d / "run.toml"), "-o", str(d / "out")]) == 0
+        out[key] = json.loads((d / "out" / "metrics.json").read_text())["metrics"]
+    assert "[phone]" in (tmp_path / "phone" / "run.toml").read_text()
+    a, b = out["rinex"], out["phone"]
+    assert b["spp"]["rmse_m"]["h"] == pytest.approx(a["spp"]["rmse_m"]["h"], rel=1e-3)
+    assert b["gnss_imu"]["rmse_m"]["h"] == pytest.approx(a["gnss_imu"]["rmse_m"]["h"], rel=0.10)

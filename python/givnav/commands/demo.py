@@ -31,6 +31,8 @@ def configure(p):
     p.add_argument("--seed-offset", type=int, default=0,
                    help="add this to every run's seed: the same scenarios on other draws (6: seeds 7-12, the check "
                         "on seeds nothing was chosen on)")
+    p.add_argument("--phone-log", action="store_true",
+                   help="write each run's GNSS and IMU as one GnssLogger log and process that")
     p.add_argument("--smoothed", action="store_true", help="also write the RTS-smoothed fusion (post-processing) of each run")
 
 
@@ -47,7 +49,7 @@ def run(args) -> int:
     print("stages: RINEX -> SPP -> adaptive GNSS/IMU filter (eq. 7-11) -> ORB VO on the frames -> alignment "
           "-> visual AKF (eq. 12-13) -> eq. (14) vs truth\n")
     t_start = time.perf_counter()
-    jobs = [(name, key, seed + args.seed_offset, str(out), args.fading_b, not args.no_plots, laps, args.smoothed)
+    jobs = [(name, key, seed + args.seed_offset, str(out), args.fading_b, not args.no_plots, laps, args.smoothed, args.phone_log)
             for name, key, seed in runs_def]
     recs = {}
     if workers == 1:

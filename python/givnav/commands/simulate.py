@@ -24,6 +24,8 @@ def configure(p):
     p.add_argument("-o", "--output", required=True, help="output folder")
     p.add_argument("--laps", type=float, default=None, help="laps of the ground (default: 3 court / 1 field)")
     p.add_argument("--duration", type=float, default=3600.0, help="drive length [s] (default 3600)")
+    p.add_argument("--phone-log", action="store_true",
+                   help="GNSS and IMU as one Android GnssLogger log (phone.txt) read through [phone] log")
     p.add_argument("--no-frames", action="store_true", help="skip writing the RGB-D PNGs (fast)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
 
@@ -46,7 +48,7 @@ def run(args) -> int:
         s = sc.with_laps(s, args.laps)
     d = sc.build(s, seed=args.seed)
     prog = Progress("writing RGB-D frames", stream=sys.stderr, enabled=not args.quiet)
-    toml = sc.write(d, out, frames=not args.no_frames, progress=prog)
+    toml = sc.write(d, out, frames=not args.no_frames, progress=prog, phone_log=args.phone_log)
     g = d.raw
     n_obs = sum(len(b[1]) for b in g.blocks.values())
     print(f"wrote {s.name} seed {args.seed}: {d.scenario.path.duration_s:.0f} s walk, {g.t_rx.size} GNSS epochs "

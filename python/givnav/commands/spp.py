@@ -11,13 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
-from givnav.gnss import SppConfig, read_nav, read_obs, solve_spp
+from givnav.gnss import SppConfig, read_nav, solve_spp
 from givnav.gnss.sp3 import read_sp3
 from givnav.io import save
 
 
 def configure(p):
-    p.add_argument("obs", help="RINEX 2/3 observation file (plain, .gz, Hatanaka .crx) or GnssLogger .txt")
+    p.add_argument("obs", help="RINEX 2/3 observation file (plain, .gz, Hatanaka .crx), GnssLogger .txt or GSDC device_gnss.csv")
     p.add_argument("nav", nargs="+", help="RINEX navigation file(s), merged (an .sp3 here counts as --sp3)")
     p.add_argument("--sp3", action="append", default=[], help="precise orbits and clocks (SP3-c/d, .gz)")
     p.add_argument("-o", "--output", required=True, help="output trajectory (.csv, .kml, .gpx, .tum)")
@@ -29,6 +29,11 @@ def configure(p):
                         "auto: on with --phone (default auto)")
     p.add_argument("--accel-psd", type=float, default=1.0,
                    help="its white-acceleration PSD [m^2/s^3] (default 1: a vehicle's or walker's manoeuvres)")
+    p.add_argument("--robust", choices=("none", "huber", "igg3"), default="none",
+                   help="robust re-weighting of the code residuals after RAIM (default none)")
+    p.add_argument("--l1-only", action="store_true", help="no L5/E5a pseudoranges even where logged (--phone uses them)")
+    p.add_argument("--carrier-smoothing", action="store_true",
+                   help="Hatch-filter the code with the carrier phase (100 s; see README before using on phones)")
     p.add_argument("--all-epochs", action="store_true", help="also write unsolved epochs (NaN, status 0)")
 
 
@@ -41,7 +46,10 @@ def run(args) -> int:
     precise = _merge_sp3([read_sp3(p) for p in sp3]) if sp3 else None
     extra = f"; precise {precise.systems} ({len(precise.sats)} satellites)" if precise else ""
     print(f"read {obs.summary()}; nav {nav.summary()}{extra} ({time.perf_counter() - t0:.2f} s)", file=sys.stderr)
-    cfg = (SppConfig.smartphone if args.phone else SppConfig)(systems=args.systems, elevation_mask_deg=args.mask)
+    extra_cfg = dict(robust=args.robust, carrier_smoothing=args.carrier_smoothing)
+    if args.l1_only:
+        extra_cfg["dual_frequency"] = False
+    cfg = (SppConfig.smartphone if args.phone else SppConfig)(systems=args.systems, elevation_mask_deg=args.mask, **extra_cfg)
     t1 = time.perf_counter()
     res = solve_spp(obs, nav, cfg, precise=precise)
     print(f"spp [{res.systems}]: {res.summary()} ({time.perf_counter() - t1:.2f} s)", file=sys.stderr)
@@ -61,9 +69,9 @@ def run(args) -> int:
 
 
 def _read_observations(path):
-    from givnav.gnss.gnsslogger import is_gnsslogger, read_gnsslogger
+    from givnav.gnss.observations import read_observations
 
-    return read_gnsslogger(path) if is_gnsslogger(path) else read_obs(path)
+    return read_observations(path)
 
 
 def _merge_sp3(parts):

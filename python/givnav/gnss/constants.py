@@ -16,6 +16,7 @@ OMEGA_E_GLO = 7.292115e-5
 FREQ_L1 = 1575.42e6
 FREQ_B1I = 1561.098e6
 FREQ_G1 = 1602.0e6
+FREQ_L5 = 1176.45e6  # GPS L5, Galileo E5a, QZSS L5
 DFREQ_G1 = 0.5625e6
 
 #: pseudorange / Doppler / C/N0 observation codes, in order of preference, per system
@@ -25,6 +26,13 @@ CODE_PRIORITY = {
     "C": (["C2I", "C1I", "C2X", "C2"], ["D2I", "D1I", "D2X", "D2"], ["S2I", "S1I", "S2X", "S2"]),
     "R": (["C1C", "C1", "C1P", "P1"], ["D1C", "D1", "D1P"], ["S1C", "S1", "S1P"]),
     "J": (["C1C", "C1X", "C1"], ["D1C", "D1X", "D1"], ["S1C", "S1X", "S1"]),
+}
+
+#: the second band's (L5 / E5a) pseudorange / Doppler / C/N0 codes, in order of preference
+L5_CODES = {
+    "G": (["C5Q", "C5X", "C5I"], ["D5Q", "D5X", "D5I"], ["S5Q", "S5X", "S5I"]),
+    "E": (["C5Q", "C5X", "C5I"], ["D5Q", "D5X", "D5I"], ["S5Q", "S5X", "S5I"]),
+    "J": (["C5Q", "C5X", "C5I"], ["D5Q", "D5X", "D5I"], ["S5Q", "S5X", "S5I"]),
 }
 
 #: longest |t - toe| for which a broadcast ephemeris is used [s] (RTKLIB's MAXDTOE family)

@@ -179,6 +179,14 @@ def read_gnsslogger(path, min_cn0_dbhz: float = 0.0) -> ObsData:
     ep_of_row = np.full(len(rows), -1)
     ep_of_row[okidx] = rank[ev]
 
+    return observations_from_measurements(path, t_epoch, ep_of_row, ok, sysl, svid, freq, P, prr, cn0, dropped, "GnssLogger")
+
+
+def observations_from_measurements(path, t_epoch, ep_of_row, ok, sysl, svid, freq, P, prr, cn0, dropped: int,
+                                   marker: str) -> ObsData:
+    """`ObsData` from per-measurement arrays (one row per signal and epoch, as Android logs
+    them): epoch index of each row into `t_epoch` [GPS s], usable flags, system letters,
+    Svid, carrier [Hz], pseudorange [m], pseudorange rate [m/s], C/N0 [dB-Hz]."""
     blocks, slots = {}, {}
     for s in "GRECJ":
         m = ok & (sysl == s)
@@ -210,6 +218,6 @@ def read_gnsslogger(path, min_cn0_dbhz: float = 0.0) -> ObsData:
     if not blocks:
         raise format_error(path, None, f"no usable measurements ({dropped} dropped: no code lock / time of week, "
                                        "or an unsupported constellation)")
-    obs = ObsData(path, 3.03, t_epoch, blocks, glonass_slots=slots, marker="GnssLogger")
+    obs = ObsData(path, 3.03, t_epoch, blocks, glonass_slots=slots, marker=marker)
     obs.skipped_events = dropped
     return obs

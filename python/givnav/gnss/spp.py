@@ -18,7 +18,7 @@ import numpy as np
 from givnav import geodesy
 from givnav.errors import ConfigError, DataError
 from givnav.gnss import corrections, ephemeris
-from givnav.gnss.constants import C_LIGHT, CODE_PRIORITY, OMEGA_E_GPS, carrier_frequency
+from givnav.gnss.constants import C_LIGHT, CODE_PRIORITY, FREQ_L1, FREQ_L5, L5_CODES, OMEGA_E_GPS, carrier_frequency
 from givnav.gnss.rinex_nav import NavData
 from givnav.gnss.rinex_obs import ObsData
 from givnav.trajectory import Frame, Trajectory
@@ -47,6 +47,17 @@ class SppConfig:
     max_iterations: int = 12
     doppler_sigma_mps: float = 0.1
     keep_chi2_failures: bool = True
+    #: robust re-weighting after RAIM: "none", "huber" (k = 1.5) or "igg3" (Yang's IGG-III,
+    #: k0 = 1.5, k1 = 3.0: full weight, down-weighted, zero weight), on residuals
+    #: standardised by their own a-priori sigma
+    robust: str = "none"
+    #: also the L5 / E5a pseudoranges where logged, each band with its own receiver clock
+    #: (the inter-frequency bias) and the ionosphere scaled to its frequency
+    dual_frequency: bool = False
+    #: Hatch-filter the code with the carrier phase first (`carrier_smoothing.hatch_smooth`,
+    #: 100 s window). Off: on the Pixel 5 drive its code-minus-carrier drifts up to ~1 m/s
+    #: per satellite, and smoothing made the solution worse (L1: 6.21 -> 15.9 m RMSE)
+    carrier_smoothing: bool = False
 
     def validate(self):
         if not set(self.systems) <= set("GRECJ"):
@@ -57,12 +68,15 @@ class SppConfig:
             raise ConfigError(f"elevation_mask_deg: {self.elevation_mask_deg} is not in [0, 90)")
         if min(self.code_sigma_a_m, self.code_sigma_b_m) < 0:
             raise ConfigError("code_sigma_a_m / code_sigma_b_m must be >= 0")
+        if self.robust not in ("none", "huber", "igg3"):
+            raise ConfigError(f"robust: expected 'none', 'huber' or 'igg3', got {self.robust!r}")
 
     @staticmethod
     def smartphone(**kw) -> "SppConfig":
-        """Defaults for phone pseudoranges: C/N0 weighting, looser code noise."""
+        """Defaults for phone pseudoranges: C/N0 weighting, looser code noise, and L5/E5a where
+        the phone logs it (its wider-band code has far less multipath than L1's)."""
         base = dict(weighting="cn0", code_sigma_a_m=1.0, cn0_sigma_m=300.0, min_cn0_dbhz=18.0, max_exclusions=8,
-                    doppler_sigma_mps=0.3)
+                    doppler_sigma_mps=0.3, dual_frequency=True)
         base.update(kw)
         return SppConfig(**base)
 
@@ -157,9 +171,16 @@ def _gather(obs: ObsData, nav: NavData, cfg: SppConfig, precise=None):
         raise DataError(f"no constellation in common: observations {have_o} in {obs.path}, navigation {have_n} in "
                         f"{nav_files}{empty}, requested {cfg.systems}")
     parts, missing = [], {}
-    for si, s in enumerate(systems):
+    # one clock per system and, with dual_frequency, per second band (its inter-frequency bias)
+    signals = [(s, CODE_PRIORITY[s], None) for s in systems]
+    if cfg.dual_frequency:
+        for s in systems:
+            if s in L5_CODES and _pick(obs.blocks[s], L5_CODES[s][0]) is not None:
+                signals.append((s, L5_CODES[s], FREQ_L5))
+    clocks = []
+    for si, (s, (pcodes, dcodes, scodes), f_band) in enumerate(signals):
+        clocks.append(s if f_band is None else s + "5")
         b = obs.blocks[s]
-        pcodes, dcodes, scodes = CODE_PRIORITY[s]
         P = _pick(b, pcodes)
         if P is None:
             continue
@@ -168,6 +189,15 @@ def _gather(obs: ObsData, nav: NavData, cfg: SppConfig, precise=None):
         D = np.full(P.shape, np.nan) if D is None else D
         S = np.full(P.shape, np.nan) if S is None else S
         ok = np.isfinite(P) & (P > 1.0e7) & (P < 6.0e7)
+        implausible = int(np.sum(np.isfinite(P) & ~ok))
+        if implausible:
+            import warnings
+
+            from givnav.errors import DataWarning
+
+            warnings.warn(f"{obs.path}: {implausible} of {int(np.isfinite(P).sum())} {s} pseudoranges lie outside "
+                          "10,000-60,000 km and are not used (a clock or group-delay error of the file's writer?)",
+                          DataWarning, stacklevel=3)
         if cfg.min_cn0_dbhz > 0:
             ok &= ~(S < cfg.min_cn0_dbhz)
         ep, prn = b.epoch[ok], b.prn[ok]
@@ -184,7 +214,8 @@ def _gather(obs: ObsData, nav: NavData, cfg: SppConfig, precise=None):
                 idx_b, tab = ephemeris.select(nav.tables[s], prn, t_tx)
                 gd = np.zeros(prn.shape)
                 gd[idx_b >= 0] = ephemeris.group_delay(tab, idx_b[idx_b >= 0])
-                dts = dts - gd
+                # L1's group delay scaled to the second band; the rest is that band's clock
+                dts = dts - gd * (1.0 if f_band is None else (FREQ_L1 / f_band) ** 2)
             missing[s] = int(np.sum(~have))
             ep, prn, P, D, S, t_tx = ep[have], prn[have], P[have], D[have], S[have], t_tx[have]
             rs, dts, vs, ddts = rs[have], dts[have], vs[have], ddts[have]
@@ -211,14 +242,14 @@ def _gather(obs: ObsData, nav: NavData, cfg: SppConfig, precise=None):
                 rs, dts, vs, ddts = rs[known], dts[known], vs[known], ddts[known]
             freq = carrier_frequency("R", k)
         else:
-            freq = np.full(P.shape, carrier_frequency(s))
+            freq = np.full(P.shape, carrier_frequency(s) if f_band is None else f_band)
         parts.append(_Obs(ep, np.full(ep.shape, si), P, D, S, freq, rs, vs, dts, ddts,
                           np.full(ep.shape, cfg.system_factor.get(s, 1.0))))
     if not parts:
         raise DataError("no usable pseudoranges for the requested systems")
     cat = {f: np.concatenate([getattr(p, f) for p in parts]) for f in _Obs.__dataclass_fields__}
     order = np.argsort(cat["ep"], kind="stable")
-    return _Obs(**{k: v[order] for k, v in cat.items()}), systems, missing
+    return _Obs(**{k: v[order] for k, v in cat.items()}), clocks, missing
 
 
 def _normal(ep, E, H, w, r):
@@ -241,6 +272,10 @@ def solve_spp(obs: ObsData, nav: NavData, config: SppConfig | None = None, preci
     ionosphere coefficients and group delays."""
     cfg = config or SppConfig()
     cfg.validate()
+    if cfg.carrier_smoothing:
+        from givnav.gnss.carrier_smoothing import hatch_smooth
+
+        obs, _ = hatch_smooth(obs)
     o, systems, missing = _gather(obs, nav, cfg, precise)
     E = obs.n_epochs
     ns = len(systems)
@@ -283,11 +318,21 @@ def solve_spp(obs: ObsData, nav: NavData, config: SppConfig | None = None, preci
         H = np.column_stack([-los, onehot])
         return res, var, use, H, el
 
-    def iterate(x, n_iter):
+    def robust_factor(res, var):
+        u = np.abs(res) / np.sqrt(var)
+        if cfg.robust == "huber":
+            return np.where(u <= 1.5, 1.0, 1.5 / np.maximum(u, 1e-12))
+        k0, k1 = 1.5, 3.0  # IGG-III
+        mid = (k0 / np.maximum(u, 1e-12)) * ((k1 - u) / (k1 - k0)) ** 2
+        return np.where(u <= k0, 1.0, np.where(u <= k1, mid, 0.0))
+
+    def iterate(x, n_iter, robust=False):
         conv = np.zeros(E, bool)
         for _ in range(n_iter):
             res, var, use, H, el = model(x)
             w = np.where(use, 1.0 / var, 0.0)
+            if robust:
+                w = w * robust_factor(res, var)
             N, b = _normal(o.ep, E, H, w, res)
             nuse = np.bincount(o.ep, weights=use.astype(float), minlength=E)
             present = np.diagonal(N, axis1=1, axis2=2)[:, 3:] > 0
@@ -342,9 +387,14 @@ def solve_spp(obs: ObsData, nav: NavData, config: SppConfig | None = None, preci
             n_excl += np.bincount(o.ep[first], minlength=E)
             x, conv2, solvable = iterate(x, 4)
             conv = conv | conv2
+    if cfg.robust != "none":
+        x, conv3, solvable = iterate(x, cfg.max_iterations, robust=True)
+        conv = conv | conv3
     # final statistics, covariance and DOP
     res, var, use, H, el = model(x)
     w = np.where(use, 1.0 / var, 0.0)
+    if cfg.robust != "none":
+        w = w * robust_factor(res, var)
     N, _ = _normal(o.ep, E, H, w, res)
     G, _ = _normal(o.ep, E, H, use.astype(float), res)
     nuse = np.bincount(o.ep, weights=use.astype(float), minlength=E).astype(int)
@@ -384,7 +434,7 @@ def solve_spp(obs: ObsData, nav: NavData, config: SppConfig | None = None, preci
     ecef = np.where(ok[:, None], x[:, :3], np.nan)
 
     vel, vcov = _doppler_velocity(o, E, x, use, ok, cfg)
-    return SppResult(obs.t.copy(), ecef, cov, np.where(ok[:, None], x[:, 3:], np.nan), "".join(systems),
+    return SppResult(obs.t.copy(), ecef, cov, np.where(ok[:, None], x[:, 3:], np.nan), "".join(dict.fromkeys(c[0] for c in systems)),
                      nuse, gdop, pdop, hdop, vdop, status, reason, vel, vcov, n_excl, missing)
 
 

@@ -13,11 +13,14 @@ __all__ = ["load", "save", "read_tum", "write_tum", "read_orbslam", "read_csv", 
 
 
 def load(path, **kw):
-    """Reads a trajectory, choosing the reader by extension (.tum/.txt -> TUM, .csv, .pos, .nav)."""
+    """Reads a trajectory, choosing the reader by extension (.tum/.txt -> TUM, .csv (givnav or a
+    GSDC ground_truth.csv), .pos, .nav)."""
     p = Path(path)
     ext = p.suffix.lower()
     if ext == ".csv":
-        return read_csv(p)
+        from givnav.io.gsdc_truth import is_gsdc_truth, read_gsdc_truth
+
+        return read_gsdc_truth(p) if is_gsdc_truth(p) else read_csv(p)
     if ext == ".pos":
         from givnav.io.rtklib import read_pos
 

@@ -15,9 +15,10 @@ PAPER_RMSE = {"open": {"spp": 5.8128, "gnss_imu": 3.8178, "fused": 2.8853},
 
 def simulate_and_process(args) -> dict:
     """One demo run (in a worker process): (name, scenario key, seed, out, fading_b, plots,
-    laps or None to keep the scenario's, smoothed). Returns its Table 2/3 record."""
+    laps or None to keep the scenario's, smoothed, phone_log). Returns its Table 2/3 record."""
     name, key, seed, out, fading_b, plots, laps = args[:7]
     smoothed = args[7] if len(args) > 7 else False
+    phone_log = args[8] if len(args) > 8 else False
     from givnav.pipeline import run_file
     from givnav.sim import scenario as sc
 
@@ -27,7 +28,7 @@ def simulate_and_process(args) -> dict:
         s = sc.with_laps(s, laps)
     sim = sc.build(s, seed=seed)
     run_dir = Path(out) / name.lower()
-    toml = sc.write(sim, run_dir, frames=False, name=name, fading_b=fading_b, smoothed=smoothed)
+    toml = sc.write(sim, run_dir, frames=False, name=name, fading_b=fading_b, smoothed=smoothed, phone_log=phone_log)
     t_sim = time.perf_counter() - t0
     res = run_file(toml, out_dir=run_dir, plots=plots, sources={"vo.sequence": sim.camera})
     rec = dict(res.record or {})

@@ -29,10 +29,10 @@ def run_gnss(g, notes: list) -> Trajectory:
         tr = comma2k19.read_ublox(g.segment)
         tr.name = "spp"
         return tr
-    from givnav.gnss import read_nav, read_obs, solve_spp
-    from givnav.gnss.gnsslogger import is_gnsslogger, read_gnsslogger
+    from givnav.gnss import read_nav, solve_spp
+    from givnav.gnss.observations import read_observations
 
-    o = read_gnsslogger(g.obs) if is_gnsslogger(g.obs) else read_obs(g.obs)
+    o = read_observations(g.obs)
     n = read_nav(*g.nav)
     precise = None
     if g.sp3 is not None:

@@ -163,10 +163,12 @@ def build(s: Scenario, seed: int = 0) -> SimData:
 
 
 def write(d: SimData, out, frames: bool = True, progress=None, name: str | None = None, fading_b: float = 0.97,
-          smoothed: bool = False, n_features: int = 500) -> Path:
+          smoothed: bool = False, n_features: int = 500, phone_log: bool = False) -> Path:
     """Writes the data set (see module doc) and the run.toml that processes it (run `name`,
     the GNSS/IMU fading factor, VO features per frame, and whether the smoothed fusion is
-    written too); returns the path of the run.toml."""
+    written too); returns the path of the run.toml. `phone_log`: the GNSS and IMU go into one
+    Android GnssLogger log (phone.txt, with a phone's clocks) instead, and the run.toml reads
+    it through [phone] log."""
     from givnav.gnss.rinex_write import write_nav3, write_obs3
     from givnav.io import save
 
@@ -183,12 +185,19 @@ def write(d: SimData, out, frames: bool = True, progress=None, name: str | None 
     else:
         d.camera.write_camera(out / "rgbd")  # the frames themselves can come from memory
     s = d.scenario
-    (out / "run.toml").write_text(f"""# givnav run {out / 'run.toml'}  (written by givnav simulate)
-[run]
-name = "{name or f'{s.name} seed {d.seed}'}"
-group = "{s.group}"
+    if phone_log:
+        from givnav.gnss.gnsslogger_write import write_gnsslogger
+
+        write_gnsslogger(out / "phone.txt", d.raw.t_rx, d.raw.blocks, d.imu, seed=d.seed)
+        inputs = """[phone]
+log = "phone.txt"
 
 [gnss]
+nav = "nav.rnx"
+systems = "GEC"
+"""
+    else:
+        inputs = """[gnss]
 obs = "obs.rnx"
 nav = "nav.rnx"
 phone = true
@@ -197,7 +206,13 @@ systems = "GEC"
 [imu]
 format = "csv"
 file = "imu.csv"
+"""
+    (out / "run.toml").write_text(f"""# givnav run {out / 'run.toml'}  (written by givnav simulate)
+[run]
+name = "{name or f'{s.name} seed {d.seed}'}"
+group = "{s.group}"
 
+{inputs}
 [gins]
 imu = "bmi260"
 fading_b = {fading_b!r}
