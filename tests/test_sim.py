@@ -20,7 +20,8 @@ def _spp_h_rmse(key, seed, tmp_path):
     sim = sc.build(sc.SCENARIOS[key](), seed=seed)
     d = tmp_path / f"{key}{seed}"
     sc.write(sim, d, frames=False)
-    sol = solve_spp(read_obs(d / "obs.rnx"), read_nav(d / "nav.rnx"), SppConfig.smartphone(systems="GEC"))
+    # G+C: the constellations the noise model was calibrated with (Galileo is in the files)
+    sol = solve_spp(read_obs(d / "obs.rnx"), read_nav(d / "nav.rnx"), SppConfig.smartphone(systems="GC"))
     m = evaluate(sol.to_trajectory(), sim.truth)["rmse_m"]
     return m["h"], m["u"], sol.solved.mean()
 

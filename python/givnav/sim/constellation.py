@@ -80,7 +80,10 @@ def ephemerides(sats: list, t_toe_gps: float, rng: np.random.Generator, clock_bi
             cols["af1"][i] = rng.normal(0, 1e-11)
             cols["accuracy"][i] = 2.0
             cols["fit"][i] = 4.0
-            cols["iode"][i] = cols["iodc"][i] = 1.0
+            cols["iode"][i] = 1.0
+            # Galileo records keep BGD E5b/E1 [s] in this slot: a zero group delay, not IODC 1
+            # (which made every simulated Galileo range 1 s long before issue #18)
+            cols["iodc"][i] = 0.0 if s == "E" else 1.0
             cols["codes"][i] = 517.0 if s == "E" else 1.0
             cols["ttr"][i] = toe_tow - 30.0
             cols["tgd"][i] = 0.0

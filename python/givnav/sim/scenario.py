@@ -194,14 +194,14 @@ log = "phone.txt"
 
 [gnss]
 nav = "nav.rnx"
-systems = "GEC"
+systems = "GC"  # the noise model is calibrated on G+C; the files hold G+E+C
 """
     else:
         inputs = """[gnss]
 obs = "obs.rnx"
 nav = "nav.rnx"
 phone = true
-systems = "GEC"
+systems = "GC"  # the noise model is calibrated on G+C; the files hold G+E+C
 
 [imu]
 format = "csv"
