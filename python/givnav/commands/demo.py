@@ -44,7 +44,7 @@ def run(args) -> int:
     runs_def = QUICK if args.quick else RUNS
     laps = 1.0 if args.quick else None
     workers = max(1, min(args.workers or os.cpu_count() or 1, len(runs_def)))
-    print(f"givnav demo: {len(runs_def)} simulated walks on {workers} process(es): phone GNSS as RINEX (G+E+C, "
+    print(f"givnav demo: {len(runs_def)} simulated walks on {workers} process(es): phone GNSS as RINEX (G+E+C written, G+C used, "
           "multipath, NLOS behind buildings), BMI260 IMU, rendered Xtion RGB-D frames in daylight / dim light")
     print("stages: RINEX -> SPP -> adaptive GNSS/IMU filter (eq. 7-11) -> ORB VO on the frames -> alignment "
           "-> visual AKF (eq. 12-13) -> eq. (14) vs truth\n")
