@@ -180,7 +180,7 @@ def test_local_ba_on_a_real_window_lowers_the_cost_and_the_dense_peer_agrees(mon
     cost (measured 1515.9 -> 1384.6 on GTSAM's objective, -8.7 %, the same final cost as
     GTSAM's LM to 1e-8), and the dense full normal equations take the same steps."""
     monkeypatch.setenv("GIVNAV_SHARED", str(data_path("vo").parents[1]))
-    from givnav.bench.suites import ba_window
+    from givnav.bench.suites import ba_window, cut_window
     from givnav.vo.local_ba import solve
 
     win, bf = ba_window(120)
@@ -189,7 +189,7 @@ def test_local_ba_on_a_real_window_lowers_the_cost_and_the_dense_peer_agrees(mon
     assert out.inliers.all()  # one robust round flags nothing
     c = out.covariance
     assert c is not None and np.all(np.linalg.eigvalsh(c) > 0)
-    small, bf = ba_window(120, points=150)
+    small = cut_window(win, 150)
     a = solve(small, SEVEN_SCENES.k, bf, iterations=10, rounds=1)
     b = solve(small, SEVEN_SCENES.k, bf, iterations=10, rounds=1, dense=True)
     assert a.robust_cost == pytest.approx(b.robust_cost, rel=1e-9)

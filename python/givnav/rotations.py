@@ -36,32 +36,31 @@ def _stack(a, tail) -> tuple:
     return np.ascontiguousarray(a.reshape((-1,) + tail)), single
 
 
+def _each(core_fn, x, tail: tuple) -> np.ndarray:
+    """`core_fn` over one item of shape `tail` or a stack of them, keeping the caller's form."""
+    a, single = _stack(x, tail)
+    out = core_fn(a)
+    return out[0] if single else out
+
+
 def euler_to_dcm(rpy) -> np.ndarray:
     """[roll, pitch, yaw] [rad] (3,) or (N,3) -> C_nb (3,3) or (N,3,3)."""
-    a, single = _stack(rpy, (3,))
-    out = _core.euler_to_dcm(a)
-    return out[0] if single else out
+    return _each(_core.euler_to_dcm, rpy, (3,))
 
 
 def dcm_to_euler(c) -> np.ndarray:
     """C_nb (3,3) or (N,3,3) -> [roll, pitch, yaw] [rad]."""
-    a, single = _stack(c, (3, 3))
-    out = _core.dcm_to_euler(a)
-    return out[0] if single else out
+    return _each(_core.dcm_to_euler, c, (3, 3))
 
 
 def so3_exp(phi) -> np.ndarray:
     """Rotation vectors [rad] (3,) or (N,3) -> DCMs."""
-    a, single = _stack(phi, (3,))
-    out = _core.so3_exp(a)
-    return out[0] if single else out
+    return _each(_core.so3_exp, phi, (3,))
 
 
 def so3_log(r) -> np.ndarray:
     """DCMs (3,3) or (N,3,3) -> rotation vectors [rad]."""
-    a, single = _stack(r, (3, 3))
-    out = _core.so3_log(a)
-    return out[0] if single else out
+    return _each(_core.so3_log, r, (3, 3))
 
 
 def dcm_to_quat(r) -> np.ndarray:

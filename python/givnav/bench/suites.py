@@ -377,12 +377,12 @@ def batch_suite(quick: bool = False):
 SUITES["batch"] = batch_suite
 
 
-def ba_window(frames: int = 120, points: int | None = None):
+def ba_window(frames: int = 120):
     """A real bundle-adjustment window as the tracker meets it: 7-Scenes redkitchen tracked with
     local BA for `frames` frames, then on to the next keyframe, whose window is returned before
-    it is adjusted (../shared/data); optionally cut to `points` points."""
+    it is adjusted (../shared/data), with the bf of its RGB-D observations."""
     from givnav.vo import SEVEN_SCENES, open_sequence
-    from givnav.vo.local_ba import Window, build_window
+    from givnav.vo.local_ba import build_window
     from givnav.vo.tracker import Tracker, VoConfig
 
     seq = open_sequence(_shared_gnss().parent / "vo" / "sevenscenes_redkitchen_300")
@@ -394,10 +394,15 @@ def ba_window(frames: int = 120, points: int | None = None):
     i = frames
     while not tr.track(seq.read(i)).keyframe:
         i += 1
-    win = build_window(tr.keyframes, tr.map, cfg.ba_window, cfg.ba_max_fixed)
-    bf = SEVEN_SCENES.fx * cfg.ba_baseline_m
-    if points is None or points >= len(win.point_ids):
-        return win, bf
+    return build_window(tr.keyframes, tr.map, cfg.ba_window, cfg.ba_max_fixed), SEVEN_SCENES.fx * cfg.ba_baseline_m
+
+
+def cut_window(win, points: int):
+    """The same window keeping `points` of its points (evenly spread) and their observations."""
+    from givnav.vo.local_ba import Window
+
+    if points >= len(win.point_ids):
+        return win
     keep = np.zeros(len(win.point_ids), bool)
     keep[np.linspace(0, len(win.point_ids) - 1, points).astype(int)] = True
     remap = np.cumsum(keep) - 1
@@ -405,7 +410,7 @@ def ba_window(frames: int = 120, points: int | None = None):
     idx = win.obs_index[m].copy()
     idx[:, 1] = remap[idx[:, 1]]
     return Window(win.keyframes, win.fixed, win.point_ids[keep], win.poses_cw, win.points_w[keep], idx,
-                  win.obs[m], win.inv_sigma2[m], []), bf
+                  win.obs[m], win.inv_sigma2[m], [])
 
 
 def _gtsam_graph(win, k, bf):
@@ -495,7 +500,7 @@ def ba_suite(quick: bool = False):
         rec["final_cost_gtsam_objective"] = graph.error(_as_values(out, X, L))
         rec["peer_final_cost_gtsam_objective"] = graph.error(res["gtsam"])
     yield rec
-    small, bf = ba_window(60 if quick else 120, points=300)
+    small = cut_window(win, 300)
     yield measure(f"ba.window cut to {len(small.point_ids)} pts: Schur complement", 1,
                   lambda: solve(small, k, bf, iterations=iters, rounds=1),
                   peer="dense full normal equations (faer Cholesky)",

@@ -78,17 +78,19 @@ def hatch_smooth(obs, window_s: float = 100.0, slip_cycles: float = 10.0, diverg
             same = np.concatenate([[False], prn_o[1:] == prn_o[:-1]])
             dtk = np.where(same, np.diff(t[ep_o], prepend=np.nan), np.nan)
             dL = np.where(same, np.diff(L[order], prepend=np.nan), np.nan)
-            Dm = 0.5 * (D[order] + np.concatenate([[np.nan], D[order][:-1]]))
+            Do = D[order]
+            Dm = 0.5 * (Do + np.concatenate([[np.nan], Do[:-1]]))
             with np.errstate(invalid="ignore"):
                 plus = np.abs(dL - Dm * dtk)
                 minus = np.abs(dL + Dm * dtk)
             sign = 1.0 if np.nanmedian(plus) <= np.nanmedian(minus) else -1.0
             slip_res = np.abs(dL - sign * Dm * dtk)
-            out = P[order].copy()
+            Po, Lo, lamo = P[order], L[order], lam[order]
+            out = Po.copy()
             ps_prev = np.nan
             n = 0
             for j in range(len(order)):
-                p, l_ok = P[order][j], np.isfinite(L[order][j])
+                p, l_ok = Po[j], np.isfinite(Lo[j])
                 if not np.isfinite(p):
                     n, ps_prev = 0, np.nan
                     continue
@@ -101,7 +103,7 @@ def hatch_smooth(obs, window_s: float = 100.0, slip_cycles: float = 10.0, diverg
                     stats.resets_slip += 1
                 if not restart:
                     n = min(n + 1, n_max)
-                    ps = p / n + (n - 1) / n * (ps_prev + lam[order][j] * dL[j])
+                    ps = p / n + (n - 1) / n * (ps_prev + lamo[j] * dL[j])
                     if abs(ps - p) > divergence_m:
                         restart = True
                         stats.resets_divergence += 1

@@ -11,12 +11,13 @@ Receiver velocity follows from Doppler with one common clock drift.
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from givnav import geodesy
-from givnav.errors import ConfigError, DataError
+from givnav.errors import ConfigError, DataError, DataWarning
 from givnav.gnss import corrections, ephemeris
 from givnav.gnss.constants import C_LIGHT, CODE_PRIORITY, FREQ_L1, FREQ_L5, L5_CODES, OMEGA_E_GPS, carrier_frequency
 from givnav.gnss.rinex_nav import NavData
@@ -191,10 +192,6 @@ def _gather(obs: ObsData, nav: NavData, cfg: SppConfig, precise=None):
         ok = np.isfinite(P) & (P > 1.0e7) & (P < 6.0e7)
         implausible = int(np.sum(np.isfinite(P) & ~ok))
         if implausible:
-            import warnings
-
-            from givnav.errors import DataWarning
-
             warnings.warn(f"{obs.path}: {implausible} of {int(np.isfinite(P).sum())} {s} pseudoranges lie outside "
                           "10,000-60,000 km and are not used (a clock or group-delay error of the file's writer?)",
                           DataWarning, stacklevel=3)
