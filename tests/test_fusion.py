@@ -38,6 +38,36 @@ def test_align_recovers_transform_and_trims_outliers():
         align_vo(back, ref)
 
 
+def test_rotation_from_the_integrated_navigation_translation_from_the_fixes():
+    """The default alignment: s R fitted to the smooth GNSS/IMU trajectory, t to the SPP fixes.
+    Fixes with 5 m white noise over a 28 x 15 m loop (one lap), a navigation with the right
+    shape but a 2 m bias: the rotation comes out better than the fixes alone give it (over 20
+    draws), and the translation is the fixes' mean, not the navigation's bias."""
+    truth = _enu_loop(n=120)
+    yaw = np.radians(30.0)
+    r = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+    vo = Trajectory(truth.t, (truth.pos - [3.0, -2.0, 0.0]) @ r, Frame.local("camera"))
+    nav = Trajectory(truth.t, truth.pos + [2.0, 0.0, 0.0], Frame.enu(REF), name="gnss_imu")
+    rng = np.random.default_rng(5)
+    err_spp, err_mix, t_mix, t_nav = [], [], [], []
+    for _ in range(20):
+        spp = Trajectory(truth.t, truth.pos + rng.normal(0, 5.0, truth.pos.shape), Frame.enu(REF), name="spp")
+        a = align_vo(vo, spp, ref_llh=REF)
+        b = align_vo(vo, spp, ref_llh=REF, rotation_from=nav)
+        err_spp.append(abs(a.transform.yaw_rad - yaw))
+        err_mix.append(abs(b.transform.yaw_rad - yaw))
+        t_mix.append(b.transform.t[:2] - [3.0, -2.0])
+        t_nav.append(align_vo(vo, nav, ref_llh=REF).transform.t[:2] - [3.0, -2.0])
+    # the navigation's shape is exact here: its rotation is the truth's; the fixes alone tilt
+    # the yaw by 1.9 deg on average (5.3 deg at worst): 5 m / (sqrt(120) x 11 m radius) ~ 2 deg
+    assert np.max(err_mix) < 1e-9, np.degrees(np.max(err_mix))
+    assert np.radians(1.0) < np.mean(err_spp) < np.radians(4.0), np.degrees(np.mean(err_spp))
+    # the translation: within 3 sigma of the mean of 120 fixes (5 m / sqrt(120) = 0.46 m) of
+    # the truth, where the navigation alone would carry its 2 m bias
+    assert np.abs(np.mean(t_mix, axis=0)).max() < 3 * 5.0 / np.sqrt(120) / np.sqrt(20)
+    assert np.allclose(np.mean(t_nav, axis=0), [2.0, 0.0], atol=1e-9)
+
+
 def test_time_alignment_never_crosses_gaps_or_extrapolates():
     t = np.array([0.0, 1.0, 2.0, 10.0, 11.0])
     tr = Trajectory(t, np.column_stack([t, 2 * t, 0 * t]), Frame.local("x"))
@@ -150,6 +180,9 @@ def test_pipeline_skips_missing_streams_and_names_bad_keys(tmp_path):
     cfg, base = load_config(bad)
     with pytest.raises(ConfigError, match="fading"):
         run_chain(cfg, base, tmp_path / "o2", plots=False)
+    bad.write_text('[fusion]\nalign_rotation = "gnss"\n')
+    with pytest.raises(ConfigError, match="align_rotation: 'gnss' is not 'integrated' or 'reference'"):
+        run_chain(*load_config(bad), tmp_path / "o4", plots=False)
     bad.write_text('[gnss]\nobs = "nope.obs"\nnav = "x"\n')
     cfg, base = load_config(bad)
     with pytest.raises(ConfigError, match=r"\[gnss\] obs: .*nope.obs does not exist"):

@@ -157,6 +157,10 @@ def test_quick_demo_writes_tables_and_metrics(tmp_path):
         assert r["vo"]["tracked"] >= 0.9 * r["vo"]["frames"]
         # the integrated solution must beat the raw fixes (measured, not assumed)
         assert r["gnss_imu"]["rmse_m"]["h"] < r["spp"]["rmse_m"]["h"]
+        # one lap is a short, noisy alignment: the fusion must still not fall more than 5 %
+        # below GNSS/IMU (measured: First 3.32 vs 4.28 m, Fourth 3.22 vs 3.19 m; Fourth was
+        # 4.07 m, 28 % worse, while the yaw was fitted to the fixes alone)
+        assert r["fused"]["rmse_m"]["h"] <= 1.05 * r["gnss_imu"]["rmse_m"]["h"], (r["name"], r["fused"]["rmse_m"])
     assert (tmp_path / "tables.md").read_text().count("Average") == 4
     assert (tmp_path / "first" / "obs.rnx").exists()
     # one orchestrator: `givnav simulate` + `givnav run` give that demo run's figures
@@ -173,8 +177,10 @@ def test_a_poor_camera_does_not_pull_the_fusion_below_gnss_imu(tmp_path):
     """The worse-camera scenario (soft optics, blur, twice the depth noise, dropped frames:
     `Lighting.poor_camera`) through the demo's pipeline: the VO loses track and is no better
     than GNSS/IMU, and the fused result must stay within 5 % of GNSS/IMU. Measured on one lap,
-    seeds 1-4: fused / GNSS/IMU = 0.92, 0.99, 0.73, 0.83 (before re-alignment to the
-    integrated navigation after a loss, three full-length runs were 40 %, -14 % and 18 % worse)."""
+    seeds 1-4: fused / GNSS/IMU = 0.80, 0.99, 0.88, 0.88 (0.92, 0.99, 0.73, 0.83 before the
+    alignment took its rotation from the integrated navigation and the filter a constant
+    navigation error; before re-alignment to the integrated navigation after a loss, three
+    full-length runs were 40 %, -14 % and 18 % worse)."""
     from givnav.pipeline.demo import simulate_and_process
 
     r = simulate_and_process(("Poor", "poor-camera", 1, str(tmp_path), 0.97, False, 1.0))
@@ -185,7 +191,9 @@ def test_a_poor_camera_does_not_pull_the_fusion_below_gnss_imu(tmp_path):
 def test_fused_beats_gnss_imu_on_full_walks_through_the_pipeline(tmp_path):
     """The paper's claim (Table 3), through the demo's own pipeline on two of its full-length
     runs (First: open court, seed 1; Fourth: obstructed court, seed 4), both at once on two
-    processes. Measured: fused 1.52 vs GNSS/IMU 2.02 m, and 3.31 vs 3.44 m."""
+    processes. Measured: fused 1.53 vs GNSS/IMU 2.02 m, and 3.26 vs 3.44 m (1.52 and 3.31
+    before the alignment's rotation from the integrated navigation and the constant
+    navigation error in the filter)."""
     from concurrent.futures import ProcessPoolExecutor
 
     from givnav.pipeline.demo import simulate_and_process

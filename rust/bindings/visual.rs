@@ -44,7 +44,7 @@ impl PyVisualConfig {
     }
 }
 
-/// The visual filter's results per row: fused ENU position, state [dr_vis, dv_vis, dr_nav]
+/// The visual filter's results per row: fused ENU position, state [dr_vis, dv_vis, dr_nav, b_nav]
 /// and its std, flag (index into `VISUAL_FLAGS`), NIS, R diagonal; fallbacks, segment resets
 /// and the -2 log-likelihood of the horizontal innovations.
 #[pyclass(module = "givnav._core", frozen, get_all)]
@@ -62,7 +62,8 @@ pub struct VisualOutput {
 
 /// The second adaptive filter (paper eq. 12-13) over whole aligned streams (GIL released).
 /// rows (K, VISUAL_IN_COLS): t, segment, has_vis, r_vis ENU, r_nav ENU, nav std ENU [m], VO
-/// variance increment ENU [m^2], initial VO error variance at a segment start ENU [m^2].
+/// variance increment ENU [m^2], initial VO error variance at a segment start ENU [m^2], prior
+/// variance of the navigation's constant error over the segment ENU [m^2].
 #[pyfunction]
 fn visual_run<'py>(py: Python<'py>, rows: PyReadonlyArray2<'py, f64>, config: &PyVisualConfig) -> PyResult<VisualOutput> {
     let r = flat("rows", &rows, visual::IN_COLS)?;
@@ -70,8 +71,8 @@ fn visual_run<'py>(py: Python<'py>, rows: PyReadonlyArray2<'py, f64>, config: &P
     let out = guarded(py, "visual_run", || visual::run(cfg, r))?;
     Ok(VisualOutput {
         fused: to_2d(py, out.fused, 3).unbind(),
-        state: to_2d(py, out.state, 9).unbind(),
-        std: to_2d(py, out.std, 9).unbind(),
+        state: to_2d(py, out.state, visual::NX).unbind(),
+        std: to_2d(py, out.std, visual::NX).unbind(),
         flag: PyArray1::from_vec(py, out.flag).unbind(),
         nis: PyArray1::from_vec(py, out.nis).unbind(),
         r_diag: to_2d(py, out.r_diag, 3).unbind(),

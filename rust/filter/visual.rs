@@ -2,8 +2,9 @@
 //! visual-odometry positions already aligned to ENU.
 //!
 //! State (eq. 12): the VO position error dr_vis and its rate dv_vis, augmented with the
-//! navigation's own slowly varying error dr_nav. Observation (eq. 13):
-//! z = r_vis - r_nav = dr_vis - dr_nav + v, v white with R (adapted as in eq. 10-11).
+//! navigation's own slowly varying error dr_nav and its constant error b_nav over the VO
+//! segment. Observation (eq. 13):
+//! z = r_vis - r_nav = dr_vis - dr_nav - b_nav + v, v white with R (adapted as in eq. 10-11).
 //!
 //! * dr_vis starts at the alignment's uncertainty and walks with the VO's own covariance: the
 //!   increments of its chained Gauss-Newton covariance between epochs are the process noise,
@@ -11,6 +12,11 @@
 //! * dr_nav is first-order Gauss-Markov (std sigma_h / sigma_v, correlation time tau): GNSS
 //!   errors (multipath, NLOS) and a GNSS/IMU filter's memory last tens of seconds, and a filter
 //!   that took them for white noise would average them away far too confidently.
+//! * b_nav is a random constant per VO segment. Over a segment the offset between the aligned
+//!   VO and the navigation is either the alignment's error or a bias of the navigation, and no
+//!   innovation can tell which; a filter without b_nav gives all of it to the VO (a
+//!   Gauss-Markov error averages out over many correlation times), i.e. keeps the
+//!   navigation's bias. Its prior variance is an input: the caller's estimate.
 //!
 //! `fit` chooses sigma, tau and the white R by maximum likelihood over a grid, from the data
 //! alone. The fused position is r_vis - dr_vis; an RTS pass smooths for batch reprocessing.
@@ -20,7 +26,8 @@ use super::config::AdaptiveMode;
 use crate::error::{config_err, data_err, ensure_finite, ensure_increasing, CoreError, CoreResult};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-const NX: usize = 9;
+/// state size: dr_vis, dv_vis, dr_nav, b_nav (3 each)
+pub const NX: usize = 12;
 type MX = SMatrix<f64, NX, NX>;
 type VX = SVector<f64, NX>;
 
@@ -73,8 +80,9 @@ impl VisualConfig {
 
 /// Input columns: t, segment id, has_vis (0/1), r_vis ENU (3), r_nav ENU (3), nav std ENU (3),
 /// VO variance increment since the previous row ENU (3) [m^2], initial VO error variance at a
-/// segment start ENU (3) [m^2].
-pub const IN_COLS: usize = 18;
+/// segment start ENU (3) [m^2], prior variance of the navigation's constant error over the
+/// segment ENU (3) [m^2].
+pub const IN_COLS: usize = 21;
 
 pub const NO_VIS: u8 = 0;
 pub const ACCEPTED: u8 = 1;
@@ -84,7 +92,7 @@ pub const REJECTED: u8 = 2;
 pub struct VisualOutput {
     /// fused ENU position per row (the navigation position where there is no VO)
     pub fused: Vec<f64>,
-    /// posterior state [dr_vis, dv_vis, dr_nav] per row
+    /// posterior state [dr_vis, dv_vis, dr_nav, b_nav] per row
     pub state: Vec<f64>,
     /// posterior std of the state per row
     pub std: Vec<f64>,
@@ -107,7 +115,7 @@ fn check(rows: &[f64]) -> CoreResult<()> {
     let t: Vec<f64> = rows.chunks_exact(IN_COLS).map(|r| r[0]).collect();
     ensure_increasing("visual fusion input", &t)?;
     for (i, r) in rows.chunks_exact(IN_COLS).enumerate() {
-        if r[12..18].iter().any(|v| *v < 0.0) {
+        if r[12..IN_COLS].iter().any(|v| *v < 0.0) {
             return data_err(format!("visual fusion input: negative variance in row {i}"));
         }
     }
@@ -133,13 +141,14 @@ fn transition(dt: f64, cfg: &VisualConfig, vo_inc: &Vector3<f64>) -> (MX, MX) {
     (f, q)
 }
 
-fn start_cov(cfg: &VisualConfig, init_var: &Vector3<f64>) -> MX {
+fn start_cov(cfg: &VisualConfig, init_var: &Vector3<f64>, bias_var: &Vector3<f64>) -> MX {
     let mut p = MX::zeros();
     let sig = [cfg.nav_sigma_h, cfg.nav_sigma_h, cfg.nav_sigma_v];
     for i in 0..3 {
         p[(i, i)] = init_var[i].max(1e-8);
         p[(i + 3, i + 3)] = cfg.init_vel_std.powi(2).max(1e-12);
         p[(i + 6, i + 6)] = (sig[i] * sig[i]).max(1e-8);
+        p[(i + 9, i + 9)] = bias_var[i].max(1e-8);
     }
     p
 }
@@ -183,6 +192,7 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
     for i in 0..3 {
         h[(i, i)] = 1.0;
         h[(i, i + 6)] = -1.0;
+        h[(i, i + 9)] = -1.0;
     }
     let r_nom = Matrix3::identity() * (cfg.white_std * cfg.white_std).max(cfg.r_floor);
     for r in rows.chunks_exact(IN_COLS) {
@@ -191,17 +201,19 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
         let nav = Vector3::new(r[6], r[7], r[8]);
         let vo_inc = Vector3::new(r[12], r[13], r[14]);
         let init_var = Vector3::new(r[15], r[16], r[17]);
+        let bias_var = Vector3::new(r[18], r[19], r[20]);
         let mut start = false;
         if has_vis && (!started || seg != segment) {
             // a new VO segment (first, or re-aligned after loss): its error starts afresh at the
-            // alignment's uncertainty; the navigation's error keeps its state
+            // alignment's uncertainty, and the navigation's constant error relative to it at
+            // its prior; the navigation's correlated error keeps its state
             if started {
                 out.resets += 1;
             }
             let nav_err = x.fixed_rows::<3>(6).into_owned();
             let p_nav = p.fixed_view::<3, 3>(6, 6).into_owned();
             x = VX::zeros();
-            p = start_cov(cfg, &init_var);
+            p = start_cov(cfg, &init_var, &bias_var);
             if started {
                 x.fixed_rows_mut::<3>(6).copy_from(&nav_err);
                 p.fixed_view_mut::<3, 3>(6, 6).copy_from(&p_nav);
@@ -440,7 +452,7 @@ mod tests {
             let vis = tr + rw;
             let nav = tr + gm + Vector3::new(gauss(&mut s), gauss(&mut s), gauss(&mut s)) * 0.3;
             let inc = if i == 0 { 0.0 } else { 1e-4 };
-            rows.extend_from_slice(&[t, 0.0, 1.0, vis.x, vis.y, vis.z, nav.x, nav.y, nav.z, 3.0, 3.0, 3.0, inc, inc, inc, 1.0, 1.0, 1.0]);
+            rows.extend_from_slice(&[t, 0.0, 1.0, vis.x, vis.y, vis.z, nav.x, nav.y, nav.z, 3.0, 3.0, 3.0, inc, inc, inc, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0]);
             truth.push(tr);
         }
         (rows, truth)
@@ -488,12 +500,36 @@ mod tests {
     }
 
     #[test]
+    fn a_bias_of_the_navigation_is_not_kept_when_its_prior_allows_it() {
+        // the navigation carries a 4 m constant error north on top of its correlated error; the
+        // aligned VO's offset is 1 m (its alignment's std). Without b_nav the filter hands the
+        // whole 3 m offset between them to the VO and keeps the navigation's bias; with b_nav's
+        // prior at the squared mean offset (what `fusion_rows` gives) it splits it
+        let (mut with_b, mut without_b) = (0.0, 0.0);
+        for seed in 1..=6 {
+            let (mut rows, truth) = scene(600, seed);
+            let mut mean_n = 0.0;
+            for r in rows.chunks_exact_mut(IN_COLS) {
+                r[7] += 4.0;
+                mean_n += (r[4] - r[7]) / 600.0;
+            }
+            without_b += rms(&run(&cfg(), &rows).unwrap(), &rows, &truth, false);
+            for r in rows.chunks_exact_mut(IN_COLS) {
+                r[19] = mean_n * mean_n;
+            }
+            with_b += rms(&run(&cfg(), &rows).unwrap(), &rows, &truth, false);
+        }
+        // measured: 4.40 m against 8.94 m summed over the six seeds
+        assert!(with_b < 0.6 * without_b, "with b_nav {with_b}, without {without_b}");
+    }
+
+    #[test]
     fn rows_without_vo_keep_navigation_and_segments_reset() {
         let mut rows = Vec::new();
         for i in 0..20 {
             let has = if (8..12).contains(&i) { 0.0 } else { 1.0 };
             let seg = if i < 12 { 0.0 } else { 1.0 };
-            rows.extend_from_slice(&[i as f64, seg, has, 5.0, 5.0, 0.0, 1.0, 1.0, 0.0, 2.0, 2.0, 2.0, 1e-4, 1e-4, 1e-4, 1.0, 1.0, 1.0]);
+            rows.extend_from_slice(&[i as f64, seg, has, 5.0, 5.0, 0.0, 1.0, 1.0, 0.0, 2.0, 2.0, 2.0, 1e-4, 1e-4, 1e-4, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0]);
         }
         let out = run(&cfg(), &rows).unwrap();
         assert_eq!(out.flag[9], NO_VIS);

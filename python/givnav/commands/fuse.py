@@ -14,6 +14,9 @@ def configure(p):
     p.add_argument("-o", "--output", required=True, help="fused trajectory (.csv, .kml, .gpx, .tum)")
     p.add_argument("--align", default="se3", choices=["se3", "sim3", "yaw"], help="VO alignment model (default se3)")
     p.add_argument("--align-window", type=float, default=None, help="align on the first N seconds only (default: whole overlap)")
+    p.add_argument("--fixes", default=None,
+                   help="the GNSS fixes (SPP .csv/.pos) the VO is corrected with, as the paper does: translation from "
+                        "them, rotation from NAV (default: all from NAV)")
     p.add_argument("--fading-b", type=float, default=0.97, help="fading factor b of eq. (11)")
     p.add_argument("--smooth", action="store_true", help="RTS backward pass after the filter (batch reprocessing)")
 
@@ -21,7 +24,12 @@ def configure(p):
 def run(args) -> int:
     nav = load(args.nav)
     vo = read_orbslam(args.vo)
-    vo_enu, fits, skipped = align_segments(vo, nav, mode=args.align, window_s=args.align_window)
+    if args.fixes:
+        fixes = load(args.fixes)
+        vo_enu, fits, skipped = align_segments(vo, fixes, mode=args.align, window_s=args.align_window, realign_ref=nav,
+                                               rotation_from=nav, ref_llh=tuple(nav.to_llh().pos[0]))
+    else:
+        vo_enu, fits, skipped = align_segments(vo, nav, mode=args.align, window_s=args.align_window)
     for al in fits.values():
         print(f"fuse: {al.summary()}", file=sys.stderr)
     for s, why in skipped.items():

@@ -43,6 +43,12 @@ class VisualFusionConfig:
     white_std_m: float | None = None
     #: vertical std of the navigation error as a multiple of the horizontal
     nav_vertical_ratio: float = 3.0
+    #: a constant error of the navigation over each VO segment, its prior variance per axis
+    #: the square of the mean offset between the aligned VO and the navigation there: that
+    #: offset is the alignment's error or the navigation's bias, the innovations cannot say
+    #: which, and the navigation's bias can be as large as the whole offset. False: no such
+    #: state -- the offset is all given to the VO and the navigation's bias is kept
+    nav_bias: bool = True
     fit_sigma_m: tuple = (0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0)
     #: correlation times tried, those up to the VO's span only: an error correlated for
     #: longer than the run is a constant offset, which the alignment's uncertainty covers
@@ -129,7 +135,8 @@ def _vo_variance(vo_enu: Trajectory, t: np.ndarray, cfg: VisualFusionConfig) -> 
 
 def fusion_rows(nav: Trajectory, vo_enu: Trajectory, cfg: VisualFusionConfig, ref) -> tuple:
     """(rows for the Rust filter, nav in ENU): navigation epochs with the VO interpolated to
-    them, the VO's variance increments and each segment's initial uncertainty."""
+    them, the VO's variance increments, each segment's initial uncertainty and the prior
+    variance of the navigation's constant error over it (`VisualFusionConfig.nav_bias`)."""
     n_enu = nav.to_enu(ref)
     vis, _, ok = interpolate(vo_enu, n_enu.t, cfg.max_gap_s)
     seg = np.zeros(len(n_enu))
@@ -149,7 +156,13 @@ def fusion_rows(nav: Trajectory, vo_enu: Trajectory, cfg: VisualFusionConfig, re
         a = np.column_stack([np.asarray(vo_enu.extra[f"align_std_{ax}"], float)[i] for ax in "enu"])
     else:
         a = np.full((len(n_enu), 3), cfg.default_align_std_m)
-    rows = np.column_stack([n_enu.t, seg, ok.astype(float), np.where(ok[:, None], vis, 0.0), n_enu.pos, std, inc, a * a])
+    bias = np.zeros((len(n_enu), 3))
+    if cfg.nav_bias:
+        for s in np.unique(seg[ok]):
+            m = ok & (seg == s)
+            bias[seg == s] = np.mean(vis[m] - n_enu.pos[m], axis=0) ** 2
+    rows = np.column_stack([n_enu.t, seg, ok.astype(float), np.where(ok[:, None], vis, 0.0), n_enu.pos, std, inc, a * a,
+                            bias])
     return np.ascontiguousarray(rows), n_enu
 
 

@@ -105,6 +105,10 @@ class FusionSection:
     realign_reference: str = "integrated"
     align_weighted: bool = True
     align_window_s: float | None = None
+    #: where the whole-segment alignment's rotation comes from: "integrated" (default: the
+    #: GNSS/IMU trajectory keeps its shape where metres of white SPP noise tilt a fitted yaw by
+    #: degrees; the translation stays the reference's) or "reference" (all from the reference)
+    align_rotation: str = "integrated"
     #: also write the RTS-smoothed fusion (post-processing) beside the causal one
     smoothed: bool = False
     filter: object = None  # VisualFusionConfig
@@ -290,6 +294,8 @@ def parse(table: dict, base, source=None) -> RunConfig:
             raise ConfigError(f"[fusion] {key}: {getattr(fusion, key)!r} is not 'spp' or 'integrated'")
     if fusion.align not in ("se3", "sim3", "yaw"):
         raise ConfigError(f"[fusion] align: {fusion.align!r} is not 'se3', 'sim3' or 'yaw'")
+    if fusion.align_rotation not in ("integrated", "reference"):
+        raise ConfigError(f"[fusion] align_rotation: {fusion.align_rotation!r} is not 'integrated' or 'reference'")
 
     truth = None
     if table.get("truth"):

@@ -146,8 +146,9 @@ def run_vo(v, truth, sources: dict, notes: list, progress):
 
 def align_vo(f, nav: Trajectory, spp: Trajectory | None, vo: Trajectory, notes: list):
     """The VO in ENU, corrected with the satellite positioning as the paper does (its first
-    segment fitted to the SPP fixes, or to the integrated navigation on request; segments
-    after a tracking loss to `f.realign_reference`). Returns (VO in ENU, first segment's
+    segment's translation fitted to the SPP fixes, or to the integrated navigation on request,
+    its rotation to the integrated navigation unless `f.align_rotation` says "reference";
+    segments after a tracking loss to `f.realign_reference`). Returns (VO in ENU, first segment's
     alignment or None); raises DataError when no segment can be aligned."""
     from givnav.fusion import align_segments
     from givnav.fusion.align import align_sliding, skipped_summary
@@ -163,11 +164,14 @@ def align_vo(f, nav: Trajectory, spp: Trajectory | None, vo: Trajectory, notes: 
         notes.append(f"VO alignment: {f.align} in sliding windows of {f.align_window_s:g} s to the {name(ref_src)}")
         return vo_enu, None
     re_src = pick(f.realign_reference)
+    rot_src = nav if (f.align_rotation == "integrated" and ref_src is not nav) else None
     vo_enu, fits, skipped = align_segments(vo, ref_src, mode=f.align, ref_llh=ref, weighted=f.align_weighted,
-                                           realign_ref=re_src)
+                                           realign_ref=re_src, rotation_from=rot_src)
     if skipped:
         notes.append(f"{len(skipped)} VO segment(s) of {len(skipped) + len(fits)} not aligned: {skipped_summary(skipped)}")
     for s, al in fits.items():
+        if rot_src is not None and al.reference == "first":
+            al.rotation_from = "integrated navigation"
         notes.append(f"VO alignment (segment {s}, to the {name(ref_src if al.reference == 'first' else re_src)}): "
                      f"{al.summary()}")
     return vo_enu, (next(iter(fits.values())) if fits else None)
