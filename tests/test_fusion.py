@@ -66,6 +66,19 @@ def test_rotation_from_the_integrated_navigation_translation_from_the_fixes():
     # the truth, where the navigation alone would carry its 2 m bias
     assert np.abs(np.mean(t_mix, axis=0)).max() < 3 * 5.0 / np.sqrt(120) / np.sqrt(20)
     assert np.allclose(np.mean(t_nav, axis=0), [2.0, 0.0], atol=1e-9)
+    # a navigation turned by 25 deg (diverged, or a heading error) is refused: its yaw is
+    # further from the fixes' own fit than 3 stds of that fit (measured on the 20 demo walks
+    # of seeds 1-18 and the quick demo: 0.03-1.27 stds between the two, none refused; here 11)
+    from givnav.fusion import align_segments
+
+    c, sn = np.cos(np.radians(25.0)), np.sin(np.radians(25.0))
+    turned = Trajectory(truth.t, truth.pos @ np.array([[c, sn, 0], [-sn, c, 0], [0, 0, 1]]), Frame.enu(REF), name="gnss_imu")
+    _, fits, _ = align_segments(vo, spp, rotation_from=turned, ref_llh=REF)
+    assert fits[0].rotation_refused > 3.0 and not fits[0].rotation_from, fits[0].summary()
+    assert abs(fits[0].transform.yaw_rad - yaw) < np.radians(6.0)
+    assert "WARNING: rotation fitted to the reference" in fits[0].summary()
+    _, fits, _ = align_segments(vo, spp, rotation_from=nav, ref_llh=REF)
+    assert fits[0].rotation_from == "gnss_imu" and abs(fits[0].transform.yaw_rad - yaw) < 1e-9
 
 
 def test_time_alignment_never_crosses_gaps_or_extrapolates():
@@ -101,8 +114,10 @@ def test_visual_akf_on_simulated_walks_and_bad_input():
     vo_enu = out["vo"]
     res = fuse(gi, vo_enu, VisualFusionConfig())
     # measured over three walks (VO-level simulator, Table 1 SPP errors): SPP 6.99 / 8.21 /
-    # 6.40 m, GNSS/IMU 5.37 / 4.49 / 4.43 m, fused 3.91 / 4.37 / 3.12 m (before the VO
-    # variance scale was fitted: 4.01 / 5.36 / 3.12, the second worse than GNSS/IMU)
+    # 6.40 m, GNSS/IMU 5.37 / 4.49 / 4.43 m, fused 3.80 / 4.39 / 3.13 m (3.91 / 4.37 / 3.12
+    # before the alignment's rotation came from the integrated navigation and the filter had
+    # the navigation's constant error; before the VO variance scale was fitted: 4.01 / 5.36 /
+    # 3.12, the second worse than GNSS/IMU)
     assert np.mean(h_f) < 0.85 * np.mean(h_spp), (h_f, h_spp)
     assert np.mean(h_f) < 0.9 * np.mean(h_gi), (h_f, h_gi)
     assert all(f < g for f, g in zip(h_f, h_gi)), (h_f, h_gi)

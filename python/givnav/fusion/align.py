@@ -46,6 +46,9 @@ class VoAlignment:
     reference: str = "first"
     #: the rotation was taken from this trajectory ("" -- fitted to the reference itself)
     rotation_from: str = ""
+    #: a rotation from the second trajectory was refused: its yaw was this many stds of the
+    #: reference's own fit away (0: not refused)
+    rotation_refused: float = 0.0
 
     @property
     def rms_m(self) -> dict:
@@ -75,6 +78,9 @@ class VoAlignment:
              f"yaw {np.degrees(self.transform.yaw_rad):.1f} deg; deviation RMS E {r['e']:.2f} N {r['n']:.2f} U {r['u']:.2f} m")
         if self.rotation_from:
             s += f"; rotation from the {self.rotation_from}"
+        if self.rotation_refused:
+            s += (f"; WARNING: rotation fitted to the reference, the second trajectory's yaw was "
+                  f"{self.rotation_refused:.1f} sigma off")
         if self.position_std_m is not None:
             s += f"; position std E {self.position_std_m[0]:.2f} N {self.position_std_m[1]:.2f} m"
         if self.residual_model is not None:
@@ -235,8 +241,35 @@ def skipped_summary(skipped: dict, show: int = 3) -> str:
     return "; ".join(items[:show]) + more
 
 
+def yaw_std_rad(al: VoAlignment, vo_enu_at_fixes: np.ndarray) -> float:
+    """Std of a fitted yaw from the alignment's own translation std: a rotation about the
+    centroid is pinned by the fixes as well as their mean is, divided by the spread of the
+    positions (rms distance from the centroid)."""
+    p = vo_enu_at_fixes[:, :2]
+    r_rms = float(np.sqrt(np.mean(np.sum((p - p.mean(axis=0)) ** 2, axis=1)))) if len(p) else 0.0
+    s = al.position_std_m if al.position_std_m is not None else np.full(3, np.inf)
+    return float(np.sqrt(0.5 * (s[0] ** 2 + s[1] ** 2)) / max(r_rms, 1e-9))
+
+
+def _rotation_checked(piece: Trajectory, target: Trajectory, rot: Trajectory, max_sigma: float, **kw) -> VoAlignment:
+    """`align_vo` with the rotation from ``rot``, unless its yaw differs from the one fitted
+    to ``target`` itself by more than ``max_sigma`` of that fit's std (`yaw_std_rad`): a
+    navigation that diverged or carries a heading error must not turn the VO."""
+    free = align_vo(piece, target, **kw)
+    fixed = align_vo(piece, target, rotation_from=rot, **kw)
+    p, _, ok = interpolate(free.apply(piece), free.t[free.used], np.inf)
+    sig = yaw_std_rad(free, p[ok])
+    d = float(np.angle(np.exp(1j * (fixed.transform.yaw_rad - free.transform.yaw_rad))))
+    if abs(d) > max_sigma * sig:
+        free.rotation_refused = abs(d) / sig
+        return free
+    fixed.rotation_from = rot.name or "second trajectory"
+    return fixed
+
+
 def align_segments(vo: Trajectory, ref: Trajectory, mode: str = "se3", min_fixes: int = 10,
-                   realign_ref: Trajectory | None = None, rotation_from: Trajectory | None = None, **kw):
+                   realign_ref: Trajectory | None = None, rotation_from: Trajectory | None = None,
+                   max_rotation_sigma: float = 3.0, **kw):
     """Aligns each VO segment (``vo.extra['segment']``: pieces between tracking losses, each
     in its own start frame) on its own. The first segment that can be aligned is fitted to
     ``ref``; later ones (re-initialisations after a loss) to ``realign_ref`` when given --
@@ -244,7 +277,8 @@ def align_segments(vo: Trajectory, ref: Trajectory, mode: str = "se3", min_fixes
     yaw from them, where a smooth integrated solution holds over such spans. Returns (ENU
     trajectory of the segments that could be aligned, {segment: VoAlignment}, {segment:
     reason it was skipped}). ``rotation_from``: the first segment's rotation from that
-    trajectory, its translation from ``ref`` (`align_vo`)."""
+    trajectory, its translation from ``ref`` (`align_vo`), unless that rotation's yaw is more
+    than ``max_rotation_sigma`` stds from the yaw fitted to ``ref`` itself."""
     seg = np.asarray(vo.extra.get("segment", np.zeros(len(vo))), float)
     parts, fits, skipped = [], {}, {}
     ref_llh = kw.pop("ref_llh", None) or tuple(ref.to_llh().pos[0])
@@ -253,7 +287,10 @@ def align_segments(vo: Trajectory, ref: Trajectory, mode: str = "se3", min_fixes
         target = realign_ref if (fits and realign_ref is not None) else ref
         rot = rotation_from if (target is ref and rotation_from is not None and rotation_from is not ref) else None
         try:
-            al = align_vo(piece, target, mode=mode, ref_llh=ref_llh, rotation_from=rot, **kw)
+            if rot is not None:
+                al = _rotation_checked(piece, target, rot, max_rotation_sigma, mode=mode, ref_llh=ref_llh, **kw)
+            else:
+                al = align_vo(piece, target, mode=mode, ref_llh=ref_llh, **kw)
         except DataError as e:
             skipped[int(s)] = str(e)
             continue
@@ -261,8 +298,6 @@ def align_segments(vo: Trajectory, ref: Trajectory, mode: str = "se3", min_fixes
             skipped[int(s)] = f"only {int(al.used.sum())} fixes overlap (need {min_fixes})"
             continue
         al.reference = "realign" if target is not ref else "first"
-        if rot is not None:
-            al.rotation_from = rot.name or "second trajectory"
         fits[int(s)] = al
         parts.append(al.apply(piece))
     if not parts:

@@ -170,7 +170,7 @@ def align_vo(f, nav: Trajectory, spp: Trajectory | None, vo: Trajectory, notes: 
     if skipped:
         notes.append(f"{len(skipped)} VO segment(s) of {len(skipped) + len(fits)} not aligned: {skipped_summary(skipped)}")
     for s, al in fits.items():
-        if rot_src is not None and al.reference == "first":
+        if al.rotation_from:
             al.rotation_from = "integrated navigation"
         notes.append(f"VO alignment (segment {s}, to the {name(ref_src if al.reference == 'first' else re_src)}): "
                      f"{al.summary()}")
