@@ -79,6 +79,9 @@ def test_rotation_from_the_integrated_navigation_translation_from_the_fixes():
     assert "WARNING: rotation fitted to the reference" in fits[0].summary()
     _, fits, _ = align_segments(vo, spp, rotation_from=nav, ref_llh=REF)
     assert fits[0].rotation_from == "gnss_imu" and abs(fits[0].transform.yaw_rad - yaw) < 1e-9
+    # a navigation that does not cover the segment leaves the fixes' own fit, not a lost segment
+    _, fits, skipped = align_segments(vo, spp, rotation_from=nav.select(np.arange(len(nav)) < 3), ref_llh=REF)
+    assert not skipped and not fits[0].rotation_from and not fits[0].rotation_refused
 
 
 def test_time_alignment_never_crosses_gaps_or_extrapolates():

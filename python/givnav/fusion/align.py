@@ -256,7 +256,10 @@ def _rotation_checked(piece: Trajectory, target: Trajectory, rot: Trajectory, ma
     to ``target`` itself by more than ``max_sigma`` of that fit's std (`yaw_std_rad`): a
     navigation that diverged or carries a heading error must not turn the VO."""
     free = align_vo(piece, target, **kw)
-    fixed = align_vo(piece, target, rotation_from=rot, **kw)
+    try:
+        fixed = align_vo(piece, target, rotation_from=rot, **kw)
+    except DataError:  # the second trajectory does not cover this segment: the fixes' own fit
+        return free
     p, _, ok = interpolate(free.apply(piece), free.t[free.used], np.inf)
     sig = yaw_std_rad(free, p[ok])
     d = float(np.angle(np.exp(1j * (fixed.transform.yaw_rad - free.transform.yaw_rad))))
