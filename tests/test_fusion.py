@@ -220,7 +220,7 @@ def test_gins_and_vo_subcommands(tmp_path):
     vo = read_orbslam(tmp_path / "vo.tum")
     assert len(vo) == 40
     frames = (tmp_path / "vo.tum.frames.csv").read_text().splitlines()
-    assert frames[0].startswith("index,t,state") and len(frames) == 41
+    assert frames[0].startswith("index,t,t_gps,state") and len(frames) == 41
     assert main(["gins", "--imu", str(tmp_path / "missing.csv"), "--gnss", str(tmp_path / "nav.csv"), "-o", str(tmp_path / "x.csv")]) == 1
 
 

@@ -150,7 +150,9 @@ def test_spp_cli_writes_csv(tmp_path):
     out = tmp_path / "spp.csv"
     assert main(["spp", str(d / "07590920.05o"), str(d / "07590920.05n"), "-o", str(out), "--systems", "G"]) == 0
     tr = read_csv(out)
-    header = out.read_text().splitlines()[1].split(",")
+    lines = out.read_text().splitlines()
+    header = next(l for l in lines if not l.startswith("#")).split(",")
+    assert "# epochs_given: 120" in lines  # what availability is counted against
     for c in ("t_gps", "ecef_x", "ecef_y", "ecef_z", "lat_deg", "lon_deg", "h_m", "n_sat", "pdop", "std_e", "std_n", "std_u"):
         assert c in header, c
     assert len(tr) >= 110 and tr.frame.kind == "ecef"
@@ -307,7 +309,8 @@ yaw_deg = 0.0
     rot = geodesy.enu_rotation(llh0)[0]
     rms = {}
     for name in ("spp", "gnss_imu"):
-        a = np.loadtxt(out / f"{name}.csv", delimiter=",", comments="#", skiprows=2, usecols=(1, 2, 3))
+        head = next(i for i, l in enumerate((out / f"{name}.csv").read_text().splitlines()) if not l.startswith("#"))
+        a = np.loadtxt(out / f"{name}.csv", delimiter=",", comments="#", skiprows=head + 1, usecols=(1, 2, 3))
         ecef = geodesy.llh_to_ecef(np.column_stack([np.radians(a[:, 0]), np.radians(a[:, 1]), a[:, 2]]))
         enu = (ecef - geodesy.llh_to_ecef(llh0)[0]) @ rot.T
         rms[name] = float(np.sqrt(np.mean(enu[:, 0] ** 2 + enu[:, 1] ** 2)))

@@ -28,6 +28,17 @@ def sh(cmd, cwd=None, env_bin=None):
     return p.stdout
 
 
+def readme_wheel_flags() -> list:
+    """The flags of the README's wheel command (`maturin build --release ...`), so that what CI
+    builds is what the README tells a user to build."""
+    import re
+
+    m = re.search(r"maturin build --release([^\n`]*)", (ROOT / "README.md").read_text())
+    if not m:
+        raise SystemExit("README.md has no `maturin build --release` command")
+    return m.group(1).split()
+
+
 def main(argv) -> int:
     if argv:
         wheel = Path(argv[0])
@@ -36,7 +47,7 @@ def main(argv) -> int:
         try:
             import ziglang  # noqa: F401  (the linker that targets glibc 2.17)
 
-            portable = ["--zig", "--compatibility", "manylinux2014"]
+            portable = readme_wheel_flags()
         except ImportError:
             portable = []
             print("ziglang not installed: building for this machine's glibc (pip install ziglang for manylinux2014)")

@@ -92,25 +92,44 @@ def collect_jobs(inputs, out_dir, sweep=None, plots: bool = False) -> list:
 
 def run_job(job: Job) -> dict:
     """Runs one job in isolation: a record with status 'ok' (and its metrics) or 'failed'
-    (and the error); 'skipped' when a finished marker is already there."""
+    (and the error); 'skipped' when a finished marker is already there. ``seconds`` is how long
+    the run took (for a resumed run: how long it took when it ran)."""
+    import time
+
     out = Path(job.out_dir)
     if (out / DONE).exists():
         try:
             doc = json.loads((out / "metrics.json").read_text())
+            try:
+                before = json.loads((out / DONE).read_text())
+            except ValueError:
+                before = {}
             return {"name": job.name, "status": "skipped (done before)", "group": doc.get("group"), "metrics": doc.get("metrics", {}),
-                    "params": _params(job)}
+                    "params": _params(job), "seconds": before.get("seconds"), "finished": before.get("finished")}
         except (OSError, ValueError):
             pass  # a damaged earlier result: run again
+    t0 = time.perf_counter()
     try:
         from givnav.pipeline import run_chain
 
         res = run_chain(job.config, Path(job.base), out, plots=job.plots)
-        (out / DONE).write_text("ok\n")
+        secs = time.perf_counter() - t0
+        (out / DONE).write_text(json.dumps({"seconds": round(secs, 3), "finished": time.strftime("%Y-%m-%d %H:%M:%S")}) + "\n")
         return {"name": job.name, "status": "ok", "group": res.group, "metrics": res.metrics, "skipped": res.skipped,
-                "params": _params(job)}
+                "params": _params(job), "seconds": secs}
     except Exception as e:  # isolation: one bad data set must not stop the batch
         return {"name": job.name, "status": "failed", "error": f"{type(e).__name__}: {e}",
-                "trace": traceback.format_exc(limit=3), "params": _params(job)}
+                "trace": traceback.format_exc(limit=3), "params": _params(job), "seconds": time.perf_counter() - t0}
+
+
+def progress_label(rec: dict) -> str:
+    """What the progress line says of a finished run: its name, status and own time."""
+    secs = rec.get("seconds")
+    took = f"{secs:.1f} s" if isinstance(secs, (int, float)) else "time not recorded"
+    if rec["status"].startswith("skipped"):
+        when = f" on {rec['finished']}" if rec.get("finished") else ""
+        return f"{rec['name']}: resumed, finished before{when} in {took}"
+    return f"{rec['name']}: {rec['status']} in {took}"
 
 
 def _params(job: Job) -> dict:
@@ -128,13 +147,13 @@ def run_batch(jobs: list, workers: int = 1, dask_address=None, progress=silent) 
         out = [None] * len(jobs)
         for k, f in enumerate(as_completed(futs), 1):
             out[futs[f]] = f.result()
-            progress(k, len(jobs), out[futs[f]]["name"])
+            progress(k, len(jobs), progress_label(out[futs[f]]))
         return out
     if workers <= 1:
         out = []
         for k, j in enumerate(jobs, 1):
             out.append(run_job(j))
-            progress(k, len(jobs), j.name)
+            progress(k, len(jobs), progress_label(out[-1]))
         return out
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
@@ -161,7 +180,7 @@ def run_batch(jobs: list, workers: int = 1, dask_address=None, progress=silent) 
                     out[i] = {"name": jobs[i].name, "status": "failed",
                               "error": "its worker process died twice (killed or out of memory)", "params": _params(jobs[i])}
                 done += 1
-                progress(done, len(jobs), out[i]["name"])
+                progress(done, len(jobs), progress_label(out[i]))
         pending = sorted(retry)
     return out
 

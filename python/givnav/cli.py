@@ -58,6 +58,9 @@ def main(argv=None) -> int:
         print(f"givnav {args.command}: not built yet in givnav {__version__}", file=sys.stderr)
         return 2
     try:
+        from givnav.commands import prepare_outputs
+
+        prepare_outputs(mod, args)
         return int(mod.run(args) or 0)
     except GivnavError as e:
         print(f"givnav {args.command}: error: {e}", file=sys.stderr)

@@ -51,6 +51,11 @@ class ImuLog:
     def __len__(self) -> int:
         return int(self.t.size)
 
+    def between(self, t0: float, t1: float) -> "ImuLog":
+        """The samples with t0 < t <= t1 (chunks of a log for the streaming filter)."""
+        m = (self.t > t0) & (self.t <= t1)
+        return ImuLog(self.t[m], self.dtheta[m], self.dvel[m], self.name)
+
     def shifted(self, offset_s: float) -> "ImuLog":
         """The same samples with `offset_s` added to their time tags (an IMU-GNSS clock offset)."""
         return ImuLog(self.t + float(offset_s), self.dtheta, self.dvel, self.name)

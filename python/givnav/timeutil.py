@@ -83,23 +83,30 @@ def unix_from_gps(t_gps, leap: int | None = None):
 
 
 def associate(t_a: np.ndarray, t_b: np.ndarray, max_dt: float = 0.02) -> tuple:
-    """TUM associate.py: greedy one-to-one nearest pairs within ``max_dt`` [s], sorted by time.
-    Returns index arrays (ia, ib)."""
+    """TUM's ``associate.py`` rule: every pair (a, b) with |t_a - t_b| < ``max_dt`` [s] is a
+    candidate; candidates are taken greedily from the smallest difference up (ties by t_a, then
+    t_b, as its tuple sort), each a and each b once. A frame whose nearest partner is taken still
+    pairs with its next nearest. Returns index arrays (ia, ib), sorted by ia."""
+    t_a, t_b = np.asarray(t_a, float), np.asarray(t_b, float)
     if len(t_a) == 0 or len(t_b) == 0:
         return np.zeros(0, int), np.zeros(0, int)
-    j = np.clip(np.searchsorted(t_b, t_a), 1, len(t_b) - 1)
-    cand = np.where(np.abs(t_b[j - 1] - t_a) <= np.abs(t_b[j] - t_a), j - 1, j)
-    dt = np.abs(t_b[cand] - t_a)
-    order = np.argsort(dt, kind="stable")
+    lo = np.searchsorted(t_b, t_a - max_dt, "left")
+    hi = np.searchsorted(t_b, t_a + max_dt, "right")
+    counts = hi - lo
+    ca = np.repeat(np.arange(len(t_a)), counts)
+    cb = np.repeat(lo, counts) + (np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts))
+    d = np.abs(t_a[ca] - t_b[cb])
+    ok = d < max_dt
+    ca, cb, d = ca[ok], cb[ok], d[ok]
+    order = np.lexsort((t_b[cb], t_a[ca], d))
     used_a, used_b = np.zeros(len(t_a), bool), np.zeros(len(t_b), bool)
     ia, ib = [], []
-    for i in order:
-        if dt[i] > max_dt:
-            break
-        if not used_b[cand[i]]:
-            used_a[i] = used_b[cand[i]] = True
+    for k in order:  # candidates, not samples: a few per frame
+        i, j = ca[k], cb[k]
+        if not used_a[i] and not used_b[j]:
+            used_a[i] = used_b[j] = True
             ia.append(i)
-            ib.append(cand[i])
+            ib.append(j)
     ia, ib = np.array(ia, int), np.array(ib, int)
     s = np.argsort(ia)
     return ia[s], ib[s]

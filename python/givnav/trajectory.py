@@ -85,6 +85,8 @@ class Trajectory:
     quat : (N,4) attitude quaternion [w,x,y,z] (body/camera to frame; ENU for global frames).
     cov : (N,3,3) position covariance [m^2] in the frame's axes (ENU for 'llh').
     extra : named per-epoch columns (n_sat, pdop, inliers, state, ...), each (N,).
+    epochs_given : how many epochs the estimator was given (solved or not), where it says;
+        availability is the share of those it solved.
     """
 
     t: np.ndarray
@@ -95,6 +97,7 @@ class Trajectory:
     cov: Optional[np.ndarray] = None
     extra: dict = field(default_factory=dict)
     name: str = ""
+    epochs_given: Optional[int] = None
 
     def __post_init__(self):
         self.t = np.ascontiguousarray(self.t, dtype=np.float64).reshape(-1)

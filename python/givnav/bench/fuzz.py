@@ -4,8 +4,9 @@ numbers turned into NaN/Inf/huge, CRLF, a BOM, tabs, garbage lines, emptied -- a
 must either return finite data or raise a `GivnavError`, within a time bound. Any other
 exception, a hang or a NaN in the output is a finding.
 
-Used by `tests/test_reliability.py` (a few cases per reader, through hypothesis) and by
-`benches/fuzz.py` (the long campaign whose counts the README's "Reliability" section gives)."""
+Used by `tests/test_reliability.py` (a few cases per reader, through hypothesis) and run as
+``python -m givnav.bench.fuzz [CASES] [--seed N] [--data DIR]`` (also `benches/fuzz.py`): the
+long campaign whose counts the README's "Reliability" section gives."""
 from __future__ import annotations
 
 import random
@@ -421,3 +422,52 @@ def write_rinex4_nav(src_v3: Path, dst: Path, n_lines: int | None = None) -> Pat
     out += [b"> STO G01 LNAV", b"    2020 06 25 00 00 00 GPUT        UTC(USNO)", b"     1.0E+05 1.0E-09 0.0E+00 0.0E+00"]
     dst.write_bytes(b"\n".join(out) + b"\n")
     return dst
+
+
+def main(argv=None) -> int:
+    """The campaign from the command line: a progress line per reader, a table and a summary;
+    exit status 1 on a finding."""
+    import argparse
+    import sys
+
+    from givnav.bench.harness import resolve_data_root
+
+    ap = argparse.ArgumentParser(prog="python -m givnav.bench.fuzz",
+                                 description="Damaged-input campaign: every reader is fed mutated copies of a real file "
+                                             "(shared/data) or of one givnav's writers make -- truncated, bytes flipped, lines "
+                                             "deleted/duplicated/swapped, NaN/Inf/huge numbers, CRLF, BOM, tabs, garbage, "
+                                             "emptied -- and must return finite data or raise a GivnavError within 20 s.")
+    ap.add_argument("cases", nargs="?", type=int, default=300, help="cases per reader (default 300)")
+    ap.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
+    ap.add_argument("--data", help="shared/ or shared/data folder (default ../shared beside the current directory, then $GIVNAV_SHARED)")
+    a = ap.parse_args(argv)
+    if a.cases < 1:
+        ap.error("cases must be at least 1")
+    data = resolve_data_root(a.data)
+    if a.data and data is None:
+        ap.error(f"--data {a.data}: no gnss/, gins/ or vo/ folder there")
+    rs = readers(data)
+    print(f"{len(rs)} readers, {a.cases} cases each, seed {a.seed}, data {data or 'not found (own writers only)'}", file=sys.stderr)
+    k = [0]
+
+    def progress(name, t, secs):
+        k[0] += 1
+        d = t.as_dict()
+        print(f"  [{k[0]}/{len(rs)}] {name}: {d['read']} read, {d['givnav_error']} GivnavError, {d['findings']} findings "
+              f"({secs:.1f} s)", file=sys.stderr, flush=True)
+
+    res = campaign(rs, a.cases, a.seed, progress=progress)
+    print("| reader | cases | read | GivnavError | findings |\n|---|---|---|---|---|")
+    for name, t in res.items():
+        d = t.as_dict()
+        print(f"| {name} | {d['cases']} | {d['read']} | {d['givnav_error']} | {d['findings']} |")
+    total = sum(t.cases for t in res.values())
+    bad = [(name, f) for name, t in res.items() for f in t.findings]
+    print(f"\n{len(rs)} readers x {a.cases} cases = {total} cases: {len(bad)} findings (crashes, hangs or non-finite output)")
+    for name, (muts, detail) in bad:
+        print(f"- {name} [{', '.join(muts)}]: {detail}")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

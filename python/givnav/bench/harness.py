@@ -7,6 +7,7 @@ peer_seconds, ratio (peer_seconds / seconds; > 1 means givnav is faster), plus f
 from __future__ import annotations
 
 import json
+from pathlib import Path
 import os
 import platform
 import sys
@@ -70,6 +71,43 @@ def measure(
         rec["ratio"] = ps / s if s > 0 else None
     rec.update(extra)
     return rec
+
+
+_DATA_ROOT: list = [None]
+
+
+def resolve_data_root(explicit=None) -> Path | None:
+    """The real-data folder (``shared/data``): ``explicit`` (a ``shared`` or ``shared/data``
+    folder) when given, else ``../shared`` beside the current directory, else
+    ``$GIVNAV_SHARED``; None when none of them exists."""
+    import os
+
+    cands = [Path(explicit)] if explicit else [Path.cwd().parent / "shared", Path.cwd() / "shared"]
+    if not explicit and os.environ.get("GIVNAV_SHARED"):
+        cands.append(Path(os.environ["GIVNAV_SHARED"]))
+    for c in cands:
+        for d in (c / "data", c):
+            if (d / "gnss").is_dir() or (d / "gins").is_dir() or (d / "vo").is_dir():
+                return d.resolve()
+    return None
+
+
+def set_data_root(path) -> None:
+    """Where the suites read the real data sets from (``givnav bench --data``)."""
+    _DATA_ROOT[0] = Path(path) if path is not None else None
+
+
+def data_path(*parts) -> Path | None:
+    """A path under the real-data folder, or None when there is no such folder."""
+    root = _DATA_ROOT[0] if _DATA_ROOT[0] is not None else resolve_data_root()
+    return None if root is None else root.joinpath(*parts)
+
+
+def data_missing(name: str, path) -> dict:
+    """The record of a row whose data set is absent (the row stays, saying why)."""
+    where = path if path is not None else "no shared/data folder (../shared beside the current directory or $GIVNAV_SHARED)"
+    return {"name": name, "n": 0, "seconds": None, "rate": None, "peer": f"skipped: data not found: {where}; give --data DIR",
+            "peer_seconds": None, "ratio": None}
 
 
 def peer_missing(name: str, package: str) -> dict:

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from givnav.bench.harness import measure, peer_missing
+from givnav.bench.harness import data_missing, data_path, measure, peer_missing
 
 
 def geodesy_suite(quick: bool = False):
@@ -152,17 +152,16 @@ SUITES["gins"] = gins_suite
 def spp_suite(quick: bool = False):
     """Parse + SPP of the ESBC 24 h multi-GNSS file (../shared/data), vs pyrtklib's pntpos
     when it is installed (same file, same run)."""
-    import os
     from pathlib import Path
 
     from givnav.gnss import SppConfig, read_nav, read_obs, solve_spp
 
-    root = Path(os.environ.get("GIVNAV_SHARED", Path(__file__).resolve().parents[3].parent / "shared"))
-    d = root / "data" / "gnss" / "esbc00dnk_2020177"
+    d = data_path("gnss", "esbc00dnk_2020177")
+    if d is None or not d.exists():
+        yield data_missing("spp.esbc parse+solve GEC vs pyrtklib", d)
+        return
     obs_f = d / ("DERIVED_ESBC00DNK_20201770200-0400_30S_MO.rnx" if quick else "ESBC00DNK_R_20201770000_01D_30S_MO.crx.gz")
     nav_f = d / "ESBC00DNK_R_20201770000_01D_MN.rnx.gz"
-    if not obs_f.exists():
-        return
     holder = {}
 
     def ours():
@@ -201,12 +200,6 @@ def spp_suite(quick: bool = False):
         yield from gnss_lib_py_suite()
 
 
-def _shared_gnss():
-    import os
-    from pathlib import Path
-
-    root = Path(os.environ.get("GIVNAV_SHARED", Path(__file__).resolve().parents[3].parent / "shared"))
-    return root / "data" / "gnss"
 
 
 def rinex_parse_suite(quick: bool = False):
@@ -219,11 +212,15 @@ def rinex_parse_suite(quick: bool = False):
     except ImportError:
         yield peer_missing("rinex.parse vs georinex.load", "georinex")
         return
-    g = _shared_gnss()
+    g = data_path("gnss")
+    if g is None:
+        yield data_missing("rinex.parse vs georinex.load", g)
+        return
     files = [g / "esbc00dnk_2020177" / "DERIVED_ESBC00DNK_20201770200-0400_30S_MO.rnx",
              g / "gsdc2021_mtv1_pixel5" / "Pixel5_GnssLog.21o"]
     for f in files[:1] if quick else files:
         if not f.exists():
+            yield data_missing(f"rinex.parse {f.name[:24]} vs georinex.load", f)
             continue
         n = read_obs(f).n_epochs
         yield measure(f"rinex.parse {f.name[:24]} (epochs)", n, lambda f=f: read_obs(f), peer="georinex.load",
@@ -244,10 +241,11 @@ def gnss_lib_py_suite():
     except ImportError:
         yield peer_missing("spp.pixel5 parse+solve G vs gnss_lib_py", "gnss-lib-py")
         return
-    d = _shared_gnss() / "gsdc2021_mtv1_pixel5"
-    obs_f, nav_f = d / "Pixel5_GnssLog.21o", d / "hour1180.21n"
-    if not obs_f.exists():
+    d = data_path("gnss", "gsdc2021_mtv1_pixel5")
+    if d is None or not d.exists():
+        yield data_missing("spp.pixel5 parse+solve G vs gnss_lib_py", d)
         return
+    obs_f, nav_f = d / "Pixel5_GnssLog.21o", d / "hour1180.21n"
     tmp = Path(tempfile.mkdtemp(prefix="givnav-glp-"))
     eph = tmp / "rinex" / "nav"
     eph.mkdir(parents=True)
@@ -385,7 +383,12 @@ def ba_window(frames: int = 120):
     from givnav.vo.local_ba import build_window
     from givnav.vo.tracker import Tracker, VoConfig
 
-    seq = open_sequence(_shared_gnss().parent / "vo" / "sevenscenes_redkitchen_300")
+    d = data_path("vo", "sevenscenes_redkitchen_300")
+    if d is None or not d.exists():
+        from givnav.errors import DataError
+
+        raise DataError(f"data not found: {d or 'no shared/data folder'}; give --data DIR")
+    seq = open_sequence(d)
     cfg = VoConfig(local_ba=True)
     tr = Tracker(SEVEN_SCENES, cfg)
     for i in range(frames):

@@ -11,9 +11,17 @@ def configure(p):
     p.add_argument("--json", action="store_true", help="print one JSON line per measurement")
     p.add_argument("--only", action="append", default=[], help=f"run only these suites: {', '.join(SUITES)}")
     p.add_argument("--quick", action="store_true", help="smaller inputs (seconds, not minutes)")
+    p.add_argument("--data", metavar="DIR", help="the real data sets (a shared/ or shared/data folder; default ../shared beside "
+                                               "the current directory, then $GIVNAV_SHARED); rows without their data say so")
 
 
 def run(args) -> int:
+    from givnav.errors import ConfigError
+
+    root = harness.resolve_data_root(args.data)
+    if args.data and root is None:
+        raise ConfigError(f"--data {args.data}: no gnss/, gins/ or vo/ folder there (nor under data/)")
+    harness.set_data_root(root)
     recs = []
     names = args.only or list(SUITES)
     if args.json:
@@ -28,6 +36,6 @@ def run(args) -> int:
                 harness.emit(rec)
     if not args.json:
         m = harness.machine()
-        print(f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}")
+        print(f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}; data: {root or 'not found (rows say so)'}")
         print(harness.format_table(recs))
     return 0

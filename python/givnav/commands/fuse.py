@@ -8,6 +8,9 @@ from givnav.fusion import VisualFusionConfig, align_segments, fuse
 from givnav.io import load, read_orbslam, save
 
 
+OUTPUT_SUFFIXES = (".csv", ".kml", ".gpx", ".tum", ".txt")
+
+
 def configure(p):
     p.add_argument("nav", help="integrated navigation (or SPP) trajectory: .csv, .pos, .nav")
     p.add_argument("vo", help="VO trajectory in its own frame: TUM / ORB-SLAM2 CameraTrajectory.txt")
@@ -17,6 +20,9 @@ def configure(p):
     p.add_argument("--fixes", default=None,
                    help="the GNSS fixes (SPP .csv/.pos) the VO is corrected with, as the paper does: translation from "
                         "them, rotation from NAV (default: all from NAV)")
+    p.add_argument("--vo-clock", choices=("auto", "gps", "unix"), default="auto",
+                   help="clock of the VO file's times: GPS seconds, or Unix seconds (a TUM sequence's, as `givnav vo` and "
+                        "ORB-SLAM2 write them); auto: Unix where only that overlaps NAV (default)")
     p.add_argument("--fading-b", type=float, default=0.97, help="fading factor b of eq. (11)")
     p.add_argument("--smooth", action="store_true", help="RTS backward pass after the filter (batch reprocessing)")
 
@@ -24,6 +30,7 @@ def configure(p):
 def run(args) -> int:
     nav = load(args.nav)
     vo = read_orbslam(args.vo)
+    vo = _on_gps_clock(vo, nav, args.vo_clock)
     if args.fixes:
         fixes = load(args.fixes)
         vo_enu, fits, skipped = align_segments(vo, fixes, mode=args.align, window_s=args.align_window, realign_ref=nav,
@@ -39,3 +46,20 @@ def run(args) -> int:
     save(res.fused, args.output)
     print(f"wrote {args.output}", file=sys.stderr)
     return 0
+
+
+def _on_gps_clock(vo, nav, clock: str):
+    """The VO on GPS time: as given, or from Unix seconds (said on stderr)."""
+    from dataclasses import replace
+
+    from givnav.timeutil import gps_from_unix
+
+    overlaps = lambda t: min(t[-1], nav.t[-1]) > max(t[0], nav.t[0])
+    if clock == "gps" or (clock == "auto" and overlaps(vo.t)):
+        return vo
+    t = gps_from_unix(vo.t)
+    if clock == "auto" and not overlaps(t):
+        return vo  # neither clock overlaps: the alignment says so with both spans
+    print(f"fuse: VO times read as Unix seconds (a TUM sequence's clock) and put on GPS time (+{t[0] - vo.t[0]:.0f} s)",
+          file=sys.stderr)
+    return replace(vo, t=t)

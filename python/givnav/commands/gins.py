@@ -25,6 +25,9 @@ from givnav.io import kfgins, load, save
 from givnav.io.imu import read_imu
 
 
+OUTPUT_SUFFIXES = (".nav", ".csv", ".kml", ".gpx", ".tum", ".txt")
+
+
 def configure(p):
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--imu", help="IMU file: givnav CSV of rates, KF-GINS text of increments, or an RTKLIB log (.tag beside it)")
@@ -40,13 +43,13 @@ def configure(p):
     p.add_argument("--ekf", action="store_true", help="plain EKF: no adaptive R")
     p.add_argument("--adaptive-form", choices=("innovation", "residual"), default=None,
                    help="eq. (10) as printed on the innovations (default) or on the post-fit residuals")
-    p.add_argument("--gnss-std", type=float, nargs=3, default=(3.0, 3.0, 6.0), metavar=("N", "E", "D"),
+    p.add_argument("--gnss-std", type=float, nargs=3, default=None, metavar=("N", "E", "D"),
                    help="position std [m] where the fixes carry none (default 3 3 6)")
     p.add_argument("--every-imu-epoch", action="store_true", help="write every IMU epoch, not only the GNSS epochs")
     p.add_argument("--mounting", type=float, nargs=3, metavar=("ROLL", "PITCH", "YAW"),
                    help="rotation of the IMU axes into the body FRD frame [deg] (x_body = R(roll, pitch, yaw) x_sensor)")
     p.add_argument("--lever", type=float, nargs=3, metavar=("F", "R", "D"), help="GNSS antenna in the body frame [m]")
-    p.add_argument("--repair", choices=("drop", "interpolate"), default="drop",
+    p.add_argument("--repair", choices=("drop", "interpolate"), default=None,
                    help="IMU samples with non-finite values: drop them (default) or interpolate them from their "
                         "neighbours; either way the reader says how many and where")
     p.add_argument("--imu-delay", type=float, default=None,
@@ -67,7 +70,19 @@ def configure(p):
                    "'start end' GPS-second windows")
 
 
-def _config(args) -> GinsConfig:
+#: options that only make sense where givnav reads the IMU and GNSS files itself; with --kfgins
+#: the YAML names the files, the rate and the initial state, and the .nav holds every IMU epoch
+NOT_WITH_KFGINS = {"gnss": "the YAML's gnsspath names the fixes", "gnss_std": "KF-GINS GNSS files carry their own std",
+                   "every_imu_epoch": "a KF-GINS run writes every IMU epoch already",
+                   "repair": "KF-GINS IMU text is read as KF-GINS reads it (damaged lines skipped and named)",
+                   "imu_delay": "shift the IMU times in the file, or use --estimate-time-offset",
+                   "yaw": "the YAML's initatt gives the heading", "outages": "run the outage report with --imu/--gnss"}
+
+DEFAULT_GNSS_STD_M = (3.0, 3.0, 6.0)
+
+
+def _overrides(args) -> dict:
+    """GinsConfig keys set by --config and the command-line flags (flags win)."""
     d = {}
     if args.config:
         from givnav.pipeline import load_config
@@ -81,23 +96,24 @@ def _config(args) -> GinsConfig:
         "mounting_rpy_deg": list(args.mounting) if args.mounting else None,
         "lever_arm_m": list(args.lever) if args.lever else None,
         "vehicle_rpy_deg": list(args.vehicle) if args.vehicle else None,
+        "cov_interval_s": args.cov_interval, "yaw_deg": args.yaw,
+        "adaptive": False if args.ekf else None, "nhc": True if args.nhc else None,
+        "zupt": False if args.no_zupt else None, "smooth": True if args.smooth else None,
+        "estimate_time_offset": True if args.estimate_time_offset else None,
     }
     d.update({k: v for k, v in flags.items() if v is not None})
-    if args.ekf:
-        d["adaptive"] = False
-    if args.nhc:
-        d["nhc"] = True
-    if args.no_zupt:
-        d["zupt"] = False
-    if args.smooth:
-        d["smooth"] = True
-    if args.cov_interval is not None:
-        d["cov_interval_s"] = args.cov_interval
-    if args.yaw is not None:
-        d["yaw_deg"] = args.yaw
-    if args.estimate_time_offset:
-        d["estimate_time_offset"] = True
-    return GinsConfig.from_dict(d)
+    return d
+
+
+def _config(args) -> GinsConfig:
+    return GinsConfig.from_dict(_overrides(args))
+
+
+def _refuse_with_kfgins(args) -> None:
+    given = [k for k in NOT_WITH_KFGINS if getattr(args, k, None) not in (None, False)]
+    if given:
+        flag = "--" + given[0].replace("_", "-")
+        raise ConfigError(f"{flag} does not apply with --kfgins: {NOT_WITH_KFGINS[given[0]]}")
 
 
 def _read_gnss(path, default_std) -> GnssFixes:
@@ -134,10 +150,11 @@ def run(args) -> int:
     if args.kfgins:
         from givnav.gins.kfgins_run import run_config
 
-        overrides = {"smooth": True} if args.smooth else {}
-        if args.cov_interval is not None:
-            overrides["cov_interval_s"] = args.cov_interval
+        _refuse_with_kfgins(args)
+        overrides = _overrides(args)
         rep = run_config(args.kfgins, args.output, overrides=overrides)
+        if overrides:
+            print(f"gins: on top of {args.kfgins}: " + ", ".join(f"{k}={v}" for k, v in overrides.items()), file=sys.stderr)
         print(f"gins: {rep.summary()}", file=sys.stderr)
         for n in rep.notes:
             print(f"gins: {n}", file=sys.stderr)
@@ -152,12 +169,12 @@ def run(args) -> int:
 
         t, g, a = comma2k19.read_imu(args.comma2k19)
         imu = ImuLog.from_rates(t, g, a, name="comma2k19")
-        fixes = GnssFixes.from_trajectory(comma2k19.read_ublox(args.comma2k19), default_std_m=tuple(args.gnss_std))
+        fixes = GnssFixes.from_trajectory(comma2k19.read_ublox(args.comma2k19), default_std_m=tuple(args.gnss_std or DEFAULT_GNSS_STD_M))
     else:
         if not args.gnss:
             raise ConfigError("--gnss is required with --imu")
-        imu = read_imu(args.imu, delay_s=args.imu_delay, repair=args.repair)
-        fixes = _read_gnss(args.gnss, args.gnss_std)
+        imu = read_imu(args.imu, delay_s=args.imu_delay, repair=args.repair or "drop")
+        fixes = _read_gnss(args.gnss, args.gnss_std or DEFAULT_GNSS_STD_M)
     alignment = None
     at = None if args.every_imu_epoch else fixes.t
     if args.outages:

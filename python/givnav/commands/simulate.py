@@ -54,5 +54,6 @@ def run(args) -> int:
     print(f"wrote {s.name} seed {args.seed}: {d.scenario.path.duration_s:.0f} s walk, {g.t_rx.size} GNSS epochs "
           f"({n_obs} pseudoranges, {g.n_nlos} NLOS, {g.n_blocked} blocked), {d.imu.t.size} IMU samples, "
           f"{len(d.camera)} RGB-D frames{' (not written)' if args.no_frames else ''} -> {out}", file=sys.stderr)
-    print(f"process it: givnav run {toml}", file=sys.stderr)
+    print(f"process it: givnav run {toml}" + (" (VO and fusion are skipped: no frames were written)" if args.no_frames else ""),
+          file=sys.stderr)
     return 0

@@ -16,6 +16,9 @@ from givnav.gnss.sp3 import read_sp3
 from givnav.io import save
 
 
+OUTPUT_SUFFIXES = (".csv", ".kml", ".gpx", ".tum", ".txt")
+
+
 def configure(p):
     p.add_argument("obs", help="RINEX 2/3 observation file (plain, .gz, Hatanaka .crx), GnssLogger .txt or GSDC device_gnss.csv")
     p.add_argument("nav", nargs="+", help="RINEX navigation file(s), merged (an .sp3 here counts as --sp3)")

@@ -1,19 +1,26 @@
 """`givnav vo SEQUENCE_DIR [--intrinsics FILE] -o vo.tum`: RGB-D visual odometry.
 
-Writes the tracked camera poses (TUM, camera-to-world in the first camera's frame), and beside
-them ``<output>.frames.csv`` with every frame's state (ok / recovered / lost / init), matches,
-inliers, keyframe flag and the reason a frame was lost.
+Writes the tracked camera poses (TUM, camera-to-world in the first camera's frame) on the
+sequence's own clock (a TUM sequence's Unix seconds, so that ``evo_ape tum groundtruth.txt
+out.tum`` matches them; ``--time gps`` for GPS seconds), and beside them
+``<output>.frames.csv`` with every frame's time on both clocks, state (ok / recovered / lost /
+init), matches, inliers, keyframe flag and the reason a frame was lost.
 """
 from __future__ import annotations
 
 import csv
 import sys
+from dataclasses import replace
 from pathlib import Path
 
+from givnav.commands import ensure_parent
 from givnav.io.tum import write_tum
 from givnav.progress import Progress
 from givnav.vo import STATE_NAMES, VoConfig, load_camera, open_sequence, run_vo
 from givnav.vo.camera import default_camera
+
+
+OUTPUT_SUFFIXES = (".tum", ".txt")
 
 
 def configure(p):
@@ -27,11 +34,15 @@ def configure(p):
     p.add_argument("--keyframes", help="also write the keyframe trajectory (TUM) here")
     p.add_argument("--local-ba", action="store_true",
                    help="windowed bundle adjustment after each keyframe (Rust, faer); off by default, see README")
+    p.add_argument("--time", choices=("sequence", "gps"), default="sequence",
+                   help="clock of the written poses: the sequence's own (TUM: Unix seconds, as groundtruth.txt; default) or GPS seconds")
     p.add_argument("--quiet", action="store_true", help="no progress output")
 
 
 def run(args) -> int:
     seq_dir = Path(args.sequence)
+    out = Path(args.output)
+    ensure_parent(out, *( [Path(args.keyframes)] if args.keyframes else []))
     seq = open_sequence(seq_dir, fps=args.fps)
     cam = load_camera(args.intrinsics) if args.intrinsics else default_camera(seq_dir, seq)
     print(f"vo: {len(seq)} frames, fx={cam.fx:g} fy={cam.fy:g} cx={cam.cx:g} cy={cam.cy:g}, depth {cam.depth_factor:g}/m",
@@ -39,19 +50,20 @@ def run(args) -> int:
     res = run_vo(seq, cam, VoConfig(n_features=args.features, local_ba=args.local_ba), progress=Progress("vo", enabled=not args.quiet),
                  start=args.start, stop=args.stop)
     print(f"vo: {res.summary()}", file=sys.stderr)
-    out = Path(args.output)
+    on_clock = (lambda tr: tr) if args.time == "gps" else (lambda tr: replace(tr, t=seq.to_sequence_clock(tr.t)))
     traj = res.trajectory()
     if len(traj):
-        write_tum(traj, out)
+        write_tum(on_clock(traj), out)
     frames = out.with_suffix(out.suffix + ".frames.csv") if out.suffix != ".csv" else out.with_name(out.stem + ".frames.csv")
     with open(frames, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["index", "t", "state", "n_matches", "n_inliers", "keyframe", "note"])
+        w.writerow(["index", "t", "t_gps", "state", "n_matches", "n_inliers", "keyframe", "note"])
+        t_seq = seq.to_sequence_clock(res.t)
         for i in range(len(res)):
             idx = args.start + i
-            w.writerow([idx, repr(float(res.t[i])), STATE_NAMES[int(res.state[i])], int(res.n_matches[i]),
+            w.writerow([idx, repr(float(t_seq[i])), repr(float(res.t[i])), STATE_NAMES[int(res.state[i])], int(res.n_matches[i]),
                         int(res.n_inliers[i]), int(res.keyframe[i]), res.notes.get(idx, "")])
     if args.keyframes:
-        write_tum(res.trajectory(keyframes_only=True), args.keyframes)
+        write_tum(on_clock(res.trajectory(keyframes_only=True)), args.keyframes)
     print(f"wrote {out if len(traj) else '(no tracked frames)'} and {frames}", file=sys.stderr)
     return 0 if res.tracked.any() else 1

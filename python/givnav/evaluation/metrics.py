@@ -7,21 +7,51 @@ from givnav.errors import DataError
 from givnav.trajectory import Trajectory
 
 
-def enu_errors(est: Trajectory, truth: Trajectory, max_gap_s: float = 1.0):
+def default_max_gap_s(truth: Trajectory) -> float:
+    """The longest truth gap interpolated across by default: 1.5x the truth's median spacing,
+    at least 1 s (a 30 s station truth interpolates over 45 s, a 100 Hz mocap over 1 s)."""
+    if len(truth) < 2:
+        return float("inf")
+    return float(max(1.0, 1.5 * np.median(np.diff(truth.t))))
+
+
+def enu_errors(est: Trajectory, truth: Trajectory, max_gap_s: float | None = None):
     """(t, (K,3) ENU errors [m]) of ``est`` against ``truth`` interpolated to its epochs, in ENU
     about the truth's first position. Epochs outside the truth or in a truth gap longer than
-    ``max_gap_s`` are left out (never extrapolated)."""
+    ``max_gap_s`` (default :func:`default_max_gap_s`) are left out (never extrapolated). A truth
+    of one epoch is a static point (a station's known coordinates): every epoch is scored
+    against it."""
     ref = tuple(truth.to_llh().pos[0])
     te, ee = truth.to_enu(ref), est.to_enu(ref)
+    if len(te) == 1:
+        return ee.t, ee.pos - te.pos[0]
+    if max_gap_s is None:
+        max_gap_s = default_max_gap_s(truth)
     lo, hi = te.t[0], te.t[-1]
     m = (ee.t >= lo) & (ee.t <= hi)
     if not m.any():
-        raise DataError(f"estimate {est.t[0]:.1f}..{est.t[-1]:.1f} and truth {lo:.1f}..{hi:.1f} do not overlap in time")
+        hint = ""
+        off = float(np.median(ee.t) - np.median(te.t))
+        if abs(abs(off) - 315_964_800) < 60:
+            hint = " (they differ by the GPS-Unix epoch offset: one is on GPS time, the other on Unix time)"
+        raise DataError(f"estimate {est.t[0]:.1f}..{est.t[-1]:.1f} and truth {lo:.1f}..{hi:.1f} do not overlap in time{hint}")
     i = np.clip(np.searchsorted(te.t, ee.t[m]), 1, te.t.size - 1)
     gap = te.t[i] - te.t[i - 1]
     t = ee.t[m][gap <= max_gap_s]
     tru = np.column_stack([np.interp(t, te.t, te.pos[:, k]) for k in range(3)])
     return t, ee.pos[m][gap <= max_gap_s] - tru
+
+
+def availability(est: Trajectory, n_solved: int) -> float:
+    """Solved epochs over the epochs the solver was given: ``est.epochs_given`` where the file
+    says (givnav SPP), else the epochs the estimate's own median rate puts in its span."""
+    given = est.epochs_given
+    if given is None:
+        if len(est) < 2:
+            return 1.0
+        dt = float(np.median(np.diff(est.t)))
+        given = int(round((est.t[-1] - est.t[0]) / dt)) + 1 if dt > 0 else len(est)
+    return float(min(1.0, n_solved / max(given, 1)))
 
 
 def horizontal_metrics(err_enu: np.ndarray) -> dict:

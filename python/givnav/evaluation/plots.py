@@ -32,7 +32,10 @@ def plot_trajectories(trajs: dict, truth: Trajectory | None, path, title: str = 
     for name, tr in items:
         e = tr.to_enu(ref).pos
         c, lw = STYLE.get(name, (None, 1.0))
-        ax.plot(e[:, 0], e[:, 1], color=c, lw=lw, label=name, marker="." if name == "spp" else None, ms=2)
+        if name == "spp":  # scattered fixes behind the lines, so they hide none of them
+            ax.plot(e[:, 0], e[:, 1], color=c, lw=0, label=name, marker=".", ms=2, alpha=0.45, zorder=1)
+        else:
+            ax.plot(e[:, 0], e[:, 1], color=c, lw=lw, label=name, zorder=3 if name == "truth" else 2)
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")
     ax.set_aspect("equal", adjustable="datalim")
@@ -67,6 +70,7 @@ def plot_errors(trajs: dict, truth: Trajectory, path_time, path_cdf, title: str 
     a2.set_ylabel("fraction of epochs")
     a2.grid(alpha=0.3)
     a2.legend(fontsize=8)
+    a2.set_title((title or "Horizontal error") + ": CDF")
     for f, p in ((f1, path_time), (f2, path_cdf)):
         f.tight_layout()
         f.savefig(p, dpi=110)

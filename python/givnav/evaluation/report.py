@@ -11,31 +11,32 @@ import numpy as np
 
 from givnav.errors import DataError
 from givnav.evaluation.ate import ate
-from givnav.evaluation.metrics import challenge_metric, enu_errors, horizontal_metrics, improvement_pct
+from givnav.evaluation.metrics import availability, challenge_metric, enu_errors, horizontal_metrics, improvement_pct
 from givnav.trajectory import Trajectory
 
 #: the solutions of the paper's tables, in column order, with their headings
 SOLUTIONS = {"spp": "Satellite positioning", "gnss_imu": "GNSS/IMU integrated", "fused": "GNSS/IMU/visual fused"}
 
 
-def evaluate(est: Trajectory, truth: Trajectory, max_gap_s: float = 1.0, max_diff_s: float = 0.01) -> dict:
+def evaluate(est: Trajectory, truth: Trajectory, max_gap_s: float | None = None, max_diff_s: float = 0.01) -> dict:
     """Metrics of one estimate. Geo-referenced estimate and truth: eq. (14) STD/RMSE of the
-    east/north errors (truth interpolated, no gap > ``max_gap_s``) and ``ate_rmse_m``, the 3D
-    RMSE without alignment. Local frames (VO, TUM): SE(3) Umeyama alignment first, as evo does;
+    east/north errors (truth interpolated, no gap > ``max_gap_s``, default 1.5x the truth's
+    median spacing; a one-epoch truth is a static point) and ``ate_rmse_m``, the 3D RMSE
+    without alignment; ``availability``, the share of the epochs the solver was given that are
+    scored. Local frames (VO, TUM): SE(3) Umeyama alignment first, as evo does;
     then e/n stand for the aligned x/y errors."""
     geo = est.frame.kind != "local" and truth.frame.kind != "local"
     if geo:
         t, err = enu_errors(est, truth, max_gap_s)
         if len(t) == 0:
-            raise DataError(f"{est.name}: no epoch within the truth without a gap > {max_gap_s} s")
+            raise DataError(f"{est.name}: no epoch within the truth without a gap > {max_gap_s} s "
+                            "(--max-gap sets the limit)")
         m = horizontal_metrics(err)
         m["ate_rmse_m"] = float(np.sqrt(np.mean(np.sum(err * err, axis=1))))
         m["rmse_m"]["u"] = float(np.sqrt(np.mean(err[:, 2] ** 2)))
         m["std_m"]["u"] = float(np.std(err[:, 2]))
         m["challenge"] = challenge_metric(err)
-        # of the truth epochs inside the estimate's span, the share scored (no gap, an estimate)
-        span = (truth.t >= est.t[0]) & (truth.t <= est.t[-1])
-        m["availability"] = float(min(1.0, len(t) / max(int(span.sum()), 1)))
+        m["availability"] = availability(est, len(est))
         m["frame"] = "enu"
         return m
     a = ate(est, truth, max_diff=max_diff_s)

@@ -83,6 +83,26 @@ PRESETS = {s.name.lower(): s for s in (BMI260, ICM45686, ADIS16465, TACTICAL)}
 ADAPTIVE_FORMS = ("residual", "innovation")
 
 
+def imu_spec(imu) -> ImuSpec:
+    """An ImuSpec from a preset name (any case), a table of ImuSpec keys, or an ImuSpec."""
+    if isinstance(imu, ImuSpec):
+        return imu
+    if isinstance(imu, str):
+        if imu.lower() not in PRESETS:
+            raise ConfigError(f"imu: unknown preset {imu!r}; choose from {sorted(PRESETS)} or give a table")
+        return PRESETS[imu.lower()]
+    if isinstance(imu, dict):
+        spec_keys = {f.name for f in fields(ImuSpec)}
+        for k in imu:
+            if k not in spec_keys:
+                raise ConfigError(f"imu: unknown key {k!r}{nearest_key(k, spec_keys)}")
+        try:
+            return ImuSpec(**{"name": "custom", "source": "configuration", **imu})
+        except TypeError as e:
+            raise ConfigError(f"imu: {e}") from None
+    raise ConfigError(f"imu: expected a preset name or a table, got {imu!r}")
+
+
 @dataclass
 class GinsConfig:
     imu: ImuSpec = BMI260
@@ -252,24 +272,43 @@ class GinsConfig:
     def from_dict(d: dict) -> "GinsConfig":
         """From a TOML/YAML table; an unknown key is an error naming it and the nearest key."""
         d = dict(d)
-        imu = d.pop("imu", "bmi260")
-        known = {f.name for f in fields(GinsConfig)} - {"imu"}
+        known = {f.name for f in fields(GinsConfig)}
         for k in d:
             if k not in known:
                 raise ConfigError(f"unknown GNSS/IMU config key {k!r}{nearest_key(k, known)}")
-        if isinstance(imu, str):
-            if imu.lower() not in PRESETS:
-                raise ConfigError(f"imu: unknown preset {imu!r}; choose from {sorted(PRESETS)} or give a table")
-            imu = PRESETS[imu.lower()]
-        elif isinstance(imu, dict):
-            spec_keys = {f.name for f in fields(ImuSpec)}
-            for k in imu:
-                if k not in spec_keys:
-                    raise ConfigError(f"imu: unknown key {k!r}{nearest_key(k, spec_keys)}")
-            imu = ImuSpec(**{"name": "custom", "source": "configuration", **imu})
-        elif not isinstance(imu, ImuSpec):
-            raise ConfigError(f"imu: expected a preset name or a table, got {imu!r}")
-        return GinsConfig(imu=imu, **{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+        return GinsConfig(**d)
+
+    def __post_init__(self):
+        # the Python API takes the TOML's spellings (imu = "bmi260" or a table, lists for
+        # triples) and refuses a wrong type with a ConfigError naming the key
+        self.imu = imu_spec(self.imu)
+        for f in fields(self):
+            if f.name == "imu":
+                continue
+            v, default = getattr(self, f.name), f.default
+            if isinstance(default, tuple):
+                try:
+                    v = tuple(float(x) for x in v)
+                except (TypeError, ValueError):
+                    raise ConfigError(f"{f.name}: expected {len(default)} numbers, got {v!r}") from None
+                if len(v) != len(default):
+                    raise ConfigError(f"{f.name}: expected {len(default)} numbers, got {v!r}")
+            elif isinstance(default, bool):
+                if not isinstance(v, (bool, np.bool_)):
+                    raise ConfigError(f"{f.name}: expected true or false, got {v!r}")
+                v = bool(v)
+            elif isinstance(default, (int, float)) or (default is None and f.type in ("float | None", "Optional[float]")):
+                if v is None and default is None:
+                    pass
+                elif isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+                    raise ConfigError(f"{f.name}: expected a number, got {v!r}")
+                else:
+                    v = type(default)(v) if default is not None else float(v)
+                    if not np.isfinite(v):
+                        raise ConfigError(f"{f.name}: expected a finite number, got {v!r}")
+            elif isinstance(default, str) and not isinstance(v, str):
+                raise ConfigError(f"{f.name}: expected a string, got {v!r}")
+            object.__setattr__(self, f.name, v)
 
     def as_dict(self) -> dict:
         return asdict(self)

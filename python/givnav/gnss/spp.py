@@ -111,7 +111,8 @@ class SppResult:
         vel = self.vel_ecef[m] if has_vel.any() else None
         extra = {"n_sat": self.n_sat[m], "pdop": self.pdop[m], "hdop": self.hdop[m], "gdop": self.gdop[m],
                  "status": self.status[m], "n_excluded": self.n_excluded[m]}
-        return Trajectory(self.t[m], self.ecef[m], Frame.ecef(), vel=vel, cov=self.cov_ecef[m], extra=extra, name="spp")
+        return Trajectory(self.t[m], self.ecef[m], Frame.ecef(), vel=vel, cov=self.cov_ecef[m], extra=extra, name="spp",
+                          epochs_given=int(self.t.size))
 
     def summary(self) -> str:
         n = self.t.size

@@ -6,10 +6,11 @@ from pathlib import Path
 
 from givnav.errors import FormatError
 from givnav.io.csvfile import read_csv, write_csv
+from givnav.io.imu import read_imu
 from givnav.io.kml import write_gpx, write_kml
 from givnav.io.tum import read_orbslam, read_tum, write_tum
 
-__all__ = ["load", "save", "read_tum", "write_tum", "read_orbslam", "read_csv", "write_csv", "write_kml", "write_gpx"]
+__all__ = ["load", "save", "read_imu", "read_tum", "write_tum", "read_orbslam", "read_csv", "write_csv", "write_kml", "write_gpx"]
 
 
 def load(path, **kw):

@@ -65,6 +65,8 @@ def write_csv(traj: Trajectory, path) -> Path:
     a = np.column_stack(cols) if cols else np.empty((0, 0))
     with open(path, "w") as f:
         f.write(f"# frame: {traj.frame.describe()}\n")
+        if traj.epochs_given is not None:
+            f.write(f"# epochs_given: {int(traj.epochs_given)}\n")
         f.write(",".join(names) + "\n")
         np.savetxt(f, a, fmt="%.17g", delimiter=",")
     return path
@@ -73,6 +75,7 @@ def write_csv(traj: Trajectory, path) -> Path:
 def read_csv(path, name: str | None = None) -> Trajectory:
     path = Path(path)
     frame = None
+    epochs_given = None
     header = None
     data_start = 0
     lines = read_lines(path)
@@ -86,6 +89,11 @@ def read_csv(path, name: str | None = None) -> Trajectory:
                     raise
                 except Exception as e:
                     raise format_error(path, i + 1, f"unreadable frame line: {e}") from None
+            elif s[1:].strip().startswith("epochs_given:"):
+                try:
+                    epochs_given = int(s[1:].strip()[13:])
+                except ValueError:
+                    raise format_error(path, i + 1, f"epochs_given: expected a whole number, got {s!r}") from None
             continue
         if s:
             header = [c.strip() for c in s.split(",")]
@@ -123,7 +131,12 @@ def read_csv(path, name: str | None = None) -> Trajectory:
     # time and position must be numbers; other columns may be blank (NaN: not given)
     need = np.column_stack([col["t_gps"]] + [col[c] for c in _POS[kind]])
     bad = ~np.isfinite(need).all(axis=1)
-    for k in np.flatnonzero(bad):
+    # `givnav spp --all-epochs` rows: an epoch given to the solver but not solved (status 0,
+    # no position) is not damage; it counts towards the epochs given
+    unsolved = bad & (col["status"] == 0) & np.isfinite(col["t_gps"]) if "status" in col else np.zeros_like(bad)
+    if unsolved.any() and epochs_given is None:
+        epochs_given = int(np.isfinite(col["t_gps"]).sum())
+    for k in np.flatnonzero(bad & ~unsolved):
         dmg.skip(int(line_of[k]), "time or position is not a finite number")
     dmg.report()
     keep = ~bad
@@ -161,4 +174,5 @@ def read_csv(path, name: str | None = None) -> Trajectory:
     elif cov is not None:
         used |= {"std_e", "std_n", "std_u"}
     extra = {c: col[c] for c in header if c not in used}
-    return Trajectory(col["t_gps"], pos, frame, vel=vel, quat=quat, cov=cov, extra=extra, name=name or path.stem)
+    return Trajectory(col["t_gps"], pos, frame, vel=vel, quat=quat, cov=cov, extra=extra, name=name or path.stem,
+                      epochs_given=epochs_given)

@@ -66,8 +66,11 @@ def read_gsdc_truth(path) -> Trajectory:
     keep = np.concatenate([[True], np.diff(t) > 0])
     llh = np.column_stack([np.radians(a[keep, 1]), np.radians(a[keep, 2]), a[keep, 3]])
     traj = Trajectory(t[keep], llh, Frame.llh(), name=path.stem)
-    if year == 2021:
+    # the heights are wrong in GSDC's own 2021 file (it names the collection and the phone),
+    # not in a truth derived from the SPAN log with the same time and position columns
+    original = year == 2021 and {"collectionName", "phoneName"} <= set(head)
+    if original:
         warnings.warn(f"{path}: GSDC 2021 ground-truth heights are about +60 m off (see PROVENANCE): "
                       "use the horizontal figures only", DataWarning, stacklevel=2)
-    traj.height_reliable = year != 2021
+    traj.height_reliable = not original
     return traj

@@ -130,6 +130,8 @@ def run_chain(cfg, base=None, out_dir=None, progress=silent, plots: bool | None 
     vo = None
     if rc.vo is None:
         res.skipped["fused"] = "no [vo] section"
+    elif (why := stages.vo_input_missing(rc.vo, sources)) is not None:
+        res.skipped["fused"] = why
     else:
         keys["vo"] = stages.vo_key(rc.vo, sources)
         try:

@@ -36,7 +36,8 @@ def write_outputs(res, truth, plots: bool, provenance: dict):
     if plots and res.alignment is not None:
         from givnav.evaluation import plots as pl
 
-        pl.plot_alignment(res.alignment, out / "alignment_deviation.png")
+        pl.plot_alignment(res.alignment, out / "alignment_deviation.png",
+                          f"{res.name}: reference − aligned VO ({res.alignment.mode})")
     doc = {"name": res.name, "group": res.group, "metrics": res.metrics, "skipped": res.skipped, "notes": res.notes,
            "seconds": res.seconds, "improvement_pct": (res.record or {}).get("improvement_pct", {}), "provenance": provenance}
     write_text(out / "metrics.json", json.dumps(doc, indent=2, default=float))

@@ -83,6 +83,24 @@ def run_gins(imu, spp: Trajectory, cfg, default_std, notes: list):
     return tr
 
 
+def vo_input_missing(v, sources: dict) -> str | None:
+    """Why the VO stage has nothing to run on (its inputs are absent), or None. A missing
+    input skips the stage with this note, as a missing section does."""
+    if sources.get("vo.sequence") is not None or v.simulate is not None:
+        return None
+    if v.file is not None:
+        return None if v.file.exists() else f"[vo] file {v.file} does not exist"
+    if v.sequence is None:
+        return None
+    if not v.sequence.exists():
+        return f"[vo] sequence {v.sequence} does not exist"
+    root = v.sequence / "frames" if (v.sequence / "frames").is_dir() else v.sequence
+    if not (root / "rgb.txt").exists() and not any(root.glob("frame-*.color.*")):
+        return (f"[vo] sequence {v.sequence} holds no RGB-D frames (a data set written without its frames, e.g. "
+                "`givnav simulate --no-frames` or a demo run folder)")
+    return None
+
+
 def vo_key(v, sources: dict) -> str | None:
     seq = sources.get("vo.sequence")
     if seq is not None:

@@ -207,6 +207,8 @@ systems = "GC"  # the noise model is calibrated on G+C; the files hold G+E+C
 format = "csv"
 file = "imu.csv"
 """
+    vo_note = "" if frames else ("# the RGB-D frames were not written (only rgbd/camera.yaml): `givnav run` skips the VO and\n"
+                                 "# fusion stages with a note; write the data set again without --no-frames to run them\n")
     (out / "run.toml").write_text(f"""# givnav run {out / 'run.toml'}  (written by givnav simulate)
 [run]
 name = "{name or f'{s.name} seed {d.seed}'}"
@@ -218,7 +220,7 @@ imu = "bmi260"
 fading_b = {fading_b!r}
 
 [vo]
-sequence = "rgbd"
+{vo_note}sequence = "rgbd"
 intrinsics = "rgbd/camera.yaml"
 n_features = {int(n_features)}
 

@@ -56,7 +56,13 @@ def _pose_to_quat_wxyz(r: np.ndarray) -> np.ndarray:
 
 class FrameFolder:
     """7-Scenes layout: frame-XXXXXX.color.{jpg,png}, frame-XXXXXX.depth.png and optionally
-    frame-XXXXXX.pose.txt (4x4 camera-to-world). There are no timestamps: t = t0 + i / fps."""
+    frame-XXXXXX.pose.txt (4x4 camera-to-world). There are no timestamps: t = t0 + i / fps,
+    which is both the sequence's own clock and the time the pipeline uses."""
+
+    clock = "frame index / fps"
+
+    def to_sequence_clock(self, t: np.ndarray) -> np.ndarray:
+        return np.asarray(t, float)
 
     def __init__(self, root, fps: float = 30.0, t0: float = 0.0):
         root = Path(root)
@@ -79,8 +85,9 @@ class FrameFolder:
         depth = self.root / f"frame-{self.ids[k]:06d}.depth.png"
         return _read_pair(self.rgb[k], depth, k, float(self.t[k]))
 
-    def truth(self) -> Optional[Trajectory]:
-        """Camera-to-world poses of the frames that have a pose file."""
+    def truth(self, clock: str = "gps") -> Optional[Trajectory]:
+        """Camera-to-world poses of the frames that have a pose file (either clock: they are
+        the same here)."""
         ts, mats = [], []
         for k, i in enumerate(self.ids):
             p = self.root / f"frame-{i:06d}.pose.txt"
@@ -131,7 +138,11 @@ def _read_list(path: Path) -> tuple:
 
 class TumRgbd:
     """TUM RGB-D layout: rgb.txt and depth.txt (timestamp filename), groundtruth.txt optional.
-    Times are Unix seconds in the files and GPS seconds here."""
+    Times are Unix seconds in the files (the sequence's clock, what evo and TUM's tools match
+    on) and GPS seconds in ``t`` (what the pipeline fuses on). Colour and depth are paired by
+    TUM's ``associate.py`` rule (see :func:`givnav.timeutil.associate`)."""
+
+    clock = "unix"
 
     def __init__(self, root, max_dt: float = 0.02):
         self.root = Path(root)
@@ -143,8 +154,13 @@ class TumRgbd:
         self.unpaired = len(t_rgb) - len(ia)
         self.t_unix = t_rgb[ia]
         self.t = gps_from_unix(self.t_unix)
+        self._gps_minus_unix = float(self.t[0] - self.t_unix[0])
         self.rgb = [self.root / rgb[i] for i in ia]
         self.depth = [self.root / dep[i] for i in ib]
+
+    def to_sequence_clock(self, t_gps: np.ndarray) -> np.ndarray:
+        """GPS seconds of this sequence back on its own (Unix) clock."""
+        return np.asarray(t_gps, float) - self._gps_minus_unix
 
     def __len__(self) -> int:
         return len(self.rgb)
@@ -152,14 +168,16 @@ class TumRgbd:
     def read(self, k: int) -> RgbdFrame:
         return _read_pair(self.rgb[k], self.depth[k], k, float(self.t[k]))
 
-    def truth(self) -> Optional[Trajectory]:
+    def truth(self, clock: str = "gps") -> Optional[Trajectory]:
+        """groundtruth.txt on GPS time (``clock="gps"``) or as the file has it (``"sequence"``)."""
         p = self.root / "groundtruth.txt"
         if not p.exists():
             return None
         from givnav.io.tum import read_tum
 
         tr = read_tum(p, frame=Frame.local("truth"), name="truth")
-        tr.t = gps_from_unix(tr.t)
+        if clock == "gps":
+            tr.t = tr.t + self._gps_minus_unix
         return tr
 
 
