@@ -106,5 +106,5 @@ def test_tour_vo_gins_and_chain(tour):
     assert "239/239 epochs solved" in outs[0]
     ate = float(outs[1].split()[-1])
     assert ate < 0.02  # 7-Scenes frames 0-99: ~0.7 cm
-    fused = eval(outs[2].strip())  # a dict literal of floats
-    assert fused["h"] < walk["gnss_imu.csv"]["rmse_m"]["h"]
+    fused = eval(outs[2].strip())  # a dict literal of floats: the same fusion `givnav fuse` ran
+    assert fused["h"] == pytest.approx(walk["fused_cli.csv"]["rmse_m"]["h"], rel=1e-6)

@@ -82,6 +82,10 @@ def main(argv) -> int:
         sh(g + ["fuse", tmp / "run" / "gnss_imu.csv", tmp / "vo.tum", "-o", tmp / "fused.csv"])
         sh(g + ["batch", tmp / "sim" / "run.toml", "-o", tmp / "batch", "--sweep", "gins.fading_b=0.95,0.97"])
         sh(g + ["bench", "--quick", "--only", "geodesy"])
+        acc = sh(g + ["bench", "--accuracy", "--groups", "drive", "--json"])
+        if '"baseline": null' in acc:
+            raise SystemExit(f"the installed package lost its accuracy baseline:\n{acc}")
+        sh([py, "-m", "givnav.bench.fuzz", "2"])
         sh(g + ["demo", "--quick", "--no-plots", "-o", tmp / "demo", "--workers", "1"])
         if DATA.exists():
             geo = DATA / "gnss" / "geonet_0759_2005092"
@@ -89,6 +93,8 @@ def main(argv) -> int:
             tum = DATA / "vo" / "tum_fr1_xyz_textonly"
             sh(g + ["eval", "--truth", tum / "groundtruth.txt", tum / "freiburg1_xyz-rgbdslam_estimate.txt", "-o", tmp / "eval"])
             sh(g + ["vo", DATA / "vo" / "sevenscenes_redkitchen_300", "--stop", "30", "-o", tmp / "vo.tum", "--quiet"])
+            # the installed package finds the data beside the current directory, or --data
+            sh(g + ["bench", "--quick", "--only", "spp", "--data", DATA.parent])
         else:
             print("../shared/data absent: spp, eval and vo on real data skipped")
     print("wheel smoke test passed")

@@ -1,4 +1,5 @@
-"""`givnav bench [--json] [--only NAME]`: the throughput table, each figure a same-run ratio."""
+"""`givnav bench [--json] [--only NAME]`: the throughput table, each figure a same-run ratio;
+`givnav bench --accuracy`: the GNSS/IMU accuracy matrix against the committed baseline."""
 from __future__ import annotations
 
 import json
@@ -11,6 +12,16 @@ def configure(p):
     p.add_argument("--json", action="store_true", help="print one JSON line per measurement")
     p.add_argument("--only", action="append", default=[], help=f"run only these suites: {', '.join(SUITES)}")
     p.add_argument("--quick", action="store_true", help="smaller inputs (seconds, not minutes)")
+    p.add_argument("--accuracy", action="store_true",
+                   help="the GNSS/IMU accuracy matrix instead: every scorable case (real drive, comma2k19, simulated walks "
+                        "of every scenario, simulated car drive) beside the committed baseline and the change")
+    p.add_argument("--groups", default=None, help="with --accuracy: a comma list of rtkx, comma2k19, kfgins, walks, drive")
+    p.add_argument("--seeds", default="1-12", help="with --accuracy: walk seeds, e.g. 1-12 or 13,14 (default 1-12)")
+    p.add_argument("--baseline", default=None, help="with --accuracy: baseline JSON (default: the one shipped, givnav/bench/accuracy_baseline.json)")
+    p.add_argument("--write-baseline", metavar="FILE", default=None, help="with --accuracy: also write this run as a baseline file")
+    p.add_argument("--gins", action="append", default=[], metavar="KEY=VALUE",
+                   help="with --accuracy: a GinsConfig key set on every case (to try a change across the matrix)")
+    p.add_argument("--workers", type=int, default=2, help="with --accuracy: processes for the walks (default 2)")
     p.add_argument("--data", metavar="DIR", help="the real data sets (a shared/ or shared/data folder; default ../shared beside "
                                                "the current directory, then $GIVNAV_SHARED); rows without their data say so")
 
@@ -22,6 +33,11 @@ def run(args) -> int:
     if args.data and root is None:
         raise ConfigError(f"--data {args.data}: no gnss/, gins/ or vo/ folder there (nor under data/)")
     harness.set_data_root(root)
+    if args.accuracy:
+        return _accuracy(args, root)
+    for name in ("groups", "baseline", "write_baseline", "gins"):
+        if getattr(args, name):
+            raise ConfigError(f"--{name.replace('_', '-')} goes with --accuracy")
     recs = []
     names = args.only or list(SUITES)
     if args.json:
@@ -38,4 +54,72 @@ def run(args) -> int:
         m = harness.machine()
         print(f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}; data: {root or 'not found (rows say so)'}")
         print(harness.format_table(recs))
+    return 0
+
+
+def _seeds(text: str) -> list:
+    from givnav.errors import ConfigError
+
+    out = []
+    try:
+        for part in text.split(","):
+            a, _, b = part.partition("-")
+            out += list(range(int(a), int(b) + 1)) if b else [int(a)]
+    except ValueError:
+        raise ConfigError(f"--seeds {text!r}: expected e.g. 1-12 or 3,5,7") from None
+    return out
+
+
+def _accuracy(args, root) -> int:
+    import sys
+    import time
+
+    from givnav.bench import accuracy as acc
+    from givnav.errors import ConfigError
+
+    groups = args.groups.split(",") if args.groups else None
+    from givnav.batch import _value
+    from givnav.gins import GinsConfig
+
+    acc.OVERRIDES.clear()
+    for kv in args.gins:
+        k, sep, v = kv.partition("=")
+        if not sep:
+            raise ConfigError(f"--gins {kv!r}: expected KEY=VALUE")
+        acc.OVERRIDES[k.strip()] = _value(v)
+    if acc.OVERRIDES:
+        GinsConfig.from_dict(dict(acc.OVERRIDES))  # a bad key or value is refused before any work
+    for g in groups or []:
+        if g not in acc.GROUPS:
+            raise ConfigError(f"--groups: unknown group {g!r}; choose from {', '.join(acc.GROUPS)}")
+    base = acc.load_baseline(args.baseline)
+    if args.baseline and not base:
+        raise ConfigError(f"--baseline {args.baseline}: no such file or no rows in it")
+    t0 = time.perf_counter()
+    rows = []
+
+    def progress(r):
+        rows.append(r)
+        if args.json:
+            print(json.dumps(acc.compare([r], base)[0]), flush=True)
+        else:
+            print(f"  {r.case} {r.metric}: {'-' if r.value is None else f'{r.value:.4g}'} {r.note}", file=sys.stderr, flush=True)
+
+    for _ in acc.run_matrix(groups, seeds=_seeds(args.seeds), workers=args.workers, progress=progress):
+        pass
+    cmp = acc.compare(rows, base)
+    if not args.json:
+        print(f"data: {root or 'not found (rows say so)'}; baseline: {args.baseline or acc.BASELINE}")
+        print(acc.format_table(cmp))
+        for k, v in acc.summary(cmp).items():
+            print(f"{k}: {v:.3f} m")
+        worse = acc.regressions(cmp)
+        print(f"{len(cmp)} rows in {time.perf_counter() - t0:.0f} s; {len(worse)} worse than the baseline by more than 1 %"
+              + "".join(f"\n  worse: {d['case']} {d['metric']} {d['change_pct']:+.1f} %" for d in worse))
+    if args.write_baseline:
+        from pathlib import Path
+
+        from givnav import __version__
+
+        Path(args.write_baseline).write_text(json.dumps({"version": __version__, "rows": [r.as_dict() for r in rows]}, indent=1) + "\n")
     return 0

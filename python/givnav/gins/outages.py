@@ -32,6 +32,17 @@ class OutageDrift:
     drift_end_m: float  # horizontal error at the last withheld fix
     drift_max_m: float  # largest horizontal error during the outage
     drift_up_end_m: float
+    #: the filter's own horizontal 1-sigma position std at the outage end [m] (what it claimed)
+    sigma_end_m: float = float("nan")
+    #: its heading 1-sigma [deg] and its gyro-bias 1-sigma about the vertical [deg/h] as the
+    #: outage starts (the states that decide a free-inertial drift)
+    yaw_sigma_start_deg: float = float("nan")
+    gyro_bias_z_sigma_start_dph: float = float("nan")
+
+    @property
+    def consistency(self) -> float:
+        """Realised drift over claimed sigma: above ~3 the filter was overconfident."""
+        return self.drift_end_m / self.sigma_end_m if self.sigma_end_m > 0 else float("nan")
 
 
 @dataclass
@@ -56,14 +67,16 @@ class OutageReport:
 
     def table_markdown(self) -> str:
         sm = self.smoothed
-        head = "| # | start [s] | length [s] | speed [m/s] | drift at end H [m] | max H [m] | end U [m] |"
+        head = ("| # | start [s] | length [s] | speed [m/s] | drift at end H [m] | max H [m] | end U [m] | filter sigma H at end [m] "
+                "| drift / sigma | yaw sigma at start [deg] | gyro bias z sigma at start [deg/h] |")
         if sm:
             head += " smoothed max H [m] |"
         lines = [head, "|" + "---|" * (head.count("|") - 1)]
         t0 = self.result.t[0]
         for i, o in enumerate(self.outages, 1):
             row = (f"| {i} | {o.start - t0:.1f} | {o.length_s:.1f} | {o.speed_mps:.1f} | {o.drift_end_m:.2f} | {o.drift_max_m:.2f} "
-                   f"| {o.drift_up_end_m:+.2f} |")
+                   f"| {o.drift_up_end_m:+.2f} | {o.sigma_end_m:.2f} | {o.consistency:.1f} | {o.yaw_sigma_start_deg:.2f} "
+                   f"| {o.gyro_bias_z_sigma_start_dph:.0f} |")
             if sm:
                 row += f" {sm[i - 1].drift_max_m:.3f} |"
             lines.append(row)
@@ -149,7 +162,15 @@ def _drifts(res_sol, fixes: GnssFixes, win, lever) -> list:
             speed = float(np.nanmean(np.hypot(fixes.vel_ned[m, 0], fixes.vel_ned[m, 1])))
         else:
             speed = float(np.linalg.norm(fix_enu[m][-1, :2] - fix_enu[m][0, :2]) / max(tt[-1] - tt[0], 1e-9))
-        drifts.append(OutageDrift(float(a), float(b - a), speed, float(h[-1]), float(h.max()), float(d[-1, 2])))
+        sig = yaw0 = bz0 = float("nan")
+        std = getattr(res_sol, "std", None)
+        if std is not None and len(std) and std.shape[1] >= 12:
+            k_end = int(np.clip(np.searchsorted(res_sol.t, tt[-1]), 0, len(res_sol.t) - 1))
+            k0 = int(np.clip(np.searchsorted(res_sol.t, a), 0, len(res_sol.t) - 1))
+            sig = float(np.hypot(std[k_end, 0], std[k_end, 1]))
+            yaw0 = float(np.degrees(std[k0, 8]))
+            bz0 = float(np.degrees(std[k0, 11]) * 3600.0)
+        drifts.append(OutageDrift(float(a), float(b - a), speed, float(h[-1]), float(h.max()), float(d[-1, 2]), sig, yaw0, bz0))
     return drifts
 
 

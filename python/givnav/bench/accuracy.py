@@ -1,0 +1,246 @@
+"""The GNSS/IMU accuracy matrix (`givnav bench --accuracy`): every case the project can score
+against what the filter did not use, one row each, beside the figure of the committed
+baseline (`givnav/bench/accuracy_baseline.json`, the previous release's) and the change.
+
+Cases (each skipped with its reason when its data are absent):
+
+* ``rtkx.*``: the real consumer drive (ICM-45686 MEMS + RTK, ../shared/data/gins/rtkx_drive0708)
+  with and without NHC, with the default preset and with the chip's, causal / EKF / RTS-smoothed,
+  GNSS outages `60:15` and the peer's `40:45:15`: mean and max horizontal drift at the outage
+  ends against the withheld fixes; and the whole run's accepted share and antenna RMS.
+* ``comma2k19``: real phone-grade IMU + u-blox against the segment's fused reference pose.
+* ``kfgins_ds2``: the KF-GINS-format set in ../shared has no IMU log: the row says so.
+* ``walk.<scenario>.s<seed>``: simulated walks of the paper's experiment (every scenario,
+  seeds 1-12 unless asked otherwise) through `givnav run` without the camera: GNSS/IMU RMSE
+  against the simulator's truth, beside SPP's.
+* ``drive.sim``: the simulated KF-GINS car drive (tactical IMU, RTK): horizontal RMSE.
+
+Lower is better for every figure except ``accepted``; `change_pct` is (new - base) / base.
+Rows carry ``noise_pct``: the run-to-run spread below which a change is not a change (0 for
+these deterministic runs; the threshold of `regressions` is 1 %)."""
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from givnav.bench.harness import data_path
+
+RTKX_MOUNTING = (-179.364, 6.760, -174.612)  # the author's rotation in givnav's convention (PROVENANCE)
+RTKX_LEVER = (0.0, -0.05, 0.0)
+WALK_SCENARIOS = ("open", "obstructed", "field-open", "field-obstructed", "poor-camera")
+BASELINE = Path(__file__).resolve().with_name("accuracy_baseline.json")  # shipped in the wheel
+#: GinsConfig keys set on every case (`givnav bench --accuracy --gins KEY=VALUE`): a change
+#: tried across the whole matrix before it becomes a default
+OVERRIDES: dict = {}
+
+
+def _cfg(**kw):
+    from givnav.gins import GinsConfig
+
+    return GinsConfig(**{**kw, **OVERRIDES})
+
+
+@dataclass
+class Row:
+    case: str
+    metric: str
+    value: float | None
+    unit: str = "m"
+    note: str = ""
+    seconds: float = 0.0
+
+    def as_dict(self) -> dict:
+        return {"case": self.case, "metric": self.metric, "value": self.value, "unit": self.unit, "note": self.note,
+                "seconds": round(self.seconds, 2)}
+
+
+def _skip(case: str, why: str) -> Row:
+    return Row(case, "-", None, "", f"skipped: {why}")
+
+
+def rtkx_rows(schedules=("60:15", "40:45:15")):
+    """The real drive: preset x NHC x estimator x outage schedule."""
+    from givnav import gins
+    from givnav.fixes import GnssFixes
+    from givnav.gins.outages import antenna_errors, run_with_outages
+    from givnav.io import load
+    from givnav.io.imu import read_imu
+
+    root = data_path("gins", "rtkx_drive0708")
+    if root is None or not root.exists():
+        yield _skip("rtkx", f"data not found: {root}")
+        return
+    imu = read_imu(root / "imu_1934.csv")
+    fixes = GnssFixes.from_trajectory(load(root / "gnss_1934_sf.pos"))
+    for preset in ("icm45686", "bmi260"):
+        base = _cfg(imu=preset, mounting_rpy_deg=RTKX_MOUNTING, lever_arm_m=RTKX_LEVER)
+        t0 = time.perf_counter()
+        r = gins.run(imu, fixes, base)
+        _, d = antenna_errors(r.forward, fixes, RTKX_LEVER)
+        secs = time.perf_counter() - t0
+        yield Row(f"rtkx.{preset}.full", "accepted", float(r.accepted_fraction), "share", seconds=secs)
+        yield Row(f"rtkx.{preset}.full", "antenna_rms_h", float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2))), seconds=secs)
+        for nhc in (True, False):
+            for est in ("causal", "ekf", "smoothed"):
+                cfg = base.with_(nhc=nhc, adaptive=est != "ekf", smooth=est == "smoothed")
+                for sch in schedules:
+                    t0 = time.perf_counter()
+                    rep = run_with_outages(imu, fixes, cfg, schedule=sch)
+                    s = rep.summary()
+                    tag = "_smoothed" if est == "smoothed" else ""
+                    case = f"rtkx.{preset}.{'nhc' if nhc else 'no_nhc'}.{est}.{sch}"
+                    secs = time.perf_counter() - t0
+                    yield Row(case, "drift_end_mean", s[f"drift_end_mean_m{tag}"], seconds=secs)
+                    yield Row(case, "drift_end_max", s[f"drift_end_max_m{tag}"], seconds=secs)
+
+
+def comma2k19_rows():
+    from givnav import gins
+    from givnav.evaluation import evaluate
+    from givnav.fixes import GnssFixes
+    from givnav.imulog import ImuLog
+    from givnav.io import comma2k19
+
+    seg = data_path("gins", "comma2k19_ex1")
+    if seg is None or not seg.exists():
+        yield _skip("comma2k19", f"data not found: {seg}")
+        return
+    t0 = time.perf_counter()
+    t, g, a = comma2k19.read_imu(seg)
+    fixes = GnssFixes.from_trajectory(comma2k19.read_ublox(seg), default_std_m=(2.0, 2.0, 30.0))
+    r = gins.run(ImuLog.from_rates(t, g, a), fixes, _cfg(imu="bmi260"))
+    truth = comma2k19.read_truth(seg)
+    m = evaluate(r.trajectory(at=fixes.t), truth)
+    yield Row("comma2k19", "rmse_h", m["rmse_m"]["h"], seconds=time.perf_counter() - t0)
+
+
+def kfgins_rows():
+    d = data_path("gins", "kfgins_matlab_ds2")
+    if d is None or not d.exists():
+        yield _skip("kfgins_ds2", f"data not found: {d}")
+        return
+    yield _skip("kfgins_ds2", "the set has GNSS and truth but no IMU log (PROVENANCE): nothing for the GNSS/IMU filter to run on")
+
+
+def walk_rows(seeds=range(1, 13), scenarios=WALK_SCENARIOS, workers: int = 2):
+    """Simulated walks through `givnav run` (SPP -> GNSS/IMU, no camera), scored on the truth."""
+    jobs = [(sc, int(s), dict(OVERRIDES)) for sc in scenarios for s in seeds]
+    if workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers) as ex:
+            for rows in ex.map(_walk_job, jobs):
+                yield from rows
+    else:
+        for j in jobs:
+            yield from _walk_job(j)
+
+
+def _walk_job(job) -> list:
+    from givnav.pipeline import load_config, run_chain
+    from givnav.sim import scenario as sc
+
+    key, seed, overrides = job
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="givnav-acc-") as tmp:
+        sim = sc.build(sc.SCENARIOS[key](), seed=seed)
+        toml = sc.write(sim, Path(tmp), frames=False)
+        cfg, base = load_config(toml)
+        for section in ("vo", "fusion"):
+            cfg.pop(section, None)
+        cfg.setdefault("gins", {}).update(overrides)
+        cfg.setdefault("run", {})["cache"] = ""
+        res = run_chain(cfg, base, Path(tmp) / "out", plots=False)
+    secs = time.perf_counter() - t0
+    case = f"walk.{key}.s{seed}"
+    return [Row(case, f"{sol}_rmse_h", res.metrics[sol]["rmse_m"]["h"], seconds=secs) for sol in ("gnss_imu", "spp")
+            if sol in res.metrics]
+
+
+def drive_rows(duration_s: float = 1200.0, seed: int = 2):
+    from givnav import gins, geodesy
+    from givnav.gins.config import TACTICAL
+    from givnav.sim.drive import DriveScenario, simulate_drive
+
+    t0 = time.perf_counter()
+    d = simulate_drive(DriveScenario(duration_s=duration_s), seed=seed)
+    al = gins.Alignment(d.t[0], d.llh[0], d.v_ned[0], d.rpy[0], "given")
+    cfg = _cfg(imu=TACTICAL, adaptive=False, gate_chi2=0.0, lever_arm_m=d.scenario.lever_arm_m,
+               init_pos_std_m=(0.05, 0.05, 0.1), init_vel_std_mps=(0.05,) * 3, init_att_std_deg=(0.1, 0.1, 0.5))
+    r = gins.run(d.imu, d.fixes, cfg, alignment=al)
+    ref = d.llh[0]
+    est = geodesy.ecef_to_enu(geodesy.llh_to_ecef(r.llh), ref)
+    tru = geodesy.ecef_to_enu(geodesy.llh_to_ecef(d.llh), ref)
+    err = est - np.column_stack([np.interp(r.t, d.t, tru[:, i]) for i in range(3)])
+    yield Row("drive.sim", "rmse_h", float(np.sqrt(np.mean(err[:, 0] ** 2 + err[:, 1] ** 2))), seconds=time.perf_counter() - t0)
+
+
+GROUPS = {"rtkx": rtkx_rows, "comma2k19": comma2k19_rows, "kfgins": kfgins_rows, "walks": walk_rows, "drive": drive_rows}
+
+
+def run_matrix(groups=None, seeds=range(1, 13), workers: int = 2, progress=None):
+    """Every row of the chosen groups (default all)."""
+    for g in groups or list(GROUPS):
+        fn = GROUPS[g]
+        rows = fn(seeds=seeds, workers=workers) if g == "walks" else fn()
+        for row in rows:
+            if progress:
+                progress(row)
+            yield row
+
+
+def load_baseline(path=None) -> dict:
+    p = Path(path) if path else BASELINE
+    if not p.exists():
+        return {}
+    doc = json.loads(p.read_text())
+    return {(r["case"], r["metric"]): r["value"] for r in doc.get("rows", [])}
+
+
+def compare(rows: list, baseline: dict) -> list:
+    """Rows as dicts with ``baseline`` and ``change_pct`` (worse is positive, for `accepted` too)."""
+    out = []
+    for r in rows:
+        d = r.as_dict()
+        b = baseline.get((r.case, r.metric))
+        d["baseline"] = b
+        if b is not None and r.value is not None and b != 0:
+            ch = 100.0 * (r.value - b) / abs(b)
+            d["change_pct"] = round(-ch if r.metric == "accepted" else ch, 2)
+        else:
+            d["change_pct"] = None
+        out.append(d)
+    return out
+
+
+def regressions(compared: list, threshold_pct: float = 1.0) -> list:
+    return [d for d in compared if d["change_pct"] is not None and d["change_pct"] > threshold_pct]
+
+
+def format_table(compared: list) -> str:
+    lines = ["| case | metric | value | baseline | change |", "|---|---|---|---|---|"]
+    for d in compared:
+        v = "-" if d["value"] is None else f"{d['value']:.4g}"
+        b = "-" if d["baseline"] is None else f"{d['baseline']:.4g}"
+        c = "-" if d["change_pct"] is None else f"{d['change_pct']:+.1f} %"
+        lines.append(f"| {d['case']} | {d['metric']} | {v} | {b} | {c}{' ' + d['note'] if d['note'] else ''} |")
+    return "\n".join(lines)
+
+
+def summary(compared: list) -> dict:
+    """Group means of the walks (the issue's targets) and the rtkx headline figures."""
+    s = {}
+    for grp, keys in (("open", ("open", "field-open")), ("obstructed", ("obstructed", "field-obstructed"))):
+        v = [d["value"] for d in compared if d["metric"] == "gnss_imu_rmse_h" and d["case"].split(".")[1] in keys]
+        b = [d["baseline"] for d in compared if d["metric"] == "gnss_imu_rmse_h" and d["case"].split(".")[1] in keys
+             and d["baseline"] is not None]
+        if v:
+            s[f"walks_{grp}_gnss_imu_mean"] = float(np.mean(v))
+        if b and len(b) == len(v):
+            s[f"walks_{grp}_gnss_imu_mean_baseline"] = float(np.mean(b))
+    return s
