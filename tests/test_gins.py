@@ -332,7 +332,8 @@ def test_rtkx_real_consumer_imu_takes_the_rtk_fixes_and_follows_them():
 def test_rtkx_outage_drift_causal_ekf_and_smoothed(tmp_path):
     """Issue 19/14 targets on the 8 outages of 15 s every 60 s (`--outages 60:15`) with ZUPT +
     NHC: causal mean drift at the end <= 5.5 m (GNSS_IMU on the same windows 5.55 m with ZUPT +
-    NHC, givnav before 6.5 m); measured 2.03 m. The plain EKF within 2x: measured 2.12 m. With
+    NHC, givnav before 6.5 m); measured 1.87 m (2.03 before the bias wander came from the log's
+    standstills). The plain EKF within 2x: measured 1.95 m (2.12). With
     the RTS smoother the error at the end of an outage <= 0.5 m: measured 0.035 m mean (the
     largest error inside an outage 0.49 m RMS)."""
     from givnav.cli import main
@@ -480,3 +481,39 @@ def test_a_static_log_levels_and_needs_a_heading():
     assert r.accepted_fraction == 1.0 and r.counters["zupt"] > 100
     _, d = antenna_errors(r.forward, fx, (0.0, -0.05, 0.0))
     assert np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2)) < 0.05
+
+
+def test_rtkx_bias_wander_from_standstills_makes_the_preset_a_prior():
+    """Issue 24 item 3: the datasheet's zero-rate offset (BMI260 0.5 deg/s, ICM-45686 0.1 deg/s)
+    is a turn-on spread; taken as the Gauss-Markov sigma of the bias it made the result hinge on
+    the preset typed (NHC, `60:15`: 3.07 m with the default BMI260, 2.03 m with the chip's).
+    The drive's three standstills bound the wander (<= 3.8 deg/h/sqrt(s), the y gyro), and with
+    that both presets give 1.93 / 1.87 m mean drift: each <= 2.5 m, within 10 % of each other."""
+    from givnav.gins.noise import bias_wander
+    from givnav.gins.outages import run_with_outages
+
+    _, imu, fixes = _rtkx()
+    bw = bias_wander(imu, fixes)
+    assert bw is not None and len(bw.stops) == 3
+    assert 2.0 < bw.k_deg_h_per_sqrt_s < 6.0
+    drift = {}
+    for preset in ("bmi260", "icm45686"):
+        cfg = _rtkx_config(nhc=True).with_(imu=preset)
+        rep = run_with_outages(imu, fixes, cfg, schedule="60:15")
+        assert any("standstills" in n for n in rep.result.notes)
+        drift[preset] = rep.summary()["drift_end_mean_m"]
+    assert max(drift.values()) <= 2.5, drift
+    assert max(drift.values()) <= 1.10 * min(drift.values()), drift
+    # without the estimate the presets part again (the former behaviour, kept as an option)
+    off = run_with_outages(imu, fixes, _rtkx_config(nhc=True, bias_from_standstills=False).with_(imu="bmi260"), schedule="60:15")
+    assert off.summary()["drift_end_mean_m"] > 1.3 * drift["bmi260"]
+
+
+def test_bias_wander_needs_two_standstills():
+    """A log that never stops twice (a walk, a drive without stops) keeps the preset."""
+    from givnav.gins.noise import bias_wander
+
+    _, imu, fixes = _rtkx()
+    first = fixes.t < fixes.t[0] + 150.0  # only the static start
+    m = imu.t < fixes.t[0] + 150.0
+    assert bias_wander(ImuLog(imu.t[m], imu.dtheta[m], imu.dvel[m]), fixes.select(first)) is None

@@ -137,6 +137,8 @@ pub struct GinsConfig {
     pub r_floor_vel: f64,
     /// smallest adaptive position variance as a fraction of the nominal variance
     pub r_floor_rel: f64,
+    /// the same for the velocity variance
+    pub r_floor_rel_vel: f64,
     /// largest adaptive variance as a multiple of the nominal (0: none)
     pub r_cap_rel: f64,
     /// position/velocity updates with the nominal R before the adaptation starts
@@ -169,6 +171,7 @@ impl GinsConfig {
             r_floor_pos: 1e-4,
             r_floor_vel: 1e-4,
             r_floor_rel: 0.1,
+            r_floor_rel_vel: 0.1,
             r_cap_rel: 25.0,
             adaptive_warmup: 30,
             gate: GateConfig { chi2: 16.27, reject_chi2: 162.7, recover_after: 5, nis_reset: 0.0, nis_window: 20 },
@@ -219,7 +222,7 @@ impl GinsConfig {
                 return config_err("initial standard deviations must be finite and > 0");
             }
         }
-        for (name, v) in [("r_floor_pos", self.r_floor_pos), ("r_floor_vel", self.r_floor_vel), ("r_floor_rel", self.r_floor_rel), ("r_cap_rel", self.r_cap_rel)] {
+        for (name, v) in [("r_floor_pos", self.r_floor_pos), ("r_floor_vel", self.r_floor_vel), ("r_floor_rel", self.r_floor_rel), ("r_floor_rel_vel", self.r_floor_rel_vel), ("r_cap_rel", self.r_cap_rel)] {
             if !(v.is_finite() && v >= 0.0) {
                 return config_err(format!("{name} must be finite and >= 0, got {v}"));
             }

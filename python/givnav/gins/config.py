@@ -125,6 +125,8 @@ class GinsConfig:
     #: the adaptive position variance never drops below this fraction of the fix's stated
     #: variance (a fix is not trusted beyond ~3x its stated accuracy)
     r_floor_rel: float = 0.1
+    #: ... and the velocity variance below this fraction of the stated one
+    r_floor_rel_vel: float = 0.1
     #: ... nor above this multiple of it: a fix is never distrusted beyond 5x its stated
     #: accuracy, so model error the filter fails to predict cannot pass for measurement noise
     r_cap_rel: float = 25.0
@@ -180,12 +182,20 @@ class GinsConfig:
     #: the initial heading [deg] for a log whose GNSS never moves fast enough to give one (a
     #: static log); None: from the GNSS course once moving
     yaw_deg: float | None = None
+    #: std of the initial gyro-bias error [deg/h]; None: the preset's bias figure, or, after a
+    #: static start that measured the bias, what that measurement leaves (its noise over the
+    #: window and the Earth rate the mean contains)
+    init_gyro_bias_std_deg_per_h: float | None = None
     #: start at the initial standstill (levelling, gyro bias, ZUPT/ZARU there) rather than at
     #: the first motion; the heading is set from the GNSS course once moving
     static_start: bool = True
     #: white-noise densities no lower than those measured at the static start (vibration of
     #: an idling engine, a hand): the datasheet's are for a sensor on a bench
     noise_from_static: bool = True
+    #: the gyro-bias wander measured between the log's standstills (`givnav.gins.noise`)
+    #: replaces the preset's Gauss-Markov sigma where it is smaller (the datasheet's zero-rate
+    #: offset is a turn-on spread, not an in-run wander)
+    bias_from_standstills: bool = True
     #: seconds added to the IMU time tags; with `estimate_time_offset` the search starts here
     imu_time_offset_s: float = 0.0
     #: estimate the IMU-GNSS time offset by the position innovations it minimises
@@ -234,12 +244,14 @@ class GinsConfig:
             init_att_std_rad=_f3(np.radians(self.init_att_std_deg)),
             init_gyro_bias_rad_s=_f3(np.radians(self.init_gyro_bias_deg_per_h) / 3600.0),
             init_accel_bias_mps2=_f3(np.asarray(self.init_accel_bias_mg, float) * 1e-3 * G0),
+            init_gyro_bias_std_rad_s=float(self.init_gyro_bias_std_deg_per_h or 0.0) * DEG / 3600.0,
             lever_arm_m=_f3(self.lever_arm_m),
             adaptive=self.adaptive_form if self.adaptive else "off",
             fading_b=float(self.fading_b),
             r_floor_pos_m2=float(self.r_floor_pos_m2),
             r_floor_vel_m2s2=float(self.r_floor_vel_m2s2),
             r_floor_rel=float(self.r_floor_rel),
+            r_floor_rel_vel=float(self.r_floor_rel_vel),
             r_cap_rel=float(self.r_cap_rel),
             adaptive_warmup=int(self.adaptive_warmup),
             gate_chi2=float(self.gate_chi2),

@@ -117,12 +117,24 @@ class GinsResult:
         return s
 
 
+EARTH_RATE_DEG_PER_H = 15.041  # sidereal rate: what a gyro at rest reads on top of its bias
+
+
 def _effective_config(cfg: GinsConfig, al: Alignment, notes: list) -> GinsConfig:
     """The configuration after what the static start measured: the gyro bias, white noise no
     lower than at rest, and the standstill detector's threshold from the vibration there."""
+    st = al.static
     if al.gyro_bias_rad_s is not None and not np.any(cfg.init_gyro_bias_deg_per_h):
         cfg = cfg.with_(init_gyro_bias_deg_per_h=tuple(float(v) for v in np.degrees(al.gyro_bias_rad_s) * 3600.0))
-    st = al.static
+        if cfg.init_gyro_bias_std_deg_per_h is None and st is not None and st.gyro_noise_dps_per_sqrt_hz is not None:
+            # the bias was measured: its initial error is the mean's own noise over the window
+            # plus the Earth rate the mean contains (15 deg/h at most), not the datasheet's
+            # turn-on spread; the preset keeps the in-run wander (the Gauss-Markov process)
+            noise = max(st.gyro_noise_dps_per_sqrt_hz, cfg.imu.gyro_dps_per_sqrt_hz) * 3600.0 / np.sqrt(max(st.duration_s, 1.0))
+            std = float(min(np.hypot(noise, EARTH_RATE_DEG_PER_H), cfg.imu.gyro_bias_deg_per_h))
+            cfg = cfg.with_(init_gyro_bias_std_deg_per_h=std)
+            notes.append(f"gyro bias measured at rest over {st.duration_s:.0f} s: initial bias std {std:.0f} deg/h (the "
+                         f"{cfg.imu.name} turn-on figure {cfg.imu.gyro_bias_deg_per_h:.0f} deg/h stays the in-run wander)")
     if st is None:
         return cfg
     spec = cfg.imu
@@ -146,6 +158,32 @@ def _effective_config(cfg: GinsConfig, al: Alignment, notes: list) -> GinsConfig
     return cfg.with_(imu=spec, zupt_accel_std_mps2=zacc)
 
 
+def _bias_wander_config(cfg: GinsConfig, body: ImuLog, gnss: GnssFixes, notes: list) -> GinsConfig:
+    """The preset's gyro-bias Gauss-Markov sigma lowered to the wander the log's standstills
+    measured (`givnav.gins.noise`); the initial bias error keeps the turn-on figure unless the
+    static start measured the bias."""
+    from dataclasses import replace
+
+    from givnav.gins.noise import bias_wander
+
+    bw = bias_wander(body, gnss)
+    spec = cfg.imu
+    if bw is None:
+        return cfg
+    sigma = bw.gm_sigma_deg_per_h(spec.corr_time_h * 3600.0)
+    axis = "xyz"[bw.axis]
+    if sigma >= spec.gyro_bias_deg_per_h:
+        notes.append(f"gyro-bias wander between {len(bw.stops)} standstills over {bw.span_s:.0f} s: at most "
+                     f"{bw.k_deg_h_per_sqrt_s:.2f} deg/h/sqrt(s) ({axis} axis), no less than the {spec.name} figure; kept")
+        return cfg
+    notes.append(f"gyro-bias wander measured between {len(bw.stops)} standstills over {bw.span_s:.0f} s: at most "
+                 f"{bw.k_deg_h_per_sqrt_s:.2f} deg/h/sqrt(s) (body {axis} axis, the largest of the three): bias sigma {sigma:.0f} deg/h "
+                 f"over {spec.corr_time_h:g} h instead of the {spec.name} turn-on figure {spec.gyro_bias_deg_per_h:.0f} deg/h")
+    init = cfg.init_gyro_bias_std_deg_per_h if cfg.init_gyro_bias_std_deg_per_h is not None else spec.gyro_bias_deg_per_h
+    spec = replace(spec, gyro_bias_deg_per_h=float(sigma), source=f"{spec.source}; gyro-bias wander from the log's standstills")
+    return cfg.with_(imu=spec, init_gyro_bias_std_deg_per_h=float(init))
+
+
 def _prepare(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None, alignment: Alignment | None,
              velocity_updates: np.ndarray | None):
     cfg = config or GinsConfig()
@@ -162,6 +200,8 @@ def _prepare(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None, alignment:
     al = alignment or align(body, gnss, use_static_start=cfg.static_start, yaw_rad=yaw)
     notes += al.notes
     run_cfg = _effective_config(cfg, al, notes)
+    if run_cfg.bias_from_standstills:
+        run_cfg = _bias_wander_config(run_cfg, body, gnss, notes)
     if al.yaw_std_rad is not None:
         att = list(run_cfg.init_att_std_deg)
         att[2] = max(att[2], float(np.degrees(al.yaw_std_rad)))
