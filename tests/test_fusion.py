@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -201,10 +202,14 @@ def test_pipeline_skips_missing_streams_and_names_bad_keys(tmp_path):
     bad.write_text('[fusion]\nalign_rotation = "gnss"\n')
     with pytest.raises(ConfigError, match="align_rotation: 'gnss' is not 'integrated' or 'reference'"):
         run_chain(*load_config(bad), tmp_path / "o4", plots=False)
-    bad.write_text('[gnss]\nobs = "nope.obs"\nnav = "x"\n')
+    # a missing input skips its stage with a note naming section, key and path (issue 27), as
+    # a missing section does; the stages after it say what they lacked
+    bad.write_text('[gnss]\nobs = "nope.obs"\nnav = "x"\n[imu]\nfile = "imu.csv"\n')
     cfg, base = load_config(bad)
-    with pytest.raises(ConfigError, match=r"\[gnss\] obs: .*nope.obs does not exist"):
-        run_chain(cfg, base, tmp_path / "o3", plots=False)
+    res = run_chain(cfg, base, tmp_path / "o3", plots=False)
+    assert re.match(r"\[gnss\] obs .*nope.obs does not exist", res.skipped["spp"])
+    assert res.skipped["gnss_imu"].startswith("[imu] file") and not res.trajectories
+    assert "nope.obs does not exist" in (tmp_path / "o3" / "report.md").read_text()
 
 
 def test_gins_and_vo_subcommands(tmp_path):

@@ -114,6 +114,9 @@ def run_job(job: Job) -> dict:
 
         res = run_chain(job.config, Path(job.base), out, plots=job.plots)
         secs = time.perf_counter() - t0
+        if not res.trajectories:  # every stage skipped: a broken data set, not a finished run
+            return {"name": job.name, "status": "failed", "error": "no stage had its inputs: " + "; ".join(
+                f"{k}: {v}" for k, v in res.skipped.items()), "params": _params(job), "seconds": secs}
         (out / DONE).write_text(json.dumps({"seconds": round(secs, 3), "finished": time.strftime("%Y-%m-%d %H:%M:%S")}) + "\n")
         return {"name": job.name, "status": "ok", "group": res.group, "metrics": res.metrics, "skipped": res.skipped,
                 "params": _params(job), "seconds": secs}

@@ -25,4 +25,7 @@ def run(args) -> int:
     for k, m in res.metrics.items():
         print(f"{k:18s} STD H {m['std_m']['h']:7.3f} m   RMSE H {m['rmse_m']['h']:7.3f} m   ({m['n']} epochs)")
     print(f"wrote {res.out_dir}/report.md, metrics.json and {len(res.trajectories)} trajectories")
+    if not res.trajectories:
+        print("givnav run: no stage had its inputs (see 'skipped' above)", file=sys.stderr)
+        return 1
     return 0

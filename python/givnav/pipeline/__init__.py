@@ -100,10 +100,16 @@ def run_chain(cfg, base=None, out_dir=None, progress=silent, plots: bool | None 
 
     t0 = clock()
     stage("reading truth and GNSS; SPP")
-    truth = _truth(rc.truth)
+    truth = None
+    if rc.truth is not None and (why := stages.input_missing(rc.truth, "truth")) is not None:
+        res.skipped["evaluation"] = why
+    else:
+        truth = _truth(rc.truth)
     spp = None
     if rc.gnss is None:
         res.skipped["spp"] = "no [gnss] section"
+    elif (why := stages.input_missing(rc.gnss, "gnss")) is not None:
+        res.skipped["spp"] = why
     else:
         keys["spp"] = stages.gnss_key(rc.gnss)
         spp = cached("spp", keys["spp"], lambda n: stages.run_gnss(rc.gnss, n))
@@ -115,6 +121,8 @@ def run_chain(cfg, base=None, out_dir=None, progress=silent, plots: bool | None 
     imu = gi = None
     if rc.imu is None:
         res.skipped["gnss_imu"] = "no [imu] section"
+    elif (why := stages.input_missing(rc.imu, "imu")) is not None:
+        res.skipped["gnss_imu"] = why
     elif spp is None:
         res.skipped["gnss_imu"] = "no GNSS positions"
     else:

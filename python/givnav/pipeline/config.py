@@ -1,8 +1,9 @@
 """The run configuration, parsed once at the edge: a TOML file (or the same table as a dict)
 becomes typed sections whose estimator settings are the estimators' own configuration types
 (`SppConfig`, `GinsConfig`, `VoConfig`, `VisualFusionConfig`), every field settable. An unknown
-section or key is an error that names it and the nearest known one; a path that does not exist
-is named with its section and key."""
+section or key is an error that names it and the nearest known one. Input paths of the stages
+(GNSS, IMU, VO, truth) may be missing: `run_chain` skips that stage with a note naming the
+section, key and path, as a missing section is skipped."""
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
@@ -220,12 +221,12 @@ def parse(table: dict, base, source=None) -> RunConfig:
         navs = g.get("nav", [])
         navs = [navs] if isinstance(navs, str) else list(navs)
         gnss = GnssSection(
-            obs=_path(base, g["obs"], "gnss", "obs") if "obs" in g else None,
-            nav=[_path(base, n, "gnss", "nav") for n in navs],
-            sp3=_path(base, g["sp3"], "gnss", "sp3") if g.get("sp3") else None,
-            solution=_path(base, g["solution"], "gnss", "solution") if "solution" in g else None,
+            obs=_path(base, g["obs"], "gnss", "obs", must_exist=False) if "obs" in g else None,
+            nav=[_path(base, n, "gnss", "nav", must_exist=False) for n in navs],
+            sp3=_path(base, g["sp3"], "gnss", "sp3", must_exist=False) if g.get("sp3") else None,
+            solution=_path(base, g["solution"], "gnss", "solution", must_exist=False) if "solution" in g else None,
             format=g.get("format"),
-            segment=_path(base, g["segment"], "gnss", "segment") if "segment" in g else None,
+            segment=_path(base, g["segment"], "gnss", "segment", must_exist=False) if "segment" in g else None,
             phone=phone,
             default_std_m=tuple(g.get("default_std_m", (3.0, 3.0, 6.0))),
             spp=spp,
@@ -244,8 +245,8 @@ def parse(table: dict, base, source=None) -> RunConfig:
         m.pop("skip_rows", None)  # the CSV reader finds its own header
         imu = ImuSection(
             format=m.get("format", "auto"),
-            file=_path(base, m["file"], "imu", "file") if "file" in m else None,
-            segment=_path(base, m["segment"], "imu", "segment") if "segment" in m else None,
+            file=_path(base, m["file"], "imu", "file", must_exist=False) if "file" in m else None,
+            segment=_path(base, m["segment"], "imu", "segment", must_exist=False) if "segment" in m else None,
             delay_s=m.get("delay_s"),
             repair=m.get("repair", "drop"),
         )
@@ -302,8 +303,8 @@ def parse(table: dict, base, source=None) -> RunConfig:
         t = dict(table["truth"])
         _check_keys("truth", t, {x.name for x in fields(TruthSection)})
         truth = TruthSection(
-            file=_path(base, t["file"], "truth", "file") if "file" in t else None,
+            file=_path(base, t["file"], "truth", "file", must_exist=False) if "file" in t else None,
             format=t.get("format"),
-            segment=_path(base, t["segment"], "truth", "segment") if "segment" in t else None,
+            segment=_path(base, t["segment"], "truth", "segment", must_exist=False) if "segment" in t else None,
         )
     return RunConfig(base, run, gnss, imu, gins, vo, fusion, truth, Path(source) if source else None)

@@ -2,6 +2,8 @@
 entry goes under: SPP, the IMU log, the GNSS/IMU filter, VO, and the visual fusion."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from givnav.errors import ConfigError, DataError
@@ -81,6 +83,19 @@ def run_gins(imu, spp: Trajectory, cfg, default_std, notes: list):
     tr = res.trajectory(at=spp.t)
     tr.name = "gnss_imu"
     return tr
+
+
+def input_missing(section, name: str) -> str | None:
+    """The first input path of a section that does not exist, as a note ("[imu] file X does
+    not exist"), or None."""
+    from dataclasses import fields as dc_fields
+
+    for f in dc_fields(section):
+        v = getattr(section, f.name)
+        for p in (v if isinstance(v, list) else [v]):
+            if isinstance(p, Path) and not p.exists():
+                return f"[{name}] {f.name} {p} does not exist"
+    return None
 
 
 def vo_input_missing(v, sources: dict) -> str | None:
