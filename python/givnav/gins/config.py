@@ -182,9 +182,7 @@ class GinsConfig:
     #: the initial heading [deg] for a log whose GNSS never moves fast enough to give one (a
     #: static log); None: from the GNSS course once moving
     yaw_deg: float | None = None
-    #: std of the initial gyro-bias error [deg/h]; None: the preset's bias figure, or, after a
-    #: static start that measured the bias, what that measurement leaves (its noise over the
-    #: window and the Earth rate the mean contains)
+    #: std of the initial gyro-bias error [deg/h]; None: the preset's bias figure
     init_gyro_bias_std_deg_per_h: float | None = None
     #: start at the initial standstill (levelling, gyro bias, ZUPT/ZARU there) rather than at
     #: the first motion; the heading is set from the GNSS course once moving

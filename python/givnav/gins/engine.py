@@ -117,24 +117,12 @@ class GinsResult:
         return s
 
 
-EARTH_RATE_DEG_PER_H = 15.041  # sidereal rate: what a gyro at rest reads on top of its bias
-
-
 def _effective_config(cfg: GinsConfig, al: Alignment, notes: list) -> GinsConfig:
     """The configuration after what the static start measured: the gyro bias, white noise no
     lower than at rest, and the standstill detector's threshold from the vibration there."""
     st = al.static
     if al.gyro_bias_rad_s is not None and not np.any(cfg.init_gyro_bias_deg_per_h):
         cfg = cfg.with_(init_gyro_bias_deg_per_h=tuple(float(v) for v in np.degrees(al.gyro_bias_rad_s) * 3600.0))
-        if cfg.init_gyro_bias_std_deg_per_h is None and st is not None and st.gyro_noise_dps_per_sqrt_hz is not None:
-            # the bias was measured: its initial error is the mean's own noise over the window
-            # plus the Earth rate the mean contains (15 deg/h at most), not the datasheet's
-            # turn-on spread; the preset keeps the in-run wander (the Gauss-Markov process)
-            noise = max(st.gyro_noise_dps_per_sqrt_hz, cfg.imu.gyro_dps_per_sqrt_hz) * 3600.0 / np.sqrt(max(st.duration_s, 1.0))
-            std = float(min(np.hypot(noise, EARTH_RATE_DEG_PER_H), cfg.imu.gyro_bias_deg_per_h))
-            cfg = cfg.with_(init_gyro_bias_std_deg_per_h=std)
-            notes.append(f"gyro bias measured at rest over {st.duration_s:.0f} s: initial bias std {std:.0f} deg/h (the "
-                         f"{cfg.imu.name} turn-on figure {cfg.imu.gyro_bias_deg_per_h:.0f} deg/h stays the in-run wander)")
     if st is None:
         return cfg
     spec = cfg.imu
@@ -160,8 +148,7 @@ def _effective_config(cfg: GinsConfig, al: Alignment, notes: list) -> GinsConfig
 
 def _bias_wander_config(cfg: GinsConfig, body: ImuLog, gnss: GnssFixes, notes: list) -> GinsConfig:
     """The preset's gyro-bias Gauss-Markov sigma lowered to the wander the log's standstills
-    measured (`givnav.gins.noise`); the initial bias error keeps the turn-on figure unless the
-    static start measured the bias."""
+    measured (`givnav.gins.noise`); the initial bias error keeps the preset's turn-on figure."""
     from dataclasses import replace
 
     from givnav.gins.noise import bias_wander
