@@ -332,7 +332,7 @@ def test_rtkx_real_consumer_imu_takes_the_rtk_fixes_and_follows_them():
 def test_rtkx_outage_drift_causal_ekf_and_smoothed(tmp_path):
     """Issue 19/14 targets on the 8 outages of 15 s every 60 s (`--outages 60:15`) with ZUPT +
     NHC: causal mean drift at the end <= 5.5 m (GNSS_IMU on the same windows 5.55 m with ZUPT +
-    NHC, givnav before 6.5 m); measured 1.87 m (2.03 before the bias wander came from the log's
+    NHC, givnav before 6.5 m); measured 1.88 m (2.03 before the bias wander came from the log's
     standstills). The plain EKF within 2x: measured 1.95 m (2.12). With
     the RTS smoother the error at the end of an outage <= 0.5 m: measured 0.035 m mean (the
     largest error inside an outage 0.49 m RMS)."""
@@ -488,7 +488,7 @@ def test_rtkx_bias_wander_from_standstills_makes_the_preset_a_prior():
     is a turn-on spread; taken as the Gauss-Markov sigma of the bias it made the result hinge on
     the preset typed (NHC, `60:15`: 3.07 m with the default BMI260, 2.03 m with the chip's).
     The drive's three standstills bound the wander (<= 3.8 deg/h/sqrt(s), the y gyro), and with
-    that both presets give 1.93 / 1.87 m mean drift: each <= 2.5 m, within 10 % of each other."""
+    that both presets give 1.93 / 1.88 m mean drift: each <= 2.5 m, within 10 % of each other."""
     from givnav.gins.noise import bias_wander
     from givnav.gins.outages import run_with_outages
 

@@ -36,11 +36,12 @@ def parse_sweep(specs) -> list:
             raise ConfigError(f"--sweep {spec!r}: expected SECTION.KEY=V1,V2,...")
         key, vals = spec.split("=", 1)
         section, name = key.split(".", 1)
-        axes.append([((section, name), _value(v)) for v in vals.split(",") if v != ""])
+        axes.append([((section, name), parse_value(v)) for v in vals.split(",") if v != ""])
     return [dict(c) for c in itertools.product(*axes)] if axes else [{}]
 
 
-def _value(text: str):
+def parse_value(text: str):
+    """A sweep or override value as TOML would read it: bool, int, float, else the string."""
     t = text.strip()
     if t.lower() in ("true", "false"):
         return t.lower() == "true"

@@ -78,7 +78,7 @@ def _accuracy(args, root) -> int:
     from givnav.errors import ConfigError
 
     groups = args.groups.split(",") if args.groups else None
-    from givnav.batch import _value
+    from givnav.batch import parse_value
     from givnav.gins import GinsConfig
 
     acc.OVERRIDES.clear()
@@ -86,7 +86,7 @@ def _accuracy(args, root) -> int:
         k, sep, v = kv.partition("=")
         if not sep:
             raise ConfigError(f"--gins {kv!r}: expected KEY=VALUE")
-        acc.OVERRIDES[k.strip()] = _value(v)
+        acc.OVERRIDES[k.strip()] = parse_value(v)
     if acc.OVERRIDES:
         GinsConfig.from_dict(dict(acc.OVERRIDES))  # a bad key or value is refused before any work
     for g in groups or []:

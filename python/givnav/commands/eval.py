@@ -5,7 +5,6 @@ prints the table and writes DIR/metrics.json."""
 from __future__ import annotations
 
 import json
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -79,8 +78,8 @@ def run(args) -> int:
         s, r = m["std_m"], m["rmse_m"]
         print(f"{key[:28]:28s} {m['n']:7d} {s['e']:8.3f} {s['n']:8.3f} {s['h']:8.3f} {r['e']:8.3f} {r['n']:8.3f} {r['h']:8.3f} "
               f"{m['ate_rmse_m']:8.4f} " + (f"{m['challenge']['score_m']:8.3f} {100 * m['availability']:5.1f}%" if "challenge" in m else ""))
-    truth_name = args.truth or ("ECEF " + " ".join(map(str, args.truth_point)) if args.truth_point else
-                                "LLH " + " ".join(map(str, args.truth_llh)))
+    truth_name = args.truth or (f"ECEF {' '.join(map(str, args.truth_point))}" if args.truth_point
+                                else f"LLH {' '.join(map(str, args.truth_llh))}")
     if args.output:
         out = Path(args.output)
         out.mkdir(parents=True, exist_ok=True)
@@ -88,9 +87,7 @@ def run(args) -> int:
         if args.plots and truth.frame.kind != "local" and not static:
             from givnav.evaluation import plots
 
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                plots.plot_trajectories(trajs, truth, out / "trajectories.png", title=f"Trajectories against {Path(str(truth_name)).name}")
-                plots.plot_errors(trajs, truth, out / "error_time.png", out / "error_cdf.png")
+            plots.plot_trajectories(trajs, truth, out / "trajectories.png", title=f"Trajectories against {Path(str(truth_name)).name}")
+            plots.plot_errors(trajs, truth, out / "error_time.png", out / "error_cdf.png")
         print(f"wrote {out / 'metrics.json'}")
     return 0

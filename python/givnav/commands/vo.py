@@ -13,7 +13,6 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from givnav.commands import ensure_parent
 from givnav.io.tum import write_tum
 from givnav.progress import Progress
 from givnav.vo import STATE_NAMES, VoConfig, load_camera, open_sequence, run_vo
@@ -42,7 +41,6 @@ def configure(p):
 def run(args) -> int:
     seq_dir = Path(args.sequence)
     out = Path(args.output)
-    ensure_parent(out, *( [Path(args.keyframes)] if args.keyframes else []))
     seq = open_sequence(seq_dir, fps=args.fps)
     cam = load_camera(args.intrinsics) if args.intrinsics else default_camera(seq_dir, seq)
     print(f"vo: {len(seq)} frames, fx={cam.fx:g} fy={cam.fy:g} cx={cam.cx:g} cy={cam.cy:g}, depth {cam.depth_factor:g}/m",
