@@ -33,6 +33,10 @@ def configure(p):
     p.add_argument("--keyframes", help="also write the keyframe trajectory (TUM) here")
     p.add_argument("--local-ba", action="store_true",
                    help="windowed bundle adjustment after each keyframe (Rust, faer); off by default, see README")
+    p.add_argument("--rolling-shutter-ms", type=float, default=0.0, metavar="MS",
+                   help="colour camera's rolling-shutter readout time, top row to bottom [ms]: features are moved to "
+                        "mid-frame by the motion model's rotation rate (default 0: global shutter; take it from the "
+                        "sensor's datasheet or a calibration)")
     p.add_argument("--time", choices=("sequence", "gps"), default="sequence",
                    help="clock of the written poses: the sequence's own (TUM: Unix seconds, as groundtruth.txt; default) or GPS seconds")
     p.add_argument("--quiet", action="store_true", help="no progress output")
@@ -45,7 +49,8 @@ def run(args) -> int:
     cam = load_camera(args.intrinsics) if args.intrinsics else default_camera(seq_dir, seq)
     print(f"vo: {len(seq)} frames, fx={cam.fx:g} fy={cam.fy:g} cx={cam.cx:g} cy={cam.cy:g}, depth {cam.depth_factor:g}/m",
           file=sys.stderr)
-    res = run_vo(seq, cam, VoConfig(n_features=args.features, local_ba=args.local_ba), progress=Progress("vo", enabled=not args.quiet),
+    vcfg = VoConfig(n_features=args.features, local_ba=args.local_ba, rolling_shutter_readout_s=args.rolling_shutter_ms / 1000.0)
+    res = run_vo(seq, cam, vcfg, progress=Progress("vo", enabled=not args.quiet),
                  start=args.start, stop=args.stop)
     print(f"vo: {res.summary()}", file=sys.stderr)
     on_clock = (lambda tr: tr) if args.time == "gps" else (lambda tr: replace(tr, t=seq.to_sequence_clock(tr.t)))

@@ -14,13 +14,13 @@ There is no loop closing: this is odometry, which the fusion filter anchors to G
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 
 from givnav.geometry import inv_pose, se3_adjoint
-from givnav.vo import local_ba, pnp
+from givnav.vo import local_ba, pnp, rolling_shutter
 from givnav.vo.camera import Camera
 from givnav.vo.features import Features, OrbExtractor, match_bruteforce, match_projected
 from givnav.vo.map import Keyframe, PointMap
@@ -75,6 +75,18 @@ class VoConfig:
     ba_baseline_m: float = 0.08
     #: depth beyond this counts as a monocular observation [m] (ORB-SLAM2's ThDepth: 40 baselines)
     ba_stereo_max_depth_m: float = 3.2
+    #: rolling-shutter readout time of the colour camera, top row to bottom [s]: features are
+    #: carried to mid-frame by the motion model's rotation rate (`vo.rolling_shutter`). 0: a
+    #: global shutter (no compensation). A property of the sensor, to be taken from its
+    #: datasheet or a calibration; nothing here estimates it
+    rolling_shutter_readout_s: float = 0.0
+
+    def __post_init__(self):
+        from givnav.errors import ConfigError
+
+        v = self.rolling_shutter_readout_s
+        if not (isinstance(v, (int, float)) and np.isfinite(v) and 0.0 <= v < 0.2):
+            raise ConfigError(f"vo: rolling_shutter_readout_s must be in [0, 0.2) s, got {v!r}")
 
     @classmethod
     def from_dict(cls, d: dict) -> "VoConfig":
@@ -141,6 +153,9 @@ class Tracker:
         self.keyframes: list[Keyframe] = []
         self.last_pose: np.ndarray | None = None
         self.velocity: np.ndarray | None = None
+        #: the time the motion model `velocity` spans [s], and the last tracked frame's time
+        self.velocity_dt_s = 0.0
+        self.last_t: float | None = None
         self.last_state = TRACK_LOST
         self.frames_since_kf = 0
         #: inliers of the first frame tracked after the newest keyframe: what "tracking well" means now
@@ -172,6 +187,7 @@ class Tracker:
     def _track(self, frame: RgbdFrame, feats: Features | None = None) -> FrameResult:
         if feats is None:
             feats = self.extract(frame.gray)
+        feats = self._unroll(feats)
         if not self.keyframes:
             return self._initialize(frame, feats)
         pred = self.last_pose if self.velocity is None else self.velocity @ self.last_pose
@@ -188,11 +204,13 @@ class Tracker:
             self.last_state = TRACK_LOST
             self.velocity = None
             return FrameResult(frame.index, frame.t, TRACK_LOST, pred, note="tracking and relocalisation failed")
-        if self.last_state != TRACK_LOST and self.last_pose is not None:
+        if self.last_state != TRACK_LOST and self.last_pose is not None and self.last_t is not None:
             self.velocity = tr.pose_cw @ inv_pose(self.last_pose)
+            self.velocity_dt_s = frame.t - self.last_t
         else:
             self.velocity = None
         self.last_pose = tr.pose_cw
+        self.last_t = frame.t
         self.last_state = state
         self.frames_since_kf += 1
         res = FrameResult(frame.index, frame.t, state, tr.pose_cw, tr.n_matches, len(tr.point_ids),
@@ -248,9 +266,21 @@ class Tracker:
             self.map = PointMap()
             return FrameResult(frame.index, frame.t, TRACK_LOST, pose, note=f"initialisation: only {n} features with valid depth")
         self.last_pose = pose
+        self.last_t = frame.t
         self.last_state = TRACK_INIT
         self.map_cov = np.zeros((6, 6))  # the first camera defines the VO frame
         return FrameResult(frame.index, frame.t, TRACK_INIT, pose, keyframe=True, n_inliers=n, cov=np.zeros((6, 6)))
+
+    def _unroll(self, feats: Features) -> Features:
+        """The features as a global shutter would have seen them at mid-frame
+        (`rolling_shutter_readout_s`), by the motion model's rotation rate."""
+        ro = self.cfg.rolling_shutter_readout_s
+        if ro <= 0.0 or self.velocity is None or not self.velocity_dt_s > 0.0:
+            return feats
+        rvec, _ = cv2.Rodrigues(self.velocity[:3, :3])
+        dt = rolling_shutter.row_time_offset_s(feats.kp_uv[:, 1], self.camera, ro)
+        uv = rolling_shutter.unroll(feats.uv, dt, self.camera, rvec.ravel() / self.velocity_dt_s)
+        return replace(feats, uv=uv)
 
     def _local_ids(self) -> np.ndarray:
         ids = np.unique(np.concatenate([kf.point_ids for kf in self.keyframes[-self.cfg.local_keyframes:]]))
