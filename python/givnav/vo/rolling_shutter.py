@@ -27,7 +27,7 @@ def unroll(uv: np.ndarray, dt_s: np.ndarray, camera: Camera, rate_rad_s: np.ndar
         return uv.copy()
     k = rate / w
     th = -w * np.asarray(dt_s, float)  # the inverse rotation
-    x = np.column_stack([(uv[:, 0] - camera.cx) / camera.fx, (uv[:, 1] - camera.cy) / camera.fy, np.ones(len(uv))])
+    x = camera.backproject(uv, np.ones(len(uv)))
     c, s = np.cos(th)[:, None], np.sin(th)[:, None]
     xr = x * c + np.cross(k, x) * s + np.outer(x @ k, k) * (1.0 - c)
     return np.column_stack([camera.fx * xr[:, 0] / xr[:, 2] + camera.cx, camera.fy * xr[:, 1] / xr[:, 2] + camera.cy])
