@@ -45,10 +45,10 @@ def test_readout_time_is_checked():
 
 
 def test_fr1_rpy_with_the_readout_compensated(tmp_path):
-    """TUM fr1_rpy frames 0-99 (Kinect v1, fast turns): 3.50 cm ATE as a global shutter, 1.67 cm
-    with a 20 ms readout (15 ms: 2.15). The readout time is not estimated here -- 20 ms is a
-    trial value read off this sequence's ATE, so the figure checks that the option does what it
-    says, not what the camera's readout is."""
+    """TUM fr1_rpy frames 0-99 (Kinect v1, fast turns): 3.50 cm ATE as a global shutter, 1.30 cm
+    with a 20 ms readout, each frame unrolled again at its own tracked rate (1.67 cm with the
+    motion model's rate alone; 15 ms: 1.84). 20 ms is a trial value here, so the figure checks
+    that the option does what it says, not what the camera's readout is."""
     from givnav.cli import main
     from givnav.evaluation import evaluate
     from givnav.io import read_tum
@@ -62,4 +62,5 @@ def test_fr1_rpy_with_the_readout_compensated(tmp_path):
                      "--rolling-shutter-ms", str(ms), "-o", str(out), "--quiet"]) == 0
         ates[ms] = evaluate(read_tum(out), gt)["ate_rmse_m"] * 100
     assert ates[0] == pytest.approx(3.50, abs=0.02), ates
-    assert ates[20] < 1.9, ates
+    assert ates[20] < 1.5, ates
+

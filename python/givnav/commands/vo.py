@@ -35,8 +35,8 @@ def configure(p):
                    help="windowed bundle adjustment after each keyframe (Rust, faer); off by default, see README")
     p.add_argument("--rolling-shutter-ms", type=float, default=0.0, metavar="MS",
                    help="colour camera's rolling-shutter readout time, top row to bottom [ms]: features are moved to "
-                        "mid-frame by the motion model's rotation rate (default 0: global shutter; take it from the "
-                        "sensor's datasheet or a calibration)")
+                        "mid-frame by the motion model's rotation rate, then by the frame's own tracked rate (default 0: "
+                        "global shutter; take it from the sensor's datasheet or a calibration)")
     p.add_argument("--time", choices=("sequence", "gps"), default="sequence",
                    help="clock of the written poses: the sequence's own (TUM: Unix seconds, as groundtruth.txt; default) or GPS seconds")
     p.add_argument("--quiet", action="store_true", help="no progress output")

@@ -76,9 +76,9 @@ class VoConfig:
     #: depth beyond this counts as a monocular observation [m] (ORB-SLAM2's ThDepth: 40 baselines)
     ba_stereo_max_depth_m: float = 3.2
     #: rolling-shutter readout time of the colour camera, top row to bottom [s]: features are
-    #: carried to mid-frame by the motion model's rotation rate (`vo.rolling_shutter`). 0: a
-    #: global shutter (no compensation). A property of the sensor, to be taken from its
-    #: datasheet or a calibration; nothing here estimates it
+    #: carried to mid-frame by the motion model's rotation rate, then once more by the frame's
+    #: own tracked rate (`vo.rolling_shutter`). 0: a global shutter (no compensation). A
+    #: property of the sensor, to be taken from its datasheet or a calibration; nothing here estimates it
     rolling_shutter_readout_s: float = 0.0
 
     def __post_init__(self):
@@ -125,6 +125,8 @@ class _Track:
     #: the PnP solution's information and residual RMS (for the pose covariance)
     information: np.ndarray | None = None
     rms_px: float = 1.0
+    #: the features as finally used (re-unrolled at this frame's own rotation rate)
+    feats: Features | None = None
 
 
 def pose_covariance(tr: _Track, map_cov: np.ndarray) -> np.ndarray | None:
@@ -156,6 +158,9 @@ class Tracker:
         #: the time the motion model `velocity` spans [s], and the last tracked frame's time
         self.velocity_dt_s = 0.0
         self.last_t: float | None = None
+        #: the frame being tracked, its time [s] and its features before any unrolling
+        self._frame_t: float | None = None
+        self._raw_feats: Features | None = None
         self.last_state = TRACK_LOST
         self.frames_since_kf = 0
         #: inliers of the first frame tracked after the newest keyframe: what "tracking well" means now
@@ -187,6 +192,7 @@ class Tracker:
     def _track(self, frame: RgbdFrame, feats: Features | None = None) -> FrameResult:
         if feats is None:
             feats = self.extract(frame.gray)
+        self._frame_t, self._raw_feats = frame.t, feats
         feats = self._unroll(feats)
         if not self.keyframes:
             return self._initialize(frame, feats)
@@ -204,6 +210,7 @@ class Tracker:
             self.last_state = TRACK_LOST
             self.velocity = None
             return FrameResult(frame.index, frame.t, TRACK_LOST, pred, note="tracking and relocalisation failed")
+        feats = tr.feats if tr.feats is not None else feats
         if self.last_state != TRACK_LOST and self.last_pose is not None and self.last_t is not None:
             self.velocity = tr.pose_cw @ inv_pose(self.last_pose)
             self.velocity_dt_s = frame.t - self.last_t
@@ -274,13 +281,27 @@ class Tracker:
     def _unroll(self, feats: Features) -> Features:
         """The features as a global shutter would have seen them at mid-frame
         (`rolling_shutter_readout_s`), by the motion model's rotation rate."""
-        ro = self.cfg.rolling_shutter_readout_s
-        if ro <= 0.0 or self.velocity is None or not self.velocity_dt_s > 0.0:
+        if self.cfg.rolling_shutter_readout_s <= 0.0 or self.velocity is None or not self.velocity_dt_s > 0.0:
             return feats
-        rvec, _ = cv2.Rodrigues(self.velocity[:3, :3])
-        dt = rolling_shutter.row_time_offset_s(feats.kp_uv[:, 1], self.camera, ro)
-        uv = rolling_shutter.unroll(feats.uv, dt, self.camera, rvec.ravel() / self.velocity_dt_s)
-        return replace(feats, uv=uv)
+        return self._unrolled(feats, self.velocity, self.velocity_dt_s)
+
+    def _unrolled(self, feats: Features, motion: np.ndarray, dt_s: float) -> Features:
+        """`feats` carried to mid-frame by the rotation rate of `motion` (T_cw change over `dt_s`)."""
+        rvec, _ = cv2.Rodrigues(motion[:3, :3])
+        dt = rolling_shutter.row_time_offset_s(feats.kp_uv[:, 1], self.camera, self.cfg.rolling_shutter_readout_s)
+        return replace(feats, uv=rolling_shutter.unroll(feats.uv, dt, self.camera, rvec.ravel() / dt_s))
+
+    def _reunroll(self, pose_cw: np.ndarray) -> Features | None:
+        """The frame's features unrolled at its own rotation rate (last pose -> `pose_cw`), or
+        None when there is nothing to correct: the motion model's rate is a frame older, and
+        under a fast turn its error in the unrolling feeds back into the next pose."""
+        if (self.cfg.rolling_shutter_readout_s <= 0.0 or self._raw_feats is None or self.last_pose is None
+                or self.last_t is None or self.last_state == TRACK_LOST):
+            return None
+        dt_s = self._frame_t - self.last_t
+        if not dt_s > 0.0:
+            return None
+        return self._unrolled(self._raw_feats, pose_cw @ inv_pose(self.last_pose), dt_s)
 
     def _local_ids(self) -> np.ndarray:
         ids = np.unique(np.concatenate([kf.point_ids for kf in self.keyframes[-self.cfg.local_keyframes:]]))
@@ -316,6 +337,22 @@ class Tracker:
         return self._second_pass(feats, sol.pose_cw, ids)
 
     def _second_pass(self, feats: Features, pose_cw: np.ndarray, ids: np.ndarray):
+        found = self._match_and_refine(feats, pose_cw, ids)
+        if found is None:
+            return None
+        sol, vis, mi, fi = found
+        again = self._reunroll(sol.pose_cw)
+        if again is not None:
+            redo = self._match_and_refine(again, sol.pose_cw, ids)
+            if redo is not None:
+                feats, (sol, vis, mi, fi) = again, redo
+        # visibility statistics for culling (ORB-SLAM2's IncreaseVisible / IncreaseFound)
+        self.map.visible[vis] += 1
+        inl = sol.inliers
+        self.map.found[vis[mi][inl]] += 1
+        return _Track(sol.pose_cw, vis[mi][inl], fi[inl], len(mi), sol.information, sol.rms_px, feats)
+
+    def _match_and_refine(self, feats: Features, pose_cw: np.ndarray, ids: np.ndarray):
         vis, uv = self._project(pose_cw, ids)
         mi, fi, _ = match_projected(uv, self.map.desc[vis], feats, self.cfg.refine_radius_px, self.cfg.max_hamming, self.cfg.ratio)
         if len(mi) < self.cfg.min_inliers:
@@ -323,11 +360,7 @@ class Tracker:
         sol = self._refine(pose_cw, vis[mi], feats, fi)
         if sol is None:
             return None
-        # visibility statistics for culling (ORB-SLAM2's IncreaseVisible / IncreaseFound)
-        self.map.visible[vis] += 1
-        inl = sol.inliers
-        self.map.found[vis[mi][inl]] += 1
-        return _Track(sol.pose_cw, vis[mi][inl], fi[inl], len(mi), sol.information, sol.rms_px)
+        return sol, vis, mi, fi
 
     def _relocalise(self, feats: Features):
         for kf in reversed(self.keyframes[-self.cfg.reloc_keyframes:]):
