@@ -1,5 +1,6 @@
 """Rolling-shutter compensation of the VO (`VoConfig.rolling_shutter_readout_s`,
-`givnav vo --rolling-shutter-ms`)."""
+`givnav vo --rolling-shutter-ms`) and its online readout estimate (`rolling_shutter_estimate`,
+`--rolling-shutter-ms auto`)."""
 from __future__ import annotations
 
 import numpy as np
@@ -42,6 +43,39 @@ def test_readout_time_is_checked():
     for bad in (-0.001, float("nan"), 0.5, "x"):
         with pytest.raises(ConfigError, match="rolling_shutter_readout_s"):
             VoConfig(rolling_shutter_readout_s=bad)
+    with pytest.raises(ConfigError, match="rolling_shutter_estimate must be true or false"):
+        VoConfig(rolling_shutter_estimate="yes")
+
+
+def test_readout_step_recovers_the_readout_of_a_turning_camera():
+    """Points exposed row by row with a 20 ms readout by a camera turning at 1 rad/s, the pose
+    known to 1 mm / 0.05 deg: the readout as a seventh PnP parameter, started at 0, reaches
+    20 ms in three Gauss-Newton steps with the pose marginalised out."""
+    rng = np.random.default_rng(5)
+    cam = TUM_FR1
+    n = 300
+    pc = np.column_stack([rng.uniform(-1.0, 1.0, n), rng.uniform(-0.7, 0.7, n), rng.uniform(1.0, 4.0, n)])
+    pose = np.eye(4)
+    pose[:3, :3] = _rot([0.1, -0.2, 0.05])
+    pose[:3, 3] = [0.2, -0.1, 0.3]
+    pw = (pc - pose[:3, 3]) @ pose[:3, :3]  # world points whose camera coordinates are pc
+    rate = np.array([0.4, -0.8, 0.3])
+    mid = _project(cam, pc)
+    v = mid[:, 1].copy()
+    for _ in range(5):  # the row a point is exposed in depends on where the turn puts it
+        dt = rolling_shutter.row_time_offset_s(v, cam, 0.02)
+        seen = np.array([_project(cam, (_rot(rate * d) @ p)[None])[0] for p, d in zip(pc, dt)])
+        v = seen[:, 1]
+    w = np.ones(n)
+    nudged = np.eye(4)
+    nudged[:3, :3] = _rot([0.0, 0.0009, 0.0])
+    nudged[:3, 3] = [0.001, 0.0, 0.0]
+    ro, pose_est = 0.0, nudged @ pose
+    for _ in range(3):
+        ro, info = rolling_shutter.readout_step(pw, seen, v, w, pose_est, rate, cam, ro)
+    assert ro == pytest.approx(0.02, abs=2e-4) and info > 0
+    # too few points or points behind the camera: no step
+    assert rolling_shutter.readout_step(pw[:5], seen[:5], v[:5], w[:5], pose, rate, cam, 0.0) is None
 
 
 def test_fr1_rpy_with_the_readout_compensated(tmp_path):
@@ -63,4 +97,34 @@ def test_fr1_rpy_with_the_readout_compensated(tmp_path):
         ates[ms] = evaluate(read_tum(out), gt)["ate_rmse_m"] * 100
     assert ates[0] == pytest.approx(3.50, abs=0.02), ates
     assert ates[20] < 1.5, ates
+
+
+def test_fr1_rpy_readout_estimated_while_tracking(tmp_path, capsys):
+    """`--rolling-shutter-ms auto` on fr1_rpy 0-199: the readout estimated online from the
+    frames (no truth read), starting from a global shutter. Measured 7.6 +- 0.1 ms and ATE
+    2.95 cm against 4.16 cm without compensation (at 0-99 3.14 against 3.50). The ATE is
+    lowest near 20-25 ms, above what the images point to; see the README."""
+    import re
+
+    from givnav.cli import main
+    from givnav.evaluation import evaluate
+    from givnav.io import read_tum
+
+    seq_dir = data_path("vo", "tum_fr1_rpy_000_199")
+    out = tmp_path / "auto.tum"
+    assert main(["vo", str(seq_dir), "--intrinsics", str(seq_dir / "TUM1.yaml"), "--rolling-shutter-ms", "auto",
+                 "-o", str(out), "--quiet"]) == 0
+    m = re.search(r"rolling-shutter readout estimated ([0-9.]+) \+- ([0-9.]+) ms", capsys.readouterr().err)
+    assert m and 6.0 <= float(m.group(1)) <= 9.0 and float(m.group(2)) < 1.0, m
+    ate = evaluate(read_tum(out), read_tum(seq_dir / "groundtruth.txt"))["ate_rmse_m"] * 100
+    assert ate < 3.1, ate
+
+
+def test_readout_option_refuses_what_it_cannot_read(capsys):
+    from givnav.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["vo", "seq", "--rolling-shutter-ms", "fast", "-o", "x.tum"])
+    assert e.value.code == 2
+    assert "expected a readout time in ms or 'auto', got 'fast'" in capsys.readouterr().err
 

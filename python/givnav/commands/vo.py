@@ -8,6 +8,7 @@ init), matches, inliers, keyframe flag and the reason a frame was lost.
 """
 from __future__ import annotations
 
+import argparse
 import csv
 import sys
 from dataclasses import replace
@@ -33,13 +34,23 @@ def configure(p):
     p.add_argument("--keyframes", help="also write the keyframe trajectory (TUM) here")
     p.add_argument("--local-ba", action="store_true",
                    help="windowed bundle adjustment after each keyframe (Rust, faer); off by default, see README")
-    p.add_argument("--rolling-shutter-ms", type=float, default=0.0, metavar="MS",
+    p.add_argument("--rolling-shutter-ms", type=_readout_ms, default=0.0, metavar="MS|auto",
                    help="colour camera's rolling-shutter readout time, top row to bottom [ms]: features are moved to "
                         "mid-frame by the motion model's rotation rate, then by the frame's own tracked rate (default 0: "
-                        "global shutter; take it from the sensor's datasheet or a calibration)")
+                        "global shutter; take it from the sensor's datasheet or a calibration). 'auto' estimates it while "
+                        "tracking, as a seventh PnP parameter, starting from 0, and reports it")
     p.add_argument("--time", choices=("sequence", "gps"), default="sequence",
                    help="clock of the written poses: the sequence's own (TUM: Unix seconds, as groundtruth.txt; default) or GPS seconds")
     p.add_argument("--quiet", action="store_true", help="no progress output")
+
+
+def _readout_ms(text: str):
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a readout time in ms or 'auto', got {text!r}") from None
 
 
 def run(args) -> int:
@@ -49,7 +60,9 @@ def run(args) -> int:
     cam = load_camera(args.intrinsics) if args.intrinsics else default_camera(seq_dir, seq)
     print(f"vo: {len(seq)} frames, fx={cam.fx:g} fy={cam.fy:g} cx={cam.cx:g} cy={cam.cy:g}, depth {cam.depth_factor:g}/m",
           file=sys.stderr)
-    vcfg = VoConfig(n_features=args.features, local_ba=args.local_ba, rolling_shutter_readout_s=args.rolling_shutter_ms / 1000.0)
+    auto = args.rolling_shutter_ms == "auto"
+    vcfg = VoConfig(n_features=args.features, local_ba=args.local_ba, rolling_shutter_estimate=auto,
+                    rolling_shutter_readout_s=0.0 if auto else args.rolling_shutter_ms / 1000.0)
     res = run_vo(seq, cam, vcfg, progress=Progress("vo", enabled=not args.quiet),
                  start=args.start, stop=args.stop)
     print(f"vo: {res.summary()}", file=sys.stderr)

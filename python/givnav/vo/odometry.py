@@ -34,6 +34,8 @@ class VoResult:
     #: (F,6,6) pose covariance in the VO frame (left perturbation of T_wc, [rho, phi]), chained
     #: along the keyframes from the Gauss-Newton normal equations; NaN where not tracked
     cov: np.ndarray | None = None
+    #: (readout [s], 1-sigma [s]) of the rolling shutter where the tracker estimated it
+    readout: tuple | None = None
 
     def position_cov(self) -> np.ndarray | None:
         """(F,3,3) covariance of the camera position in the VO frame [m^2]: a left
@@ -80,7 +82,9 @@ class VoResult:
         segs = 1 + int(self.segment.max()) if self.segment is not None and len(self.segment) else 1
         return (f"{len(self.t)} frames ({', '.join(f'{k} {v}' for k, v in counts.items() if v)}), {segs} segment(s), "
                 f"{int(self.keyframe.sum())} keyframes, {self.n_map_points} map points, "
-                f"median inliers {med:.0f}, {fps:.1f} frames/s")
+                f"median inliers {med:.0f}, {fps:.1f} frames/s"
+                + (f"; rolling-shutter readout estimated {self.readout[0] * 1e3:.1f} +- {self.readout[1] * 1e3:.1f} ms"
+                   if self.readout else ""))
 
 
 def run_vo(sequence, camera: Camera, config: VoConfig | None = None, progress=silent,
@@ -136,4 +140,5 @@ def run_vo(sequence, camera: Camera, config: VoConfig | None = None, progress=si
         seconds=secs,
         segment=np.array([r.segment for r in out], dtype=np.int64),
         cov=np.array([r.cov if r.cov is not None else np.full((6, 6), np.nan) for r in out]).reshape(n, 6, 6),
+        readout=tracker.readout_estimate(),
     )

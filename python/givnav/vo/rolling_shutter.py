@@ -3,7 +3,12 @@ one after another over the readout time, so under a fast turn (TUM fr1_rpy) ever
 scene from a slightly rotated camera and PnP explains the skew with a spurious translation.
 Each feature is carried to where the camera would have seen it at mid-frame, by the rotation
 rate of the motion model over its row's time offset (rotation only: over a few milliseconds a
-hand-held camera's translation moves pixels far less than its rotation)."""
+hand-held camera's translation moves pixels far less than its rotation).
+
+The readout time itself can be estimated from the frames (`readout_step`): a seventh parameter
+beside each frame's pose in the PnP, its per-frame information accumulated over the run by the
+tracker (an online self-calibration, as a temporal offset is estimated in visual-inertial
+odometry)."""
 from __future__ import annotations
 
 import numpy as np
@@ -31,3 +36,49 @@ def unroll(uv: np.ndarray, dt_s: np.ndarray, camera: Camera, rate_rad_s: np.ndar
     c, s = np.cos(th)[:, None], np.sin(th)[:, None]
     xr = x * c + np.cross(k, x) * s + np.outer(x @ k, k) * (1.0 - c)
     return np.column_stack([camera.fx * xr[:, 0] / xr[:, 2] + camera.cx, camera.fy * xr[:, 1] / xr[:, 2] + camera.cy])
+
+
+def _projection_jacobian(pc: np.ndarray, camera: Camera) -> np.ndarray:
+    """(N,2,6) derivative of the pixel of camera-frame points `pc` (N,3) by a left perturbation
+    [rho, phi] of T_cw (the ordering of the PnP solver)."""
+    x, y, z = pc.T
+    iz = 1.0 / z
+    jp = np.zeros((len(pc), 2, 3))
+    jp[:, 0, 0], jp[:, 0, 2] = camera.fx * iz, -camera.fx * x * iz * iz
+    jp[:, 1, 1], jp[:, 1, 2] = camera.fy * iz, -camera.fy * y * iz * iz
+    jd = np.zeros((len(pc), 3, 6))
+    jd[:, :, :3] = np.eye(3)
+    jd[:, 0, 4], jd[:, 0, 5] = z, -y
+    jd[:, 1, 3], jd[:, 1, 5] = -z, x
+    jd[:, 2, 3], jd[:, 2, 4] = y, -x
+    return jp @ jd
+
+
+def readout_step(points_w: np.ndarray, uv_raw: np.ndarray, v_px: np.ndarray, weights: np.ndarray, pose_cw: np.ndarray,
+                 rate_rad_s: np.ndarray, camera: Camera, readout_s: float, chi2_huber: float = 5.991):
+    """One Gauss-Newton step on the readout time as a seventh PnP parameter beside the pose:
+    the readout [s] this frame's inliers point to, and its information [1/s^2] (the pose
+    marginalised out, scaled by the residuals' own variance), or None when the step is not
+    determined. `uv_raw` (N,2) are undistorted pixels as exposed, `v_px` their detected rows,
+    `weights` their inverse pixel variances, `pose_cw` the pose refined at `readout_s`."""
+    eps = 1e-3
+    at = lambda r: unroll(uv_raw, row_time_offset_s(v_px, camera, r), camera, rate_rad_s)
+    pc = points_w @ pose_cw[:3, :3].T + pose_cw[:3, 3]
+    if len(pc) < 8 or np.any(pc[:, 2] <= 0.0):
+        return None
+    d_uv = (at(readout_s + eps) - at(readout_s - eps)) / (2.0 * eps)
+    pred = np.column_stack([camera.fx * pc[:, 0] / pc[:, 2] + camera.cx, camera.fy * pc[:, 1] / pc[:, 2] + camera.cy])
+    r = at(readout_s) - pred
+    e2 = weights * np.einsum("ni,ni->n", r, r)
+    w = weights * np.where(e2 <= chi2_huber, 1.0, np.sqrt(chi2_huber / np.maximum(e2, 1e-12)))
+    a = np.concatenate([_projection_jacobian(pc, camera), -d_uv[:, :, None]], axis=2)  # (N,2,7)
+    h = np.einsum("n,nia,nib->ab", w, a, a)
+    g = np.einsum("n,nia,ni->a", w, a, r)
+    try:
+        h_inv = np.linalg.inv(h)
+    except np.linalg.LinAlgError:
+        return None
+    if not h_inv[6, 6] > 0.0 or not np.isfinite(h_inv).all():
+        return None
+    sigma2 = max(float(np.sum(w * np.einsum("ni,ni->n", r, r))) / max(2 * len(r) - 7, 1), 1e-6)
+    return readout_s + float((h_inv @ g)[6]), 1.0 / (h_inv[6, 6] * sigma2)

@@ -80,6 +80,9 @@ class VoConfig:
     #: own tracked rate (`vo.rolling_shutter`). 0: a global shutter (no compensation). A
     #: property of the sensor, to be taken from its datasheet or a calibration; nothing here estimates it
     rolling_shutter_readout_s: float = 0.0
+    #: estimate the readout online from the tracked frames (`rolling_shutter.readout_step`),
+    #: starting at `rolling_shutter_readout_s`; never beyond the frame interval
+    rolling_shutter_estimate: bool = False
 
     def __post_init__(self):
         from givnav.errors import ConfigError
@@ -87,6 +90,8 @@ class VoConfig:
         v = self.rolling_shutter_readout_s
         if not (isinstance(v, (int, float)) and np.isfinite(v) and 0.0 <= v < 0.2):
             raise ConfigError(f"vo: rolling_shutter_readout_s must be in [0, 0.2) s, got {v!r}")
+        if not isinstance(self.rolling_shutter_estimate, bool):
+            raise ConfigError(f"vo: rolling_shutter_estimate must be true or false, got {self.rolling_shutter_estimate!r}")
 
     @classmethod
     def from_dict(cls, d: dict) -> "VoConfig":
@@ -161,6 +166,10 @@ class Tracker:
         #: the frame being tracked, its time [s] and its features before any unrolling
         self._frame_t: float | None = None
         self._raw_feats: Features | None = None
+        #: the readout in use [s], and the information-weighted sums of its per-frame estimates
+        self.readout_s = self.cfg.rolling_shutter_readout_s
+        self._readout_info = 0.0
+        self._readout_sum = 0.0
         self.last_state = TRACK_LOST
         self.frames_since_kf = 0
         #: inliers of the first frame tracked after the newest keyframe: what "tracking well" means now
@@ -281,27 +290,52 @@ class Tracker:
     def _unroll(self, feats: Features) -> Features:
         """The features as a global shutter would have seen them at mid-frame
         (`rolling_shutter_readout_s`), by the motion model's rotation rate."""
-        if self.cfg.rolling_shutter_readout_s <= 0.0 or self.velocity is None or not self.velocity_dt_s > 0.0:
+        if self.readout_s <= 0.0 or self.velocity is None or not self.velocity_dt_s > 0.0:
             return feats
         return self._unrolled(feats, self.velocity, self.velocity_dt_s)
 
     def _unrolled(self, feats: Features, motion: np.ndarray, dt_s: float) -> Features:
         """`feats` carried to mid-frame by the rotation rate of `motion` (T_cw change over `dt_s`)."""
         rvec, _ = cv2.Rodrigues(motion[:3, :3])
-        dt = rolling_shutter.row_time_offset_s(feats.kp_uv[:, 1], self.camera, self.cfg.rolling_shutter_readout_s)
+        dt = rolling_shutter.row_time_offset_s(feats.kp_uv[:, 1], self.camera, self.readout_s)
         return replace(feats, uv=rolling_shutter.unroll(feats.uv, dt, self.camera, rvec.ravel() / dt_s))
+
+    def _own_motion(self, pose_cw: np.ndarray):
+        """(T_cw change, its time span [s]) from the last tracked pose to `pose_cw`, or None."""
+        if self._raw_feats is None or self.last_pose is None or self.last_t is None or self.last_state == TRACK_LOST:
+            return None
+        dt_s = self._frame_t - self.last_t
+        return (pose_cw @ inv_pose(self.last_pose), dt_s) if dt_s > 0.0 else None
 
     def _reunroll(self, pose_cw: np.ndarray) -> Features | None:
         """The frame's features unrolled at its own rotation rate (last pose -> `pose_cw`), or
         None when there is nothing to correct: the motion model's rate is a frame older, and
         under a fast turn its error in the unrolling feeds back into the next pose."""
-        if (self.cfg.rolling_shutter_readout_s <= 0.0 or self._raw_feats is None or self.last_pose is None
-                or self.last_t is None or self.last_state == TRACK_LOST):
+        motion = self._own_motion(pose_cw) if self.readout_s > 0.0 else None
+        return None if motion is None else self._unrolled(self._raw_feats, *motion)
+
+    def _update_readout(self, sol, point_ids: np.ndarray, feat_ids: np.ndarray) -> None:
+        """Adds this frame's readout estimate to the running one (information-weighted mean)."""
+        motion = self._own_motion(sol.pose_cw)
+        if motion is None:
+            return
+        rvec, _ = cv2.Rodrigues(motion[0][:3, :3])
+        raw = self._raw_feats
+        w = self.extract.inv_sigma2[np.minimum(raw.octave[feat_ids], len(self.extract.inv_sigma2) - 1)]
+        step = rolling_shutter.readout_step(self.map.pos[point_ids], raw.uv[feat_ids], raw.kp_uv[feat_ids, 1], w, sol.pose_cw,
+                                            rvec.ravel() / motion[1], self.camera, self.readout_s)
+        if step is None:
+            return
+        self._readout_info += step[1]
+        self._readout_sum += step[1] * step[0]
+        # a sensor cannot take longer to read out than the frame interval
+        self.readout_s = float(np.clip(self._readout_sum / self._readout_info, 0.0, min(motion[1], 0.199)))
+
+    def readout_estimate(self) -> tuple | None:
+        """(readout [s], its 1-sigma [s]) estimated so far, or None when not estimating."""
+        if not self.cfg.rolling_shutter_estimate or self._readout_info <= 0.0:
             return None
-        dt_s = self._frame_t - self.last_t
-        if not dt_s > 0.0:
-            return None
-        return self._unrolled(self._raw_feats, pose_cw @ inv_pose(self.last_pose), dt_s)
+        return self.readout_s, float(1.0 / np.sqrt(self._readout_info))
 
     def _local_ids(self) -> np.ndarray:
         ids = np.unique(np.concatenate([kf.point_ids for kf in self.keyframes[-self.cfg.local_keyframes:]]))
@@ -346,6 +380,8 @@ class Tracker:
             redo = self._match_and_refine(again, sol.pose_cw, ids)
             if redo is not None:
                 feats, (sol, vis, mi, fi) = again, redo
+        if self.cfg.rolling_shutter_estimate:
+            self._update_readout(sol, vis[mi][sol.inliers], fi[sol.inliers])
         # visibility statistics for culling (ORB-SLAM2's IncreaseVisible / IncreaseFound)
         self.map.visible[vis] += 1
         inl = sol.inliers
