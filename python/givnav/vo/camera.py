@@ -50,6 +50,10 @@ class Camera:
         out = cv2.undistortPoints(np.asarray(uv, np.float64).reshape(-1, 1, 2), self.matrix, np.array(self.dist), P=self.matrix)
         return out.reshape(-1, 2)
 
+    def project(self, pc: np.ndarray) -> np.ndarray:
+        """Camera-frame points (N,3) [m] -> ideal pinhole pixels (N,2)."""
+        return np.column_stack([self.fx * pc[:, 0] / pc[:, 2] + self.cx, self.fy * pc[:, 1] / pc[:, 2] + self.cy])
+
     def backproject(self, uv: np.ndarray, z_m: np.ndarray) -> np.ndarray:
         """Ideal pixels (N,2) with depth [m] -> camera-frame points (N,3) [m]."""
         x = (uv[:, 0] - self.cx) / self.fx * z_m

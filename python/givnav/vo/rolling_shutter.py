@@ -35,7 +35,7 @@ def unroll(uv: np.ndarray, dt_s: np.ndarray, camera: Camera, rate_rad_s: np.ndar
     x = camera.backproject(uv, np.ones(len(uv)))
     c, s = np.cos(th)[:, None], np.sin(th)[:, None]
     xr = x * c + np.cross(k, x) * s + np.outer(x @ k, k) * (1.0 - c)
-    return np.column_stack([camera.fx * xr[:, 0] / xr[:, 2] + camera.cx, camera.fy * xr[:, 1] / xr[:, 2] + camera.cy])
+    return camera.project(xr)
 
 
 def _projection_jacobian(pc: np.ndarray, camera: Camera) -> np.ndarray:
@@ -67,8 +67,7 @@ def readout_step(points_w: np.ndarray, uv_raw: np.ndarray, v_px: np.ndarray, wei
     if len(pc) < 8 or np.any(pc[:, 2] <= 0.0):
         return None
     d_uv = (at(readout_s + eps) - at(readout_s - eps)) / (2.0 * eps)
-    pred = np.column_stack([camera.fx * pc[:, 0] / pc[:, 2] + camera.cx, camera.fy * pc[:, 1] / pc[:, 2] + camera.cy])
-    r = at(readout_s) - pred
+    r = at(readout_s) - camera.project(pc)
     e2 = weights * np.einsum("ni,ni->n", r, r)
     w = weights * np.where(e2 <= chi2_huber, 1.0, np.sqrt(chi2_huber / np.maximum(e2, 1e-12)))
     a = np.concatenate([_projection_jacobian(pc, camera), -d_uv[:, :, None]], axis=2)  # (N,2,7)

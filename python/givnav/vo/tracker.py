@@ -78,7 +78,7 @@ class VoConfig:
     #: rolling-shutter readout time of the colour camera, top row to bottom [s]: features are
     #: carried to mid-frame by the motion model's rotation rate, then once more by the frame's
     #: own tracked rate (`vo.rolling_shutter`). 0: a global shutter (no compensation). A
-    #: property of the sensor, to be taken from its datasheet or a calibration; nothing here estimates it
+    #: property of the sensor: its datasheet, a calibration, or `rolling_shutter_estimate`
     rolling_shutter_readout_s: float = 0.0
     #: estimate the readout online from the tracked frames (`rolling_shutter.readout_step`),
     #: starting at `rolling_shutter_readout_s`; never beyond the frame interval
@@ -294,11 +294,20 @@ class Tracker:
             return feats
         return self._unrolled(feats, self.velocity, self.velocity_dt_s)
 
+    def _octave_weights(self, octave: np.ndarray) -> np.ndarray:
+        """Inverse pixel variances (1/sigma^2) of features detected at pyramid levels `octave`."""
+        return self.extract.inv_sigma2[np.minimum(octave, len(self.extract.inv_sigma2) - 1)]
+
+    @staticmethod
+    def _rate(motion: np.ndarray, dt_s: float) -> np.ndarray:
+        """Rotation rate [rad/s] (rotation vector per second, camera frame) of a T_cw change over `dt_s`."""
+        rvec, _ = cv2.Rodrigues(motion[:3, :3])
+        return rvec.ravel() / dt_s
+
     def _unrolled(self, feats: Features, motion: np.ndarray, dt_s: float) -> Features:
         """`feats` carried to mid-frame by the rotation rate of `motion` (T_cw change over `dt_s`)."""
-        rvec, _ = cv2.Rodrigues(motion[:3, :3])
         dt = rolling_shutter.row_time_offset_s(feats.kp_uv[:, 1], self.camera, self.readout_s)
-        return replace(feats, uv=rolling_shutter.unroll(feats.uv, dt, self.camera, rvec.ravel() / dt_s))
+        return replace(feats, uv=rolling_shutter.unroll(feats.uv, dt, self.camera, self._rate(motion, dt_s)))
 
     def _own_motion(self, pose_cw: np.ndarray):
         """(T_cw change, its time span [s]) from the last tracked pose to `pose_cw`, or None."""
@@ -319,16 +328,15 @@ class Tracker:
         motion = self._own_motion(sol.pose_cw)
         if motion is None:
             return
-        rvec, _ = cv2.Rodrigues(motion[0][:3, :3])
         raw = self._raw_feats
-        w = self.extract.inv_sigma2[np.minimum(raw.octave[feat_ids], len(self.extract.inv_sigma2) - 1)]
+        w = self._octave_weights(raw.octave[feat_ids])
         step = rolling_shutter.readout_step(self.map.pos[point_ids], raw.uv[feat_ids], raw.kp_uv[feat_ids, 1], w, sol.pose_cw,
-                                            rvec.ravel() / motion[1], self.camera, self.readout_s)
+                                            self._rate(*motion), self.camera, self.readout_s)
         if step is None:
             return
         self._readout_info += step[1]
         self._readout_sum += step[1] * step[0]
-        # a sensor cannot take longer to read out than the frame interval
+        # a sensor cannot take longer to read out than the frame interval (nor VoConfig allow 0.2 s)
         self.readout_s = float(np.clip(self._readout_sum / self._readout_info, 0.0, min(motion[1], 0.199)))
 
     def readout_estimate(self) -> tuple | None:
@@ -347,12 +355,12 @@ class Tracker:
         z = pc[:, 2]
         front = z > 0.1
         zs = np.where(front, z, 1.0)
-        uv = np.column_stack([self.camera.fx * pc[:, 0] / zs + self.camera.cx, self.camera.fy * pc[:, 1] / zs + self.camera.cy])
+        uv = self.camera.project(np.column_stack([pc[:, :2], zs]))
         inside = front & (uv[:, 0] >= 0) & (uv[:, 0] < self.camera.width) & (uv[:, 1] >= 0) & (uv[:, 1] < self.camera.height)
         return ids[inside], uv[inside]
 
     def _refine(self, pose_cw, point_ids, feats: Features, feat_ids):
-        w = self.extract.inv_sigma2[np.minimum(feats.octave[feat_ids], len(self.extract.inv_sigma2) - 1)]
+        w = self._octave_weights(feats.octave[feat_ids])
         sol = pnp.refine(self.map.pos[point_ids], feats.uv[feat_ids], self.camera.k, pose_cw, weights=w,
                          chi2_outlier=self.cfg.chi2_outlier, min_inliers=self.cfg.min_inliers)
         if not sol.ok or sol.n_inliers < self.cfg.min_inliers:
@@ -464,7 +472,7 @@ class Tracker:
         bf = self.camera.fx * self.cfg.ba_baseline_m
         stereo = np.isfinite(zf) & (zf <= self.cfg.ba_stereo_max_depth_m)
         ur = np.where(stereo, uv[:, 0] - bf / np.where(stereo, zf, 1.0), np.nan)
-        w = self.extract.inv_sigma2[np.minimum(feats.octave[fids], len(self.extract.inv_sigma2) - 1)]
+        w = self._octave_weights(feats.octave[fids])
         self.keyframes.append(Keyframe(kf_id, frame.index, frame.t, tr.pose_cw.copy(), ids, feats.desc[fids], ids,
                                        obs_uv=uv, obs_ur=ur, obs_w=w))
         self.frames_since_kf = 0
