@@ -1,6 +1,7 @@
-"""Rolling-shutter compensation of the VO (`VoConfig.rolling_shutter_readout_s`,
-`givnav vo --rolling-shutter-ms`) and its online readout estimate (`rolling_shutter_estimate`,
-`--rolling-shutter-ms auto`)."""
+"""Rolling-shutter compensation of the VO: each frame's rolling-shutter rotation estimated
+beside its pose (the default, `VoConfig.rolling_shutter_per_frame`), a given readout
+(`rolling_shutter_readout_s`, `givnav vo --rolling-shutter-ms MS`) and the online readout
+estimate (`rolling_shutter_estimate`, `--rolling-shutter-ms auto`)."""
 from __future__ import annotations
 
 import numpy as np
@@ -45,6 +46,46 @@ def test_readout_time_is_checked():
             VoConfig(rolling_shutter_readout_s=bad)
     with pytest.raises(ConfigError, match="rolling_shutter_estimate must be true or false"):
         VoConfig(rolling_shutter_estimate="yes")
+    with pytest.raises(ConfigError, match="rolling_shutter_per_frame must be true, false or unset"):
+        VoConfig(rolling_shutter_per_frame="yes")
+    with pytest.raises(ConfigError, match="choose one"):
+        VoConfig(rolling_shutter_per_frame=True, rolling_shutter_estimate=True)
+
+
+def test_per_frame_estimate_is_on_where_the_camera_allows_it(tmp_path):
+    """On by default for a registered RGB-D camera that may roll (TUM's Kinect); off for 7-Scenes
+    (depth not registered to the colour), for rendered frames (global shutter, also through the
+    camera.yaml `givnav simulate` writes) and wherever a readout or its estimate is asked for."""
+    from givnav.sim.render import XTION_QVGA
+    from givnav.vo.camera import SEVEN_SCENES, read_orbslam_yaml
+    from givnav.vo.tracker import Tracker
+
+    assert Tracker(TUM_FR1).per_frame
+    assert not Tracker(SEVEN_SCENES).per_frame and not Tracker(XTION_QVGA).per_frame
+    assert not Tracker(TUM_FR1, VoConfig(rolling_shutter_readout_s=0.02)).per_frame
+    assert not Tracker(TUM_FR1, VoConfig(rolling_shutter_estimate=True)).per_frame
+    assert not Tracker(TUM_FR1, VoConfig(rolling_shutter_per_frame=False)).per_frame
+    assert Tracker(SEVEN_SCENES, VoConfig(rolling_shutter_per_frame=True)).per_frame
+    from givnav.sim.render import RenderedSequence
+
+    RenderedSequence.write_camera(type("S", (), {"camera": XTION_QVGA})(), tmp_path)
+    assert read_orbslam_yaml(tmp_path / "camera.yaml").global_shutter
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("Camera.fx: 500\nCamera.fy: 500\nCamera.cx: 320\nCamera.cy: 240\nCamera.globalShutter: 2\n")
+    with pytest.raises(Exception, match="Camera.globalShutter must be 0 or 1, got 2"):
+        read_orbslam_yaml(bad)
+
+
+def test_frame_rotation_prior():
+    """A known readout: theta = readout x rate. Unknown: anywhere in one frame interval (mean T/2,
+    sigma T/sqrt(12) per rad/s). Either way half the rate's last change, and a quarter-pixel floor."""
+    rate = np.array([0.0, 1.2, 0.0])
+    m, s = rolling_shutter.frame_rotation_prior(rate, 0.0, 0.033, readout_s=0.02)
+    assert np.allclose(m, 0.02 * rate) and s == pytest.approx(rolling_shutter.FRAME_ROTATION_FLOOR_RAD)
+    m, s = rolling_shutter.frame_rotation_prior(rate, 0.4, 0.033)
+    assert np.allclose(m, 0.0165 * rate)
+    assert s == pytest.approx(np.sqrt((0.033 / np.sqrt(12) * 1.2) ** 2 + (0.033 * 0.2) ** 2 + 5e-4**2))
+    assert rolling_shutter.frame_rotation_prior(np.zeros(3), 0.0, 0.033)[1] == pytest.approx(5e-4)
 
 
 def test_readout_step_recovers_the_readout_of_a_turning_camera():
@@ -76,6 +117,66 @@ def test_readout_step_recovers_the_readout_of_a_turning_camera():
     assert ro == pytest.approx(0.02, abs=2e-4) and info > 0
     # too few points or points behind the camera: no step
     assert rolling_shutter.readout_step(pw[:5], seen[:5], v[:5], w[:5], pose, rate, cam, 0.0) is None
+
+
+def test_frame_rotation_recovers_a_turning_cameras_shear():
+    """The points of the readout test (20 ms at [0.4, -0.8, 0.3] rad/s), pose 1 mm / 0.05 deg
+    off: the frame's rolling-shutter rotation as three PnP parameters beside the pose, from a
+    zero prior 50 mrad wide, comes out at readout x rate to 0.1 mrad; a prior 1 urad wide
+    keeps it at the prior; too few points give None."""
+    rng = np.random.default_rng(5)
+    cam = TUM_FR1
+    n = 300
+    pc = np.column_stack([rng.uniform(-1.0, 1.0, n), rng.uniform(-0.7, 0.7, n), rng.uniform(1.0, 4.0, n)])
+    pose = np.eye(4)
+    pose[:3, :3] = _rot([0.1, -0.2, 0.05])
+    pose[:3, 3] = [0.2, -0.1, 0.3]
+    pw = (pc - pose[:3, 3]) @ pose[:3, :3]
+    rate = np.array([0.4, -0.8, 0.3])
+    v = _project(cam, pc)[:, 1]
+    for _ in range(5):
+        dt = rolling_shutter.row_time_offset_s(v, cam, 0.02)
+        seen = np.array([_project(cam, (_rot(rate * d) @ p)[None])[0] for p, d in zip(pc, dt)])
+        v = seen[:, 1]
+    nudged = np.eye(4)
+    nudged[:3, :3] = _rot([0.0, 0.0009, 0.0])
+    nudged[:3, 3] = [0.001, 0.0, 0.0]
+    theta, pose_est = rolling_shutter.frame_rotation(pw, seen, v, np.ones(n), nudged @ pose, cam, np.zeros(3), 0.05)
+    assert np.abs(theta - 0.02 * rate).max() < 1e-4, theta
+    assert np.abs(pose_est[:3, 3] - pose[:3, 3]).max() < 1e-4
+    held, _ = rolling_shutter.frame_rotation(pw, seen, v, np.ones(n), nudged @ pose, cam, np.zeros(3), 1e-6)
+    assert np.abs(held).max() < 1e-5
+    assert rolling_shutter.frame_rotation(pw[:5], seen[:5], v[:5], np.ones(5), pose, cam, np.zeros(3), 0.05) is None
+
+
+def test_fr1_rpy_by_default_estimates_each_frames_rolling_shutter(tmp_path, capsys):
+    """The default on fr1_rpy 0-199 (issue #25's target: <= 2.3 cm, below ORB-SLAM3's best 2.37
+    cm; global shutter 4.16 cm): each frame's rolling-shutter rotation estimated beside its pose,
+    no readout given and no truth read. Measured 1.80 cm, the rotations implying a 23.0 ms
+    readout at the tracked rates (the ATE of a given readout is lowest at 20-25 ms); written
+    per frame to the frames CSV."""
+    import re
+
+    from givnav.cli import main
+    from givnav.evaluation import evaluate
+    from givnav.io import read_tum
+
+    seq_dir = data_path("vo", "tum_fr1_rpy_000_199")
+    out = tmp_path / "pf.tum"
+    assert main(["vo", str(seq_dir), "--intrinsics", str(seq_dir / "TUM1.yaml"), "-o", str(out), "--quiet"]) == 0
+    m = re.search(r"rolling shutter estimated per frame: rotation RMS ([0-9.]+) mrad, a ([0-9.]+) ms readout", capsys.readouterr().err)
+    assert m and float(m.group(2)) == pytest.approx(23.0, abs=0.2) and 30.0 <= float(m.group(1)) <= 45.0, m
+    gt = read_tum(seq_dir / "groundtruth.txt")
+    ate = evaluate(read_tum(out), gt)["ate_rmse_m"] * 100
+    assert ate == pytest.approx(1.80, abs=0.02), ate  # the README's figure
+    rows = (tmp_path / "pf.tum.frames.csv").read_text().splitlines()
+    assert rows[0].endswith(",rs_theta_x_mrad,rs_theta_y_mrad,rs_theta_z_mrad")
+    assert sum(1 for r in rows[1:] if r.split(",")[-1] != "") >= 195
+    off = tmp_path / "off.tum"
+    assert main(["vo", str(seq_dir), "--intrinsics", str(seq_dir / "TUM1.yaml"), "--rolling-shutter-ms", "off",
+                 "-o", str(off), "--quiet"]) == 0
+    assert "rolling shutter" not in capsys.readouterr().err
+    assert evaluate(read_tum(off), gt)["ate_rmse_m"] * 100 == pytest.approx(4.16, abs=0.02)
 
 
 def test_fr1_rpy_with_the_readout_compensated(tmp_path):
@@ -126,5 +227,5 @@ def test_readout_option_refuses_what_it_cannot_read(capsys):
     with pytest.raises(SystemExit) as e:
         main(["vo", "seq", "--rolling-shutter-ms", "fast", "-o", "x.tum"])
     assert e.value.code == 2
-    assert "expected a readout time in ms or 'auto', got 'fast'" in capsys.readouterr().err
+    assert "expected a readout time in ms, 'auto', 'frame' or 'off', got 'fast'" in capsys.readouterr().err
 

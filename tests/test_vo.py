@@ -132,9 +132,11 @@ def test_sevenscenes_vo_accuracy_and_speed():
     tr = res.trajectory()
     a100 = ate(tr.between(-1, 99 / 30 + 1e-6), truth).rmse_m
     a300 = ate(tr, truth).rmse_m
-    # issue #5 targets; measured 0.73 cm and 2.25 cm (frame-to-frame ORB+RANSAC: 1.02 / 4.96)
-    assert a100 <= 0.010, a100
-    assert a300 <= 0.030, a300
+    # issue #25's no-regression targets (0.73 / 2.38 cm); measured 0.730 and 2.382 cm (frame-to-frame
+    # ORB+RANSAC: 1.02 / 4.96). The depth is not registered to the colour, so the tracker leaves the
+    # rolling shutter alone here (`VoConfig.rolling_shutter_per_frame`)
+    assert a100 <= 0.0074, a100
+    assert a300 <= 0.0240, a300
     # 29-40 frames/s on one core here including decoding (this VM wanders); only a floor
     assert len(res) / res.seconds > 10
 

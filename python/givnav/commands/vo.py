@@ -14,6 +14,8 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from givnav.io.tum import write_tum
 from givnav.progress import Progress
 from givnav.vo import STATE_NAMES, VoConfig, load_camera, open_sequence, run_vo
@@ -34,23 +36,39 @@ def configure(p):
     p.add_argument("--keyframes", help="also write the keyframe trajectory (TUM) here")
     p.add_argument("--local-ba", action="store_true",
                    help="windowed bundle adjustment after each keyframe (Rust, faer); off by default, see README")
-    p.add_argument("--rolling-shutter-ms", type=_readout_ms, default=0.0, metavar="MS|auto",
-                   help="colour camera's rolling-shutter readout time, top row to bottom [ms]: features are moved to "
-                        "mid-frame by the motion model's rotation rate, then by the frame's own tracked rate (default 0: "
-                        "global shutter; take it from the sensor's datasheet or a calibration). 'auto' estimates it while "
-                        "tracking, as a seventh PnP parameter, starting from 0, and reports it")
+    p.add_argument("--rolling-shutter-ms", type=_readout_ms, default=None, metavar="MS|auto|frame|off",
+                   help="colour camera's rolling shutter. Default: each frame's rolling-shutter rotation is estimated "
+                        "beside its pose (as 'frame'), unless the camera file says Camera.globalShutter: 1 or the depth "
+                        "is not registered to the colour (7-Scenes), where it is off. MS: the readout time, top row to "
+                        "bottom [ms], from the sensor's datasheet or a calibration: features are moved to mid-frame by "
+                        "the motion model's rate, then by the frame's own (0 = off). 'auto' estimates the readout while "
+                        "tracking, as a seventh PnP parameter, and reports it. 'off': a global shutter")
     p.add_argument("--time", choices=("sequence", "gps"), default="sequence",
                    help="clock of the written poses: the sequence's own (TUM: Unix seconds, as groundtruth.txt; default) or GPS seconds")
     p.add_argument("--quiet", action="store_true", help="no progress output")
 
 
 def _readout_ms(text: str):
-    if text.strip().lower() == "auto":
-        return "auto"
+    word = text.strip().lower()
+    if word in ("auto", "frame", "off"):
+        return word
     try:
         return float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a readout time in ms or 'auto', got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected a readout time in ms, 'auto', 'frame' or 'off', got {text!r}") from None
+
+
+def _shutter_config(choice) -> dict:
+    """VoConfig fields for a --rolling-shutter-ms value (None: the tracker's default)."""
+    if choice is None:
+        return {}
+    if choice == "auto":
+        return {"rolling_shutter_estimate": True, "rolling_shutter_per_frame": False}
+    if choice == "frame":
+        return {"rolling_shutter_per_frame": True}
+    if choice == "off":
+        return {"rolling_shutter_per_frame": False}
+    return {"rolling_shutter_readout_s": choice / 1000.0, "rolling_shutter_per_frame": False}
 
 
 def run(args) -> int:
@@ -60,9 +78,7 @@ def run(args) -> int:
     cam = load_camera(args.intrinsics) if args.intrinsics else default_camera(seq_dir, seq)
     print(f"vo: {len(seq)} frames, fx={cam.fx:g} fy={cam.fy:g} cx={cam.cx:g} cy={cam.cy:g}, depth {cam.depth_factor:g}/m",
           file=sys.stderr)
-    auto = args.rolling_shutter_ms == "auto"
-    vcfg = VoConfig(n_features=args.features, local_ba=args.local_ba, rolling_shutter_estimate=auto,
-                    rolling_shutter_readout_s=0.0 if auto else args.rolling_shutter_ms / 1000.0)
+    vcfg = VoConfig(n_features=args.features, local_ba=args.local_ba, **_shutter_config(args.rolling_shutter_ms))
     res = run_vo(seq, cam, vcfg, progress=Progress("vo", enabled=not args.quiet),
                  start=args.start, stop=args.stop)
     print(f"vo: {res.summary()}", file=sys.stderr)
@@ -73,12 +89,15 @@ def run(args) -> int:
     frames = out.with_suffix(out.suffix + ".frames.csv") if out.suffix != ".csv" else out.with_name(out.stem + ".frames.csv")
     with open(frames, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["index", "t", "t_gps", "state", "n_matches", "n_inliers", "keyframe", "note"])
+        w.writerow(["index", "t", "t_gps", "state", "n_matches", "n_inliers", "keyframe", "note",
+                    "rs_theta_x_mrad", "rs_theta_y_mrad", "rs_theta_z_mrad"])
         t_seq = seq.to_sequence_clock(res.t)
         for i in range(len(res)):
             idx = args.start + i
+            th = res.rs_theta[i] if res.rs_theta is not None else np.full(3, np.nan)
             w.writerow([idx, repr(float(t_seq[i])), repr(float(res.t[i])), STATE_NAMES[int(res.state[i])], int(res.n_matches[i]),
-                        int(res.n_inliers[i]), int(res.keyframe[i]), res.notes.get(idx, "")])
+                        int(res.n_inliers[i]), int(res.keyframe[i]), res.notes.get(idx, "")]
+                       + ["" if not np.isfinite(x) else f"{x * 1e3:.3f}" for x in th])
     if args.keyframes:
         write_tum(on_clock(res.trajectory(keyframes_only=True)), args.keyframes)
     print(f"wrote {out if len(traj) else '(no tracked frames)'} and {frames}", file=sys.stderr)

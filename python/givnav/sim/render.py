@@ -23,7 +23,8 @@ from givnav.vo.sequence import FrameError, RgbdFrame
 TEXEL_M = 0.005
 TILE_PX = 4096
 #: QVGA Xtion (half the VGA focal length)
-XTION_QVGA = Camera(285.17, 285.17, 159.5, 119.5, width=320, height=240, depth_factor=1000.0, depth_min_m=0.5, depth_max_m=4.0)
+XTION_QVGA = Camera(285.17, 285.17, 159.5, 119.5, width=320, height=240, depth_factor=1000.0, depth_min_m=0.5, depth_max_m=4.0,
+                    global_shutter=True)
 
 
 @dataclass(frozen=True)
@@ -216,4 +217,5 @@ class RenderedSequence:
             "%YAML:1.0\n"
             f"Camera.fx: {c.fx}\nCamera.fy: {c.fy}\nCamera.cx: {c.cx}\nCamera.cy: {c.cy}\n"
             "Camera.k1: 0.0\nCamera.k2: 0.0\nCamera.p1: 0.0\nCamera.p2: 0.0\n"
-            f"Camera.width: {c.width}\nCamera.height: {c.height}\nDepthMapFactor: {c.depth_factor}\n")
+            f"Camera.width: {c.width}\nCamera.height: {c.height}\nDepthMapFactor: {c.depth_factor}\n"
+            f"Camera.globalShutter: {int(c.global_shutter)}\n")

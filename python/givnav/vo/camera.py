@@ -30,6 +30,12 @@ class Camera:
     depth_factor: float = 1000.0
     depth_min_m: float = 0.3
     depth_max_m: float = 4.0
+    #: the depth image is registered to the colour image (the OpenNI driver's registration as
+    #: in TUM RGB-D, rendered frames); 7-Scenes' is not
+    depth_registered: bool = True
+    #: the colour camera is known to expose all its rows at once (rendered frames); False:
+    #: a rolling shutter is possible and the tracker estimates it (`VoConfig`)
+    global_shutter: bool = False
 
     @property
     def k(self) -> list:
@@ -67,7 +73,7 @@ class Camera:
 #: 7-Scenes (the dataset's camera-intrinsics.txt). Colour and depth are not registered; with the
 #: depth looked up at the colour pixel, these depth-camera intrinsics give the right metric scale
 #: (Sim(3) scale 0.999 on redkitchen) where fx=525 inflates the trajectory by 8%.
-SEVEN_SCENES = Camera(585.0, 585.0, 320.0, 240.0, depth_factor=1000.0, depth_min_m=0.3, depth_max_m=4.0)
+SEVEN_SCENES = Camera(585.0, 585.0, 320.0, 240.0, depth_factor=1000.0, depth_min_m=0.3, depth_max_m=4.0, depth_registered=False)
 #: TUM RGB-D freiburg1 (ORB-SLAM2 TUM1.yaml)
 TUM_FR1 = Camera(517.306408, 516.469215, 318.643040, 255.313989,
                  dist=(0.262383, -0.953104, -0.005358, 0.002628, 1.163314), depth_factor=5000.0)
@@ -78,12 +84,16 @@ _YAML_KEYS = {
     "Camera.fx": "fx", "Camera.fy": "fy", "Camera.cx": "cx", "Camera.cy": "cy",
     "Camera.k1": "k1", "Camera.k2": "k2", "Camera.p1": "p1", "Camera.p2": "p2", "Camera.k3": "k3",
     "Camera.width": "width", "Camera.height": "height", "DepthMapFactor": "depth_factor",
+    # givnav's own key (ORB-SLAM ignores it): 1 for a camera known to expose all rows at once
+    "Camera.globalShutter": "global_shutter",
 }
 
 
 def read_orbslam_yaml(path) -> Camera:
     """An ORB-SLAM2 settings file (OpenCV YAML). Needs Camera.fx/fy/cx/cy; distortion,
-    size and DepthMapFactor are optional (zero distortion, 640x480, 1000 per metre)."""
+    size, DepthMapFactor and givnav's Camera.globalShutter are optional (zero distortion,
+    640x480, 1000 per metre, a rolling shutter possible). The depth is taken as registered to
+    the colour, as ORB-SLAM2's RGB-D mode takes it."""
     from givnav.errors import Damaged, read_lines
 
     path = Path(path)
@@ -112,6 +122,8 @@ def read_orbslam_yaml(path) -> Camera:
     for key, lo, hi in (("width", 1, 100000), ("height", 1, 100000)):
         if key in vals and not lo <= vals[key] <= hi:
             raise format_error(path, None, f"Camera.{key} {vals[key]!r} is not an image size")
+    if vals.get("global_shutter", 0.0) not in (0.0, 1.0):
+        raise format_error(path, None, f"Camera.globalShutter must be 0 or 1, got {vals['global_shutter']:g}")
     factor = vals.get("depth_factor", 1000.0)
     if factor <= 0:
         raise format_error(path, None, f"DepthMapFactor must be positive, got {factor}")
@@ -119,6 +131,7 @@ def read_orbslam_yaml(path) -> Camera:
         vals["fx"], vals["fy"], vals["cx"], vals["cy"],
         width=int(vals.get("width", 640)), height=int(vals.get("height", 480)),
         dist=tuple(vals.get(k, 0.0) for k in ("k1", "k2", "p1", "p2", "k3")), depth_factor=factor,
+        global_shutter=vals.get("global_shutter", 0.0) == 1.0,
     )
 
 

@@ -36,6 +36,11 @@ class VoResult:
     cov: np.ndarray | None = None
     #: (readout [s], 1-sigma [s]) of the rolling shutter where the tracker estimated it
     readout: tuple | None = None
+    #: (F,3) each frame's rolling-shutter rotation [rad] (NaN where not estimated), and
+    #: (the readout [s] they imply at the tracked rotation rates, their RMS [rad]), where
+    #: the tracker estimated them per frame (`VoConfig.rolling_shutter_per_frame`)
+    rs_theta: np.ndarray | None = None
+    frame_rotation: tuple | None = None
 
     def position_cov(self) -> np.ndarray | None:
         """(F,3,3) covariance of the camera position in the VO frame [m^2]: a left
@@ -84,7 +89,9 @@ class VoResult:
                 f"{int(self.keyframe.sum())} keyframes, {self.n_map_points} map points, "
                 f"median inliers {med:.0f}, {fps:.1f} frames/s"
                 + (f"; rolling-shutter readout estimated {self.readout[0] * 1e3:.1f} +- {self.readout[1] * 1e3:.1f} ms"
-                   if self.readout else ""))
+                   if self.readout else "")
+                + (f"; rolling shutter estimated per frame: rotation RMS {self.frame_rotation[1] * 1e3:.1f} mrad, "
+                   f"a {self.frame_rotation[0] * 1e3:.1f} ms readout at the tracked rates" if self.frame_rotation else ""))
 
 
 def run_vo(sequence, camera: Camera, config: VoConfig | None = None, progress=silent,
@@ -141,4 +148,7 @@ def run_vo(sequence, camera: Camera, config: VoConfig | None = None, progress=si
         segment=np.array([r.segment for r in out], dtype=np.int64),
         cov=np.array([r.cov if r.cov is not None else np.full((6, 6), np.nan) for r in out]).reshape(n, 6, 6),
         readout=tracker.readout_estimate(),
+        rs_theta=(np.array([r.rs_theta if r.rs_theta is not None else np.full(3, np.nan) for r in out]).reshape(n, 3)
+                  if tracker.per_frame else None),
+        frame_rotation=tracker.frame_rotation_summary(),
     )

@@ -8,17 +8,31 @@ hand-held camera's translation moves pixels far less than its rotation).
 The readout time itself can be estimated from the frames (`readout_step`): a seventh parameter
 beside each frame's pose in the PnP, its per-frame information accumulated over the run by the
 tracker (an online self-calibration, as a temporal offset is estimated in visual-inertial
-odometry)."""
+odometry).
+
+Or, where neither the readout nor the rate is known well enough, each frame's rolling-shutter
+rotation theta = readout x rotation rate (the turn between the top and the bottom row) is
+estimated from the frame itself (`frame_rotation`): three parameters beside the pose in the
+PnP (a linearised rolling-shutter PnP, as Albl et al.'s R6P), with a prior from the physical
+bound that a sensor reads out within one frame interval (`frame_rotation_prior`). The motion
+model's rate is a frame old and under hand-held turns its error attenuates any readout
+estimated through it; theta needs no rate."""
 from __future__ import annotations
 
 import numpy as np
 
+from givnav.rotations import so3_exp
 from givnav.vo.camera import Camera
 
 
 def row_time_offset_s(v_px: np.ndarray, camera: Camera, readout_s: float) -> np.ndarray:
     """Exposure time of image row ``v_px`` (distorted pixels) relative to mid-frame [s]."""
-    return (np.asarray(v_px, float) - 0.5 * camera.height) / camera.height * readout_s
+    return row_fraction(v_px, camera) * readout_s
+
+
+def row_fraction(v_px: np.ndarray, camera: Camera) -> np.ndarray:
+    """Position of image row ``v_px`` in the readout, -1/2 (top) .. +1/2 (bottom)."""
+    return (np.asarray(v_px, float) - 0.5 * camera.height) / camera.height
 
 
 def unroll(uv: np.ndarray, dt_s: np.ndarray, camera: Camera, rate_rad_s: np.ndarray) -> np.ndarray:
@@ -81,3 +95,70 @@ def readout_step(points_w: np.ndarray, uv_raw: np.ndarray, v_px: np.ndarray, wei
         return None
     sigma2 = max(float(np.sum(w * np.einsum("ni,ni->n", r, r))) / max(2 * len(r) - 7, 1), 1e-6)
     return readout_s + float((h_inv @ g)[6]), 1.0 / (h_inv[6, 6] * sigma2)
+
+
+#: floor of the per-frame rotation prior [rad]: a quarter pixel at the edge of a VGA image
+#: (ORB's sub-pixel precision), so a still camera's theta stays at its prior
+FRAME_ROTATION_FLOOR_RAD = 5e-4
+
+
+def frame_rotation_prior(rate_rad_s: np.ndarray, rate_change_rad_s: float, frame_interval_s: float,
+                         readout_s: float = 0.0) -> tuple:
+    """(mean (3,), 1-sigma [rad]) of a frame's rolling-shutter rotation theta from the rotation
+    rate of the last frame interval. A known `readout_s` gives theta = readout x rate; otherwise
+    the readout lies anywhere in [0, frame interval] (mean T/2, sigma T/sqrt(12)). Either way
+    the rate itself is up to half its change over the last interval off at mid-frame."""
+    rate = np.asarray(rate_rad_s, float).reshape(3)
+    t = float(frame_interval_s)
+    if readout_s > 0.0:
+        mean, spread = readout_s * rate, 0.0
+        lag = readout_s * rate_change_rad_s / 2.0
+    else:
+        mean, spread = 0.5 * t * rate, t / np.sqrt(12.0) * float(np.linalg.norm(rate))
+        lag = t * rate_change_rad_s / 2.0
+    return mean, float(np.sqrt(spread**2 + lag**2 + FRAME_ROTATION_FLOOR_RAD**2))
+
+
+def frame_rotation(points_w: np.ndarray, uv_raw: np.ndarray, v_px: np.ndarray, weights: np.ndarray, pose_cw: np.ndarray,
+                   camera: Camera, prior_rad: np.ndarray, prior_sigma_rad: float, iterations: int = 3,
+                   chi2_huber: float = 5.991):
+    """This frame's rolling-shutter rotation theta [rad] (3,) (camera frame, bottom row against
+    top: x_c(row) = R(row_fraction * theta) x_c(mid-frame)), estimated with the pose as nine
+    PnP parameters by Gauss-Newton under a Gaussian prior, and the refined `pose_cw`; None when
+    not determined. `uv_raw` (N,2) are undistorted pixels as exposed, `v_px` their detected
+    rows, `weights` their inverse pixel variances, `pose_cw` the pose refined without theta."""
+    prior = np.asarray(prior_rad, float).reshape(3)
+    frac = row_fraction(v_px, camera)
+    theta, pose = prior.copy(), np.array(pose_cw, float)
+    eps = 1e-4
+    info_prior = np.eye(3) / prior_sigma_rad**2
+    for _ in range(iterations):
+        pc = points_w @ pose[:3, :3].T + pose[:3, 3]
+        if len(pc) < 12 or np.any(pc[:, 2] <= 0.0):
+            return None
+        d_uv = np.empty((len(pc), 2, 3))
+        for j in range(3):
+            e = np.zeros(3)
+            e[j] = eps
+            d_uv[:, :, j] = (unroll(uv_raw, frac, camera, theta + e) - unroll(uv_raw, frac, camera, theta - e)) / (2.0 * eps)
+        r = unroll(uv_raw, frac, camera, theta) - camera.project(pc)
+        e2 = weights * np.einsum("ni,ni->n", r, r)
+        w = weights * np.where(e2 <= chi2_huber, 1.0, np.sqrt(chi2_huber / np.maximum(e2, 1e-12)))
+        a = np.concatenate([_projection_jacobian(pc, camera), -d_uv], axis=2)  # (N,2,9)
+        h = np.einsum("n,nia,nib->ab", w, a, a)
+        g = np.einsum("n,nia,ni->a", w, a, r)
+        h[6:, 6:] += info_prior
+        g[6:] -= info_prior @ (theta - prior)
+        try:
+            step = np.linalg.solve(h, g)
+        except np.linalg.LinAlgError:
+            return None
+        if not np.isfinite(step).all():
+            return None
+        rot = so3_exp(step[3:6])
+        pose = pose.copy()
+        pose[:3, :3] = rot @ pose[:3, :3]
+        pose[:3, 3] = rot @ pose[:3, 3] + step[:3]
+        theta = theta + step[6:]
+    return theta, pose
+

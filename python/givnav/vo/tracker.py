@@ -83,6 +83,13 @@ class VoConfig:
     #: estimate the readout online from the tracked frames (`rolling_shutter.readout_step`),
     #: starting at `rolling_shutter_readout_s`; never beyond the frame interval
     rolling_shutter_estimate: bool = False
+    #: estimate each frame's rolling-shutter rotation from the frame itself, beside its pose
+    #: (`rolling_shutter.frame_rotation`; the prior: the readout given, else anywhere within
+    #: the frame interval). None (default): where the camera is not known to be global
+    #: shutter, its depth is registered to the colour (an unregistered depth's misfit is what
+    #: the three extra parameters would fit: 7-Scenes 0-99 0.73 -> 1.0 cm), and neither
+    #: `rolling_shutter_readout_s` nor `rolling_shutter_estimate` is set
+    rolling_shutter_per_frame: bool | None = None
 
     def __post_init__(self):
         from givnav.errors import ConfigError
@@ -92,6 +99,11 @@ class VoConfig:
             raise ConfigError(f"vo: rolling_shutter_readout_s must be in [0, 0.2) s, got {v!r}")
         if not isinstance(self.rolling_shutter_estimate, bool):
             raise ConfigError(f"vo: rolling_shutter_estimate must be true or false, got {self.rolling_shutter_estimate!r}")
+        if self.rolling_shutter_per_frame not in (None, True, False):
+            raise ConfigError(f"vo: rolling_shutter_per_frame must be true, false or unset, got {self.rolling_shutter_per_frame!r}")
+        if self.rolling_shutter_per_frame and self.rolling_shutter_estimate:
+            raise ConfigError("vo: rolling_shutter_per_frame and rolling_shutter_estimate are two ways to estimate the "
+                              "rolling shutter; choose one")
 
     @classmethod
     def from_dict(cls, d: dict) -> "VoConfig":
@@ -119,6 +131,8 @@ class FrameResult:
     #: 6x6 covariance of the camera pose in the VO world frame (left perturbation of T_wc,
     #: ordering [rho, phi]): the local map's own uncertainty plus this frame's PnP
     cov: np.ndarray | None = None
+    #: (3,) this frame's rolling-shutter rotation [rad] where it was estimated
+    rs_theta: np.ndarray | None = None
 
 
 @dataclass
@@ -170,6 +184,18 @@ class Tracker:
         self.readout_s = self.cfg.rolling_shutter_readout_s
         self._readout_info = 0.0
         self._readout_sum = 0.0
+        pf = self.cfg.rolling_shutter_per_frame
+        if pf is None:
+            pf = (camera.depth_registered and not camera.global_shutter and self.readout_s == 0.0
+                  and not self.cfg.rolling_shutter_estimate)
+        #: each frame's rolling-shutter rotation estimated (`rolling_shutter.frame_rotation`)
+        self.per_frame = bool(pf)
+        #: the last frame's rolling-shutter rotation [rad], the rate it went with [rad/s], and
+        #: sums of theta . rate and rate . rate (x, y axes: the readout they imply), |theta|^2 and 1
+        self._theta = np.zeros(3)
+        self._theta_rate: np.ndarray | None = None
+        self._theta_sums = np.zeros(4)
+        self._frame_theta: np.ndarray | None = None
         self.last_state = TRACK_LOST
         self.frames_since_kf = 0
         #: inliers of the first frame tracked after the newest keyframe: what "tracking well" means now
@@ -202,6 +228,7 @@ class Tracker:
         if feats is None:
             feats = self.extract(frame.gray)
         self._frame_t, self._raw_feats = frame.t, feats
+        self._frame_theta = None
         feats = self._unroll(feats)
         if not self.keyframes:
             return self._initialize(frame, feats)
@@ -230,7 +257,7 @@ class Tracker:
         self.last_state = state
         self.frames_since_kf += 1
         res = FrameResult(frame.index, frame.t, state, tr.pose_cw, tr.n_matches, len(tr.point_ids),
-                          cov=pose_covariance(tr, self.map_cov))
+                          cov=pose_covariance(tr, self.map_cov), rs_theta=self._frame_theta)
         if self._need_keyframe(len(tr.point_ids)):
             try:
                 self._insert_keyframe(frame, feats, tr)
@@ -289,7 +316,13 @@ class Tracker:
 
     def _unroll(self, feats: Features) -> Features:
         """The features as a global shutter would have seen them at mid-frame
-        (`rolling_shutter_readout_s`), by the motion model's rotation rate."""
+        (`rolling_shutter_readout_s`), by the motion model's rotation rate; estimating each
+        frame's rotation, by the last frame's."""
+        if self.per_frame:
+            if self.velocity is None:
+                return feats
+            frac = rolling_shutter.row_fraction(feats.kp_uv[:, 1], self.camera)
+            return replace(feats, uv=rolling_shutter.unroll(feats.uv, frac, self.camera, self._theta))
         if self.readout_s <= 0.0 or self.velocity is None or not self.velocity_dt_s > 0.0:
             return feats
         return self._unrolled(feats, self.velocity, self.velocity_dt_s)
@@ -322,6 +355,34 @@ class Tracker:
         under a fast turn its error in the unrolling feeds back into the next pose."""
         motion = self._own_motion(pose_cw) if self.readout_s > 0.0 else None
         return None if motion is None else self._unrolled(self._raw_feats, *motion)
+
+    def _per_frame_unrolled(self, sol, point_ids: np.ndarray, feat_ids: np.ndarray) -> Features | None:
+        """The frame's features unrolled by its own rolling-shutter rotation, estimated from
+        its inliers beside the pose, or None when there is no rate to put a prior on it."""
+        motion = self._own_motion(sol.pose_cw)
+        if motion is None:
+            return None
+        rate = self._rate(*motion)
+        change = 0.0 if self._theta_rate is None else float(np.linalg.norm(rate - self._theta_rate))
+        prior, sigma = rolling_shutter.frame_rotation_prior(rate, change, motion[1], self.readout_s)
+        raw = self._raw_feats
+        w = self._octave_weights(raw.octave[feat_ids])
+        found = rolling_shutter.frame_rotation(self.map.pos[point_ids], raw.uv[feat_ids], raw.kp_uv[feat_ids, 1], w,
+                                               sol.pose_cw, self.camera, prior, sigma)
+        if found is None:
+            return None
+        self._theta, self._theta_rate = found[0], rate
+        self._frame_theta = found[0].copy()
+        self._theta_sums += [found[0][:2] @ rate[:2], rate[:2] @ rate[:2], found[0] @ found[0], 1.0]
+        frac = rolling_shutter.row_fraction(raw.kp_uv[:, 1], self.camera)
+        return replace(raw, uv=rolling_shutter.unroll(raw.uv, frac, self.camera, self._theta))
+
+    def frame_rotation_summary(self) -> tuple | None:
+        """(readout [s] the per-frame rotations imply, their RMS [rad]) over the run, or None."""
+        st, sw, ss, n = self._theta_sums
+        if not self.per_frame or sw <= 0.0:
+            return None
+        return st / sw, float(np.sqrt(ss / n))
 
     def _update_readout(self, sol, point_ids: np.ndarray, feat_ids: np.ndarray) -> None:
         """Adds this frame's readout estimate to the running one (information-weighted mean)."""
@@ -383,7 +444,10 @@ class Tracker:
         if found is None:
             return None
         sol, vis, mi, fi = found
-        again = self._reunroll(sol.pose_cw)
+        if self.per_frame:
+            again = self._per_frame_unrolled(sol, vis[mi][sol.inliers], fi[sol.inliers])
+        else:
+            again = self._reunroll(sol.pose_cw)
         if again is not None:
             redo = self._match_and_refine(again, sol.pose_cw, ids)
             if redo is not None:
