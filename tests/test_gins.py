@@ -517,3 +517,83 @@ def test_bias_wander_needs_two_standstills():
     first = fixes.t < fixes.t[0] + 150.0  # only the static start
     m = imu.t < fixes.t[0] + 150.0
     assert bias_wander(ImuLog(imu.t[m], imu.dtheta[m], imu.dvel[m]), fixes.select(first)) is None
+
+
+def test_rtkx_imu_clock_offset_and_rate_estimated_from_the_fixes():
+    """Issue #24 item 4: the rtkx IMU clock drifts against GNSS time. Beyond the reader's
+    -0.125 s logging delay, the best offset per 69 s window of the log goes from about 0 to
+    -145 ms (a line: -331 ppm); with the clock's offset and rate estimated from the position
+    innovations (`estimate_time_offset=True`, no truth read: the fixes the run has), the antenna
+    RMS falls from 2.43 to 1.59 cm and the free-inertial drift without NHC over `--outages
+    60:15` from mean 8.81 / max 32.66 m to 3.68 / 10.05 m (median 3.84), inside the issue's
+    targets (GNSS_IMU with ZUPT: 8.49 / 24.19 m; aim <= 5 m). The old no-NHC bounds on this
+    schedule (median < 10, max < 25 m) are kept, tightened to the measured figures."""
+    from givnav.gins.outages import antenna_errors, run_with_outages
+
+    _, imu, fixes = _rtkx()
+    r = gins.run(imu, fixes, _rtkx_config(estimate_time_offset=True))
+    o = r.time_offset
+    assert o.applied == "offset, rate"
+    assert o.estimate_s == pytest.approx(0.0176, abs=0.001) and o.std_s < 0.003
+    assert o.rate_ppm == pytest.approx(-331.0, abs=5.0) and o.rate_std_ppm < 20.0
+    assert any("rate -331 +- 11 ppm" in n for n in r.notes)
+    _, d = antenna_errors(r.forward, fixes, (0.0, -0.05, 0.0))
+    assert r.accepted_fraction >= 0.98
+    assert np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2)) < 0.0165
+    rep = run_with_outages(imu, fixes, _rtkx_config(estimate_time_offset=True), schedule="60:15")
+    drift = np.array([x.drift_end_m for x in rep.outages])
+    assert len(drift) == 8
+    assert drift.mean() < 3.9 and np.median(drift) < 4.1 and drift.max() < 10.6, drift
+    # with NHC (the README's figures): chip's preset 1.38 / 3.54 m, the default BMI260 1.61 m
+    nhc = {p: run_with_outages(imu, fixes, _rtkx_config(nhc=True, estimate_time_offset=True).with_(imu=p), schedule="60:15").summary()
+           for p in ("icm45686", "bmi260")}
+    assert nhc["icm45686"]["drift_end_mean_m"] < 1.45 and nhc["icm45686"]["drift_end_max_m"] < 3.75, nhc
+    assert nhc["bmi260"]["drift_end_mean_m"] < 1.70, nhc
+
+
+def test_clock_auto_applies_only_what_the_log_determines():
+    """`estimate_time_offset="auto"` on a smooth simulated drive on the true clock: the search
+    finds -43 +- 26 ms and a rate +-500 ppm, neither beyond 3 sigma, so nothing is applied and
+    the run equals the one on the time tags as given; the note says what was found."""
+    from givnav.gins.config import TACTICAL
+    from givnav.sim.drive import DriveScenario, simulate_drive
+
+    d = simulate_drive(DriveScenario(duration_s=300.0), seed=3)
+    al = gins.Alignment(d.t[0], d.llh[0], d.v_ned[0], d.rpy[0], "given")
+    cfg = GinsConfig(imu=TACTICAL, lever_arm_m=d.scenario.lever_arm_m)
+    auto = gins.run(d.imu, d.fixes, cfg.with_(estimate_time_offset="auto"), alignment=al)
+    assert auto.time_offset.applied == "nothing"
+    assert abs(auto.time_offset.found[0]) < 3.0 * auto.time_offset.std_s
+    assert np.array_equal(auto.forward.llh, gins.run(d.imu, d.fixes, cfg, alignment=al).forward.llh)
+    assert "applied: nothing" in auto.notes[-1]
+
+
+def test_imu_clock_settings_are_checked_and_taken_everywhere(tmp_path):
+    """The clock (offset at the first sample, rate) moves the time tags the same way in a run,
+    a stream and a streamed KF-GINS run; a bad value is refused; a stream cannot estimate it."""
+    imu = ImuLog(np.array([10.0, 10.5, 11.0]), np.zeros((3, 3)), np.zeros((3, 3)))
+    moved = imu.retimed(0.02, -300e-6, 10.0)
+    assert np.allclose(moved.t, [10.02, 10.52 - 150e-6, 11.02 - 300e-6])
+    assert imu.retimed(0.02, 0.0, 10.0).t.tolist() == imu.shifted(0.02).t.tolist()
+    for bad in ("yes", 1, None):
+        with pytest.raises(givnav.ConfigError, match="estimate_time_offset: expected true, false or"):
+            GinsConfig(estimate_time_offset=bad)
+    with pytest.raises(givnav.ConfigError, match="imu_clock_rate_ppm"):
+        GinsConfig(imu_clock_rate_ppm=5e4).validate()
+    al = gins.Alignment(0.0, np.array([0.5, 0.1, 10.0]), np.zeros(3), np.zeros(3), "given")
+    with pytest.raises(givnav.ConfigError, match="a stream cannot estimate the IMU clock"):
+        gins.GinsStream(al, GinsConfig(estimate_time_offset=True))
+    from givnav.gins.kfgins_run import run_config, write_dataset
+    from givnav.sim.drive import DriveScenario, simulate_drive
+
+    d = simulate_drive(DriveScenario(duration_s=120.0), seed=4)
+    yaml_path = write_dataset(d, tmp_path)
+    clock = {"imu_time_offset_s": 0.03, "imu_clock_rate_ppm": -200.0}
+    streamed = run_config(yaml_path, output=tmp_path / "s.nav", overrides=clock)
+    # in memory ("auto" holds the log; on this smooth drive it applies nothing, see above)
+    in_memory = run_config(yaml_path, output=tmp_path / "m.nav", overrides={**clock, "estimate_time_offset": "auto"})
+    assert streamed.result is None and in_memory.result.time_offset.applied == "nothing"
+    run_config(yaml_path, output=tmp_path / "p.nav")
+    a, b, c = (np.loadtxt(tmp_path / n)[:, 2:4] for n in ("s.nav", "m.nav", "p.nav"))
+    assert np.abs(a - b).max() < 1e-8  # deg: the stream moves the time tags as the batch run does
+    assert np.abs(a - c).max() > 1e-6  # and they took effect (before, a stream ignored them)

@@ -60,6 +60,13 @@ class ImuLog:
         """The same samples with `offset_s` added to their time tags (an IMU-GNSS clock offset)."""
         return ImuLog(self.t + float(offset_s), self.dtheta, self.dvel, self.name)
 
+    def retimed(self, offset_s: float, rate: float, t_ref: float) -> "ImuLog":
+        """The same samples on another clock: t + offset + rate (t - t_ref) (an IMU clock that
+        is off by `offset_s` at `t_ref` and runs `rate` [s/s] fast against GNSS time)."""
+        if rate == 0.0:
+            return self.shifted(offset_s)
+        return ImuLog(self.t + float(offset_s) + float(rate) * (self.t - float(t_ref)), self.dtheta, self.dvel, self.name)
+
     def rotated(self, c_body_sensor: np.ndarray) -> "ImuLog":
         """Increments re-expressed in the body frame: x_b = C_bs x_s."""
         return ImuLog(self.t, self.dtheta @ c_body_sensor.T, self.dvel @ c_body_sensor.T, self.name)

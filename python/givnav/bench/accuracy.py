@@ -4,7 +4,8 @@ baseline (`givnav/bench/accuracy_baseline.json`, the previous release's) and the
 
 Cases (each skipped with its reason when its data are absent):
 
-* ``rtkx.*``: the real consumer drive (ICM-45686 MEMS + RTK, ../shared/data/gins/rtkx_drive0708)
+* ``rtkx.*``: the real consumer drive (ICM-45686 MEMS + RTK, ../shared/data/gins/rtkx_drive0708);
+  ``*.clock`` rows with the IMU clock's offset and rate estimated (`estimate_time_offset`)
   with and without NHC, with the default preset and with the chip's, causal / EKF / RTS-smoothed,
   GNSS outages `60:15` and the peer's `40:45:15`: mean and max horizontal drift at the outage
   ends against the withheld fixes; and the whole run's accepted share and antenna RMS.
@@ -97,6 +98,24 @@ def rtkx_rows(schedules=("60:15", "40:45:15")):
                     secs = time.perf_counter() - t0
                     yield Row(case, "drift_end_mean", s[f"drift_end_mean_m{tag}"], seconds=secs)
                     yield Row(case, "drift_end_max", s[f"drift_end_max_m{tag}"], seconds=secs)
+        # the IMU clock's offset and rate estimated from the fixes each run has (not the default)
+        clock = base.with_(estimate_time_offset=True)
+        t0 = time.perf_counter()
+        r = gins.run(imu, fixes, clock)
+        _, d = antenna_errors(r.forward, fixes, RTKX_LEVER)
+        secs = time.perf_counter() - t0
+        note = f"clock {r.time_offset.estimate_s * 1e3:+.1f} ms, {r.time_offset.rate_ppm:+.0f} ppm"
+        yield Row(f"rtkx.{preset}.full.clock", "accepted", float(r.accepted_fraction), "share", note=note, seconds=secs)
+        yield Row(f"rtkx.{preset}.full.clock", "antenna_rms_h", float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2))),
+                  note=note, seconds=secs)
+        for nhc in (True, False):
+            for sch in schedules:
+                t0 = time.perf_counter()
+                s = run_with_outages(imu, fixes, clock.with_(nhc=nhc), schedule=sch).summary()
+                case = f"rtkx.{preset}.{'nhc' if nhc else 'no_nhc'}.causal.{sch}.clock"
+                secs = time.perf_counter() - t0
+                yield Row(case, "drift_end_mean", s["drift_end_mean_m"], seconds=secs)
+                yield Row(case, "drift_end_max", s["drift_end_max_m"], seconds=secs)
 
 
 def comma2k19_rows():

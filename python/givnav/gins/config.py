@@ -194,10 +194,20 @@ class GinsConfig:
     #: replaces the preset's Gauss-Markov sigma where it is smaller (the datasheet's zero-rate
     #: offset is a turn-on spread, not an in-run wander)
     bias_from_standstills: bool = True
-    #: seconds added to the IMU time tags; with `estimate_time_offset` the search starts here
+    #: seconds added to the IMU time tags (at the log's first IMU sample); with
+    #: `estimate_time_offset` the search starts here
     imu_time_offset_s: float = 0.0
-    #: estimate the IMU-GNSS time offset by the position innovations it minimises
-    estimate_time_offset: bool = False
+    #: rate error of the IMU clock against GNSS time [ppm]: a sample at IMU time t is taken
+    #: at t + offset + rate (t - first IMU time) (a logger whose clock drifts)
+    imu_clock_rate_ppm: float = 0.0
+    #: the IMU clock against GNSS time (offset and rate) from the position innovations it
+    #: minimises (`engine.estimate_time_offset`): True estimates and applies the offset (and
+    #: the rate where significant); "auto" applies each only where the log determines it (a
+    #: bracketed minimum, beyond 3 sigma) and only on logs up to AUTO_CLOCK_MAX_SPAN_S (the
+    #: search runs the filter ~20 times); False (default) takes the time tags as given. Not
+    #: the default yet: on the rtkx drive it halves the outage drift, but it widens the gap
+    #: between the default and the chip's preset to 17 % (issue #24's bound: 10 %)
+    estimate_time_offset: bool | str = False
     time_offset_search_s: float = 0.3
     #: RTS smoothing (batch post-processing) in addition to the causal filter
     smooth: bool = False
@@ -217,6 +227,8 @@ class GinsConfig:
                 raise ConfigError(f"{name}: expected 3 numbers, got {v!r}")
         if not 0.0 <= self.cov_interval_s <= 1.0:
             raise ConfigError(f"cov_interval_s: expected 0..1 s, got {self.cov_interval_s}")
+        if not (np.isfinite(self.imu_clock_rate_ppm) and abs(self.imu_clock_rate_ppm) <= 1e4):
+            raise ConfigError(f"imu_clock_rate_ppm: expected a clock rate error within +-10000 ppm, got {self.imu_clock_rate_ppm}")
 
     @property
     def c_body_sensor(self) -> np.ndarray:
@@ -303,6 +315,10 @@ class GinsConfig:
                     raise ConfigError(f"{f.name}: expected {len(default)} numbers, got {v!r}") from None
                 if len(v) != len(default):
                     raise ConfigError(f"{f.name}: expected {len(default)} numbers, got {v!r}")
+            elif f.name == "estimate_time_offset":
+                if v not in (True, False, "auto") or not isinstance(v, (bool, np.bool_, str)):
+                    raise ConfigError(f"estimate_time_offset: expected true, false or \"auto\", got {v!r}")
+                v = v if isinstance(v, str) else bool(v)
             elif isinstance(default, bool):
                 if not isinstance(v, (bool, np.bool_)):
                     raise ConfigError(f"{f.name}: expected true or false, got {v!r}")

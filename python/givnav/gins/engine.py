@@ -24,12 +24,21 @@ UPD = {name: i for i, name in enumerate(_core.UPDATE_COLUMNS)}
 
 @dataclass
 class TimeOffset:
-    """The IMU-GNSS time offset: seconds added to the IMU time tags."""
+    """The IMU clock against GNSS time, as applied: `estimate_s` seconds added to the IMU
+    time tags at `t_ref` (the first IMU sample) and `rate_ppm` of their age after it."""
 
     estimate_s: float
     std_s: float
-    #: (offset s, cost) of the search, for a plot
+    #: (offset s, cost) of the constant-rate search, for a plot
     curve: np.ndarray
+    rate_ppm: float = 0.0
+    #: the rate's 1-sigma [ppm] from the windows' scatter (None: not determined)
+    rate_std_ppm: float | None = None
+    t_ref: float = 0.0
+    #: (offset s, rate ppm) the search found, before "auto" kept only what is significant
+    found: tuple = ()
+    #: what was applied: "offset", "rate", both or "nothing"
+    applied: str = ""
 
 
 @dataclass
@@ -110,8 +119,10 @@ class GinsResult:
         if self.config.adaptive:
             s += (f"; adaptive R ({self.config.adaptive_form}) adapted {c.get('adapted_pos', 0)}, floored {c.get('floored_pos', 0)}"
                   f", fell back to nominal {c.get('fallbacks_pos', 0)} of {len(pos)} position updates")
-        if self.time_offset is not None:
+        if self.time_offset is not None and self.time_offset.applied != "nothing":
             s += f"; IMU time offset {self.time_offset.estimate_s * 1e3:+.1f} +- {self.time_offset.std_s * 1e3:.1f} ms"
+            if self.time_offset.rate_ppm:
+                s += f", clock rate {self.time_offset.rate_ppm:+.0f} ppm"
         if self.smoothed is not None:
             s += "; RTS-smoothed"
         return s
@@ -180,8 +191,8 @@ def _prepare(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None, alignment:
     notes = imu.check()
     if cfg.use_velocity and cfg.velocity_consistency:
         gnss = gnss.with_consistent_velocity_std(notes)
-    if cfg.imu_time_offset_s:
-        imu = imu.shifted(cfg.imu_time_offset_s)
+    if cfg.imu_time_offset_s or cfg.imu_clock_rate_ppm:
+        imu = imu.retimed(cfg.imu_time_offset_s, cfg.imu_clock_rate_ppm * 1e-6, imu.t[0])
     body = imu.rotated(cfg.c_body_sensor) if np.any(cfg.mounting_rpy_deg) else imu
     yaw = None if cfg.yaw_deg is None else float(np.radians(cfg.yaw_deg))
     al = alignment or align(body, gnss, use_static_start=cfg.static_start, yaw_rad=yaw)
@@ -264,63 +275,145 @@ def run(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None = None, alignmen
     mounting rotation takes it to body FRD. ``velocity_updates`` (K,7) [t, vN, vE, vD, std N,
     E, D] are NED velocity observations from another sensor (VO displacements, fusion mode 2):
     taken with their own R, which the GNSS adaptive R (eq. 10) never mixes with the fixes'. ``smooth`` (default: the config's) adds the
-    RTS-smoothed solution; ``config.estimate_time_offset`` first finds the IMU time offset."""
+    RTS-smoothed solution; ``config.estimate_time_offset`` first finds the IMU clock's offset
+    and rate against GNSS time (`estimate_time_offset`; by default where the log determines them)."""
     cfg = config or GinsConfig()
     smooth = cfg.smooth if smooth is None else smooth
     offset = None
-    if cfg.estimate_time_offset:
+    wanted, why_not = clock_wanted(cfg, gnss)
+    if wanted:
         offset = estimate_time_offset(imu, gnss, cfg, alignment)
-        cfg = cfg.with_(imu_time_offset_s=offset.estimate_s)
+        cfg = cfg.with_(imu_time_offset_s=offset.estimate_s, imu_clock_rate_ppm=offset.rate_ppm)
     body, pos, vel, al, run_cfg, notes = _prepare(imu, gnss, cfg, alignment, velocity_updates)
     out = _core_run(body, pos, vel, al, run_cfg, output_stride, smooth)
     res = _result(out, al, run_cfg, notes)
     res.time_offset = offset
     if offset is not None:
-        res.notes.append(f"IMU-GNSS time offset estimated {offset.estimate_s * 1e3:+.1f} +- {offset.std_s * 1e3:.1f} ms "
-                         "(added to the IMU time tags; outputs are in GNSS time)")
+        rate = (f", rate {offset.found[1]:+.0f} +- {offset.rate_std_ppm:.0f} ppm" if offset.rate_std_ppm is not None
+                else ", rate not determined")
+        res.notes.append(f"IMU clock against GNSS time estimated from the position innovations: offset "
+                         f"{offset.found[0] * 1e3:+.1f} +- {offset.std_s * 1e3:.1f} ms at the first IMU sample{rate}; "
+                         f"applied: {offset.applied}" + ("" if offset.applied == "nothing" else
+                                                          " (IMU time tags moved; outputs are in GNSS time)"))
+    elif why_not:
+        res.notes.append(why_not)
     return res
+
+
+#: "auto" estimates the IMU clock only on logs whose fixes span at most this long [s]: the
+#: search runs the filter about 20 times over the whole log
+AUTO_CLOCK_MAX_SPAN_S = 3600.0
+#: windows of the log whose best offsets give the clock rate (their line's slope)
+CLOCK_WINDOWS = 8
+
+
+def clock_wanted(cfg: GinsConfig, gnss: GnssFixes) -> tuple:
+    """(estimate the IMU clock?, why not) for `cfg.estimate_time_offset` on these fixes."""
+    mode = cfg.estimate_time_offset
+    if mode is True:
+        return True, ""
+    if mode is False:
+        return False, ""
+    span = float(gnss.t[-1] - gnss.t[0]) if len(gnss.t) else 0.0
+    if span > AUTO_CLOCK_MAX_SPAN_S:
+        return False, (f"IMU clock not estimated: the fixes span {span / 3600:.1f} h, over the {AUTO_CLOCK_MAX_SPAN_S / 3600:g} h "
+                       "that estimate_time_offset = \"auto\" searches (true forces it)")
+    return True, ""
+
+
+def _window_minima(x: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """The minimum of each column of costs `j` (len(x), W) by a parabola through its lowest
+    three points; NaN where the minimum is at the grid's edge or the parabola opens down."""
+    out = np.full(j.shape[1], np.nan)
+    for w in range(j.shape[1]):
+        k = int(np.argmin(j[:, w]))
+        if 0 < k < len(x) - 1:
+            a, b, _ = np.polyfit(x[k - 1:k + 2] - x[k], j[k - 1:k + 2, w], 2)
+            if a > 0:
+                out[w] = x[k] - b / (2 * a)
+    return out
+
+
+def _line(t: np.ndarray, y: np.ndarray):
+    """(intercept, slope, slope sigma from the scatter) of y over t, or None below 4 points."""
+    ok = np.isfinite(y)
+    if ok.sum() < 4:
+        return None
+    a = np.column_stack([np.ones(ok.sum()), t[ok]])
+    coef, *_ = np.linalg.lstsq(a, y[ok], rcond=None)
+    r = y[ok] - a @ coef
+    cov = (r @ r) / (ok.sum() - 2) * np.linalg.inv(a.T @ a)
+    return float(coef[0]), float(coef[1]), float(np.sqrt(cov[1, 1]))
 
 
 def estimate_time_offset(imu: ImuLog, gnss: GnssFixes, config: GinsConfig, alignment: Alignment | None = None,
                          step_s: float = 0.02) -> TimeOffset:
-    """The IMU time offset that minimises the position innovations: the filter (plain EKF, no
-    gate, so that every fix counts) is run at offsets around `config.imu_time_offset_s`
-    across cores; the sum of the position NIS is about -2 log-likelihood, so the curvature
-    of a parabola through the minimum gives the estimate's std."""
+    """The IMU clock against GNSS time -- an offset and a rate -- that minimises the position
+    innovations: the filter (plain EKF, no gate, so that every fix counts) is run at offsets
+    around `config.imu_time_offset_s` across cores; the sum of the position NIS is about
+    -2 log-likelihood, so the curvature of a parabola through the minimum gives the offset's
+    std. The same runs give the best offset in each of CLOCK_WINDOWS windows of the log; a
+    line through them is the clock's rate (its sigma from their scatter), and where it is
+    significant the search is repeated on that rate. `config.estimate_time_offset` "auto"
+    applies each of offset and rate only where the log determines it (a bracketed minimum,
+    beyond 3 sigma); True always applies the offset."""
     base = config.with_(estimate_time_offset=False, adaptive=False, gate_chi2=0.0, nis_reset=0.0, smooth=False)
-    c0 = float(config.imu_time_offset_s)
+    c0, r0 = float(config.imu_time_offset_s), float(config.imu_clock_rate_ppm)
     half = float(config.time_offset_search_s)
+    t_ref = float(imu.t[0])
+    edges = np.linspace(gnss.t[0], gnss.t[-1], CLOCK_WINDOWS + 1)
+    mids = 0.5 * (edges[:-1] + edges[1:]) - t_ref
 
-    def costs(offsets):
-        jobs = [(imu, gnss, base.with_(imu_time_offset_s=float(o))) for o in offsets]
+    def costs(offsets, rate_ppm):
+        jobs = [(imu, gnss, base.with_(imu_time_offset_s=float(o), imu_clock_rate_ppm=float(rate_ppm))) for o in offsets]
         results = run_many(jobs, output_stride=1000, alignment=alignment)
-        out = []
-        for r in results:
+        total, per = [], np.zeros((len(offsets), CLOCK_WINDOWS))
+        for i, r in enumerate(results):
             p = r._updates("position")
-            nis = p[:, UPD["nis"]]
-            nis = nis[np.isfinite(nis)]
+            t, nis = p[:, UPD["t"]], p[:, UPD["nis"]]
+            ok = np.isfinite(nis)
             # the first fixes measure the start error, not the clock
-            out.append(float(np.sum(nis[min(30, nis.size // 4):])))
-        return np.array(out)
+            ok[: min(30, int(ok.sum()) // 4)] = False
+            total.append(float(np.sum(nis[ok])))
+            w = np.clip(np.searchsorted(edges, t[ok], side="right") - 1, 0, CLOCK_WINDOWS - 1)
+            np.add.at(per[i], w, nis[ok])
+        return np.array(total), per
+
+    def parabola(x, y):
+        """(minimum, its std) of a cost curve near its lowest point."""
+        order = np.argsort(x)
+        x, y = x[order], y[order]
+        k = int(np.argmin(y))
+        near = np.abs(x - x[k]) <= 2.5 * step_s
+        a, b, _ = np.polyfit(x[near] - x[k], y[near], 2) if near.sum() >= 3 else (0.0, 0.0, 0.0)
+        if a > 0:
+            return float(np.clip(x[k] - b / (2 * a), x[near].min(), x[near].max())), float(np.sqrt(2.0 / (2.0 * a)))
+        return float(x[k]), float(step_s)  # J = -2 log L: 1/sigma^2 = J'' / 2
 
     coarse = c0 + np.arange(-half, half + 1e-9, max(step_s * 2.5, 0.05))
-    j1 = costs(coarse)
+    j1, w1 = costs(coarse, r0)
     k = int(np.argmin(j1))
+    bracketed = 0 < k < len(coarse) - 1
     fine = coarse[k] + np.arange(-2.0, 2.0 + 1e-9, 1.0) * step_s
-    j2 = costs(fine)
-    x = np.concatenate([coarse, fine])
-    y = np.concatenate([j1, j2])
-    order = np.argsort(x)
-    x, y = x[order], y[order]
-    k = int(np.argmin(y))
-    near = np.abs(x - x[k]) <= 2.5 * step_s
-    a, b, _ = np.polyfit(x[near] - x[k], y[near], 2) if near.sum() >= 3 else (0.0, 0.0, 0.0)
-    if a > 0:
-        est = float(np.clip(x[k] - b / (2 * a), x[near].min(), x[near].max()))
-        std = float(np.sqrt(2.0 / (2.0 * a)))  # J = -2 log L: 1/sigma^2 = J'' / 2
-    else:
-        est, std = float(x[k]), float(step_s)
-    return TimeOffset(est, std, np.column_stack([x, y]))
+    j2, _ = costs(fine, r0)
+    est, std = parabola(np.concatenate([coarse, fine]), np.concatenate([j1, j2]))
+    curve = np.column_stack([np.concatenate([coarse, fine]), np.concatenate([j1, j2])])
+    curve = curve[np.argsort(curve[:, 0])]
+    line = _line(mids, _window_minima(coarse, w1)) if bracketed else None
+    rate, rate_std = r0, (line[2] * 1e6 if line is not None else None)
+    if line is not None and abs(line[1]) > 3.0 * line[2]:
+        # the offset drifts across the log: search again on that rate, about the line's start
+        again = line[0] + np.arange(-2.0, 2.0 + 1e-9, 1.0) * step_s
+        j3, w3 = costs(again, r0 + line[1] * 1e6)
+        refit = _line(mids, _window_minima(again, w3))
+        if refit is not None:
+            est, std = parabola(again, j3)
+            rate, rate_std = r0 + (line[1] + refit[1]) * 1e6, refit[2] * 1e6
+    found = (est, rate)
+    if config.estimate_time_offset == "auto" and not (bracketed and abs(est - c0) > 3.0 * std):
+        est = c0
+    applied = ", ".join(n for n, on in (("offset", est != c0), ("rate", rate != r0)) if on) or "nothing"
+    return TimeOffset(est, std, curve, rate_ppm=rate, rate_std_ppm=rate_std, t_ref=t_ref, found=found, applied=applied)
 
 
 def run_many(jobs, output_stride: int = 1, threads: int | None = None, alignment: Alignment | None = None) -> list:

@@ -104,6 +104,7 @@ def _run_streamed(cfg, gcfg, gnss, al, out: Path, notes: list, t0: float, chunk_
         stream.push_gnss_vel(vel)
     dmg = Damaged(cfg.imu_path)
     last_t = -np.inf
+    t_ref = None
     n = 0
     lo = cfg.start_sow - 1.5 / cfg.imu_rate_hz
     with atomic_open(out, "wb") as f:
@@ -122,6 +123,12 @@ def _run_streamed(cfg, gcfg, gnss, al, out: Path, notes: list, t0: float, chunk_
             rows = rows[(rows[:, 0] > lo) & (rows[:, 0] <= cfg.end_sow)]
             if not len(rows):
                 continue
+            if gcfg.imu_time_offset_s or gcfg.imu_clock_rate_ppm:
+                # the IMU clock as configured, from the first sample in the window (as the in-memory
+                # path's ImuLog.retimed after _windowed)
+                t_ref = float(rows[0, 0]) if t_ref is None else t_ref
+                rows = rows.copy()
+                rows[:, 0] += gcfg.imu_time_offset_s + gcfg.imu_clock_rate_ppm * 1e-6 * (rows[:, 0] - t_ref)
             nav = stream.push_imu(np.ascontiguousarray(rows))
             n += len(nav)
             if len(nav):

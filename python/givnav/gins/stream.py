@@ -40,7 +40,16 @@ class GinsStream:
     """
 
     def __init__(self, alignment: Alignment, config: GinsConfig | None = None, nominal_dt_s: float | None = None):
+        """A stream takes the IMU clock as given (`imu_time_offset_s`, `imu_clock_rate_ppm`):
+        estimating it needs the whole log, so `estimate_time_offset` = True is refused and
+        "auto" (the default) does nothing here."""
         self.config = config or GinsConfig()
+        if self.config.estimate_time_offset is True:
+            from givnav.errors import ConfigError
+
+            raise ConfigError("estimate_time_offset: a stream cannot estimate the IMU clock (it needs the whole log); "
+                              "give imu_time_offset_s / imu_clock_rate_ppm, or run givnav.gins.run")
+        self._t_ref: float | None = None
         self._c_bs = (rotations.euler_to_dcm(np.radians([self.config.mounting_rpy_deg]))[0]
                       if np.any(self.config.mounting_rpy_deg) else None)
         self.alignment = alignment
@@ -49,6 +58,11 @@ class GinsStream:
     def push_imu(self, imu: ImuLog) -> np.ndarray:
         """Processes IMU increments (sensor frame; the config's mounting takes them to body)
         and returns the navigation rows of the samples after the start time."""
+        c = self.config
+        if c.imu_time_offset_s or c.imu_clock_rate_ppm:
+            if self._t_ref is None:
+                self._t_ref = float(imu.t[0])
+            imu = imu.retimed(c.imu_time_offset_s, c.imu_clock_rate_ppm * 1e-6, self._t_ref)
         body = imu.rotated(self._c_bs) if self._c_bs is not None else imu
         return self._core.push_imu(body.as_array())
 
