@@ -86,6 +86,32 @@ def test_frame_rotation_prior():
     assert np.allclose(m, 0.0165 * rate)
     assert s == pytest.approx(np.sqrt((0.033 / np.sqrt(12) * 1.2) ** 2 + (0.033 * 0.2) ** 2 + 5e-4**2))
     assert rolling_shutter.frame_rotation_prior(np.zeros(3), 0.0, 0.033)[1] == pytest.approx(5e-4)
+    m, s = rolling_shutter.frame_rotation_prior(rate, 0.4, 0.033, learnt=(0.022, 0.001))
+    assert np.allclose(m, 0.022 * rate) and s == pytest.approx(np.sqrt(0.0012**2 + 0.0044**2 + 5e-4**2))
+
+
+def test_readout_fit_learns_a_rolling_shutter_and_a_global_one():
+    """Frames whose rotations are readout x rate plus a static offset and noise: the slope
+    comes out at the readout (20 ms) with the offset ignored; rotations unrelated to the rate
+    (a global shutter) give a readout near 0; too few frames give none; a negative slope is 0."""
+    rng = np.random.default_rng(7)
+    rates = rng.normal(0.0, 1.0, (200, 3))
+    fit, flat = rolling_shutter.ReadoutFit(), rolling_shutter.ReadoutFit()
+    for w in rates:
+        fit.add(w, 0.020 * w + np.array([-0.007, 0.003, 0.0]) + rng.normal(0.0, 0.005, 3))
+        flat.add(w, np.array([-0.007, 0.003, 0.0]) + rng.normal(0.0, 0.005, 3))
+    r, s = fit.estimate(0.033)
+    assert r == pytest.approx(0.020, abs=3 * s) and s < 0.0005
+    r0, s0 = flat.estimate(0.033)
+    assert r0 < 3 * s0
+    few = rolling_shutter.ReadoutFit()
+    for w in rates[:rolling_shutter.READOUT_FIT_MIN_FRAMES - 1]:
+        few.add(w, 0.02 * w)
+    assert few.estimate(0.033) is None
+    neg = rolling_shutter.ReadoutFit()
+    for w in rates:
+        neg.add(w, -0.01 * w)
+    assert neg.estimate(0.033)[0] == 0.0
 
 
 def test_readout_step_recovers_the_readout_of_a_turning_camera():
@@ -141,20 +167,22 @@ def test_frame_rotation_recovers_a_turning_cameras_shear():
     nudged = np.eye(4)
     nudged[:3, :3] = _rot([0.0, 0.0009, 0.0])
     nudged[:3, 3] = [0.001, 0.0, 0.0]
-    theta, pose_est = rolling_shutter.frame_rotation(pw, seen, v, np.ones(n), nudged @ pose, cam, np.zeros(3), 0.05)
+    theta, pose_est, alone = rolling_shutter.frame_rotation(pw, seen, v, np.ones(n), nudged @ pose, cam, np.zeros(3), 0.05)
     assert np.abs(theta - 0.02 * rate).max() < 1e-4, theta
     assert np.abs(pose_est[:3, 3] - pose[:3, 3]).max() < 1e-4
-    held, _ = rolling_shutter.frame_rotation(pw, seen, v, np.ones(n), nudged @ pose, cam, np.zeros(3), 1e-6)
+    held, _, alone = rolling_shutter.frame_rotation(pw, seen, v, np.ones(n), nudged @ pose, cam, np.zeros(3), 1e-6)
     assert np.abs(held).max() < 1e-5
+    # with the prior taken out again, the frame alone still says readout x rate
+    assert np.abs(alone - 0.02 * rate).max() < 2e-4, alone
     assert rolling_shutter.frame_rotation(pw[:5], seen[:5], v[:5], np.ones(5), pose, cam, np.zeros(3), 0.05) is None
 
 
 def test_fr1_rpy_by_default_estimates_each_frames_rolling_shutter(tmp_path, capsys):
     """The default on fr1_rpy 0-199 (issue #25's target: <= 2.3 cm, below ORB-SLAM3's best 2.37
     cm; global shutter 4.16 cm): each frame's rolling-shutter rotation estimated beside its pose,
-    no readout given and no truth read. Measured 1.80 cm, the rotations implying a 23.0 ms
-    readout at the tracked rates (the ATE of a given readout is lowest at 20-25 ms); written
-    per frame to the frames CSV."""
+    under a readout learnt from the frames; no readout given and no truth read. Measured 1.53
+    cm, readout 22.1 +- 0.7 ms (the ATE of a given readout is lowest at 20-25 ms); the
+    rotations are written per frame to the frames CSV."""
     import re
 
     from givnav.cli import main
@@ -164,11 +192,13 @@ def test_fr1_rpy_by_default_estimates_each_frames_rolling_shutter(tmp_path, caps
     seq_dir = data_path("vo", "tum_fr1_rpy_000_199")
     out = tmp_path / "pf.tum"
     assert main(["vo", str(seq_dir), "--intrinsics", str(seq_dir / "TUM1.yaml"), "-o", str(out), "--quiet"]) == 0
-    m = re.search(r"rolling shutter estimated per frame: rotation RMS ([0-9.]+) mrad, a ([0-9.]+) ms readout", capsys.readouterr().err)
-    assert m and float(m.group(2)) == pytest.approx(23.0, abs=0.2) and 30.0 <= float(m.group(1)) <= 45.0, m
+    m = re.search(r"rolling shutter estimated per frame: readout ([0-9.]+) \+- ([0-9.]+) ms learnt from the frames, "
+                  r"rotation RMS ([0-9.]+) mrad", capsys.readouterr().err)
+    assert m and float(m.group(1)) == pytest.approx(22.1, abs=0.2) and float(m.group(2)) < 1.0, m
+    assert 20.0 <= float(m.group(3)) <= 35.0, m
     gt = read_tum(seq_dir / "groundtruth.txt")
     ate = evaluate(read_tum(out), gt)["ate_rmse_m"] * 100
-    assert ate == pytest.approx(1.80, abs=0.02), ate  # the README's figure
+    assert ate == pytest.approx(1.53, abs=0.02), ate  # the README's figure
     rows = (tmp_path / "pf.tum.frames.csv").read_text().splitlines()
     assert rows[0].endswith(",rs_theta_x_mrad,rs_theta_y_mrad,rs_theta_z_mrad")
     assert sum(1 for r in rows[1:] if r.split(",")[-1] != "") >= 195
@@ -177,6 +207,12 @@ def test_fr1_rpy_by_default_estimates_each_frames_rolling_shutter(tmp_path, caps
                  "-o", str(off), "--quiet"]) == 0
     assert "rolling shutter" not in capsys.readouterr().err
     assert evaluate(read_tum(off), gt)["ate_rmse_m"] * 100 == pytest.approx(4.16, abs=0.02)
+    # the README's segments (each tracked on its own, the readout learnt afresh)
+    for (a, b), want in {(0, 100): 1.45, (50, 150): 1.50, (100, 200): 1.10}.items():
+        seg = tmp_path / f"seg{a}.tum"
+        assert main(["vo", str(seq_dir), "--intrinsics", str(seq_dir / "TUM1.yaml"), "--start", str(a), "--stop", str(b),
+                     "-o", str(seg), "--quiet"]) == 0
+        assert evaluate(read_tum(seg), gt)["ate_rmse_m"] * 100 == pytest.approx(want, abs=0.02), (a, b)
 
 
 def test_fr1_rpy_with_the_readout_compensated(tmp_path):
@@ -229,3 +265,27 @@ def test_readout_option_refuses_what_it_cannot_read(capsys):
     assert e.value.code == 2
     assert "expected a readout time in ms, 'auto', 'frame' or 'off', got 'fast'" in capsys.readouterr().err
 
+
+
+def test_per_frame_estimate_on_a_global_shutter_learns_no_readout():
+    """Rendered frames (a global shutter) with the per-frame estimate forced on: the readout
+    learnt from their rotations stays near 0 (measured 9.8 +- 4.5 ms over 150 frames of the open
+    walk, seed 2), so the rotations stay small and the ATE is no worse than with the estimate
+    off (measured 3.07 against 3.33 cm). Before the readout was learnt (the frame-interval
+    bound alone) the same frames went to 12.8 against 11.2 cm over 300 frames."""
+    from givnav.evaluation.ate import ate
+    from givnav.sim import scenario as sc
+    from givnav.trajectory import Frame, Trajectory
+    from givnav.vo import run_vo
+
+    sim = sc.build(sc.SCENARIOS["open"](), seed=2)
+    truth = sim.camera.truth()
+    out = {}
+    for pf in (False, True):
+        res = run_vo(sim.camera, sim.camera.camera, VoConfig(n_features=400, rolling_shutter_per_frame=pf), stop=150)
+        tr = res.trajectory()
+        m = np.isin(truth.t, tr.t)
+        out[pf] = (ate(tr, Trajectory(truth.t[m], truth.pos[m], Frame.local("ground"))).rmse_m, res.frame_rotation)
+    readout, sigma, _ = out[True][1]
+    assert readout < 0.015 and readout < 3.0 * sigma, out
+    assert out[True][0] <= 1.0 * out[False][0], out

@@ -36,9 +36,9 @@ class VoResult:
     cov: np.ndarray | None = None
     #: (readout [s], 1-sigma [s]) of the rolling shutter where the tracker estimated it
     readout: tuple | None = None
-    #: (F,3) each frame's rolling-shutter rotation [rad] (NaN where not estimated), and
-    #: (the readout [s] they imply at the tracked rotation rates, their RMS [rad]), where
-    #: the tracker estimated them per frame (`VoConfig.rolling_shutter_per_frame`)
+    #: (F,3) each frame's rolling-shutter rotation [rad] (NaN where not estimated), and (the
+    #: readout learnt from them [s], its 1-sigma [s], their RMS [rad]), where the tracker
+    #: estimated them per frame (`VoConfig.rolling_shutter_per_frame`)
     rs_theta: np.ndarray | None = None
     frame_rotation: tuple | None = None
 
@@ -90,8 +90,9 @@ class VoResult:
                 f"median inliers {med:.0f}, {fps:.1f} frames/s"
                 + (f"; rolling-shutter readout estimated {self.readout[0] * 1e3:.1f} +- {self.readout[1] * 1e3:.1f} ms"
                    if self.readout else "")
-                + (f"; rolling shutter estimated per frame: rotation RMS {self.frame_rotation[1] * 1e3:.1f} mrad, "
-                   f"a {self.frame_rotation[0] * 1e3:.1f} ms readout at the tracked rates" if self.frame_rotation else ""))
+                + (f"; rolling shutter estimated per frame: readout {self.frame_rotation[0] * 1e3:.1f} +- "
+                   f"{self.frame_rotation[1] * 1e3:.1f} ms learnt from the frames, rotation RMS "
+                   f"{self.frame_rotation[2] * 1e3:.1f} mrad" if self.frame_rotation else ""))
 
 
 def run_vo(sequence, camera: Camera, config: VoConfig | None = None, progress=silent,

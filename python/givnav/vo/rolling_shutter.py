@@ -13,10 +13,13 @@ odometry).
 Or, where neither the readout nor the rate is known well enough, each frame's rolling-shutter
 rotation theta = readout x rotation rate (the turn between the top and the bottom row) is
 estimated from the frame itself (`frame_rotation`): three parameters beside the pose in the
-PnP (a linearised rolling-shutter PnP, as Albl et al.'s R6P), with a prior from the physical
-bound that a sensor reads out within one frame interval (`frame_rotation_prior`). The motion
-model's rate is a frame old and under hand-held turns its error attenuates any readout
-estimated through it; theta needs no rate."""
+PnP (a linearised rolling-shutter PnP, as Albl et al.'s R6P) under a prior theta ~ readout x
+rate (`frame_rotation_prior`). The readout in that prior is learnt from the frames themselves
+(`ReadoutFit`: the slope of each frame's data-only theta against its rotation rate), and until
+enough frames have been seen it is only bounded: a sensor reads out within one frame
+interval. A global-shutter camera so learns a readout near 0 and its theta stays at ~0; the
+motion model's rate is a frame old, which is why theta is estimated per frame rather than
+taken as readout x rate."""
 from __future__ import annotations
 
 import numpy as np
@@ -103,16 +106,20 @@ FRAME_ROTATION_FLOOR_RAD = 5e-4
 
 
 def frame_rotation_prior(rate_rad_s: np.ndarray, rate_change_rad_s: float, frame_interval_s: float,
-                         readout_s: float = 0.0) -> tuple:
+                         readout_s: float = 0.0, learnt: tuple | None = None) -> tuple:
     """(mean (3,), 1-sigma [rad]) of a frame's rolling-shutter rotation theta from the rotation
-    rate of the last frame interval. A known `readout_s` gives theta = readout x rate; otherwise
-    the readout lies anywhere in [0, frame interval] (mean T/2, sigma T/sqrt(12)). Either way
-    the rate itself is up to half its change over the last interval off at mid-frame."""
+    rate of the last frame interval. A known `readout_s` gives theta = readout x rate; a
+    `learnt` (readout [s], its sigma [s]) (`ReadoutFit`) the same with that sigma; otherwise the
+    readout lies anywhere in [0, frame interval] (mean T/2, sigma T/sqrt(12)). Each way the rate
+    itself is up to half its change over the last interval off at mid-frame."""
     rate = np.asarray(rate_rad_s, float).reshape(3)
     t = float(frame_interval_s)
     if readout_s > 0.0:
         mean, spread = readout_s * rate, 0.0
         lag = readout_s * rate_change_rad_s / 2.0
+    elif learnt is not None:
+        mean, spread = learnt[0] * rate, learnt[1] * float(np.linalg.norm(rate))
+        lag = learnt[0] * rate_change_rad_s / 2.0
     else:
         mean, spread = 0.5 * t * rate, t / np.sqrt(12.0) * float(np.linalg.norm(rate))
         lag = t * rate_change_rad_s / 2.0
@@ -124,8 +131,9 @@ def frame_rotation(points_w: np.ndarray, uv_raw: np.ndarray, v_px: np.ndarray, w
                    chi2_huber: float = 5.991):
     """This frame's rolling-shutter rotation theta [rad] (3,) (camera frame, bottom row against
     top: x_c(row) = R(row_fraction * theta) x_c(mid-frame)), estimated with the pose as nine
-    PnP parameters by Gauss-Newton under a Gaussian prior, and the refined `pose_cw`; None when
-    not determined. `uv_raw` (N,2) are undistorted pixels as exposed, `v_px` their detected
+    PnP parameters by Gauss-Newton under a Gaussian prior, the refined `pose_cw`, and what the
+    frame alone says of theta (the prior taken out again, for `ReadoutFit`; None if singular);
+    or None when not determined. `uv_raw` (N,2) are undistorted pixels as exposed, `v_px` their detected
     rows, `weights` their inverse pixel variances, `pose_cw` the pose refined without theta."""
     prior = np.asarray(prior_rad, float).reshape(3)
     frac = row_fraction(v_px, camera)
@@ -147,6 +155,7 @@ def frame_rotation(points_w: np.ndarray, uv_raw: np.ndarray, v_px: np.ndarray, w
         a = np.concatenate([_projection_jacobian(pc, camera), -d_uv], axis=2)  # (N,2,9)
         h = np.einsum("n,nia,nib->ab", w, a, a)
         g = np.einsum("n,nia,ni->a", w, a, r)
+        h_data = h.copy()
         h[6:, 6:] += info_prior
         g[6:] -= info_prior @ (theta - prior)
         try:
@@ -160,5 +169,49 @@ def frame_rotation(points_w: np.ndarray, uv_raw: np.ndarray, v_px: np.ndarray, w
         pose[:3, :3] = rot @ pose[:3, :3]
         pose[:3, 3] = rot @ pose[:3, 3] + step[:3]
         theta = theta + step[6:]
-    return theta, pose
+    # the frame's own information on theta (the pose marginalised): the posterior less the prior
+    try:
+        info = h_data[6:, 6:] - h_data[6:, :6] @ np.linalg.solve(h_data[:6, :6], h_data[:6, 6:])
+        alone = np.linalg.solve(info, (info + info_prior) @ theta - info_prior @ prior)
+    except np.linalg.LinAlgError:
+        alone = None
+    return theta, pose, alone
+
+
+#: frames a `ReadoutFit` needs before its readout replaces the frame-interval bound
+READOUT_FIT_MIN_FRAMES = 20
+
+
+class ReadoutFit:
+    """The readout learnt from the frames: each frame's data-only rolling-shutter rotation
+    against its rotation rate, theta_i = readout x rate_i + c + e on the x and y axes (z, the
+    optical axis, is weakly seen), one slope and a static offset c per axis (a camera-model
+    misfit that theta would otherwise read as a readout); its sigma from the scatter."""
+
+    def __init__(self):
+        self.n = 0
+        self._s = np.zeros((5, 2))  # sums of rate, rate^2, theta, theta*rate, theta^2 per axis
+
+    def add(self, rate_rad_s: np.ndarray, theta_rad: np.ndarray) -> None:
+        w, t = np.asarray(rate_rad_s, float)[:2], np.asarray(theta_rad, float)[:2]
+        if not (np.isfinite(w).all() and np.isfinite(t).all()):
+            return
+        self.n += 1
+        self._s += np.array([w, w * w, t, t * w, t * t])
+
+    def estimate(self, max_readout_s: float) -> tuple | None:
+        """(readout [s] in [0, max_readout_s], its 1-sigma [s]), or None before
+        READOUT_FIT_MIN_FRAMES frames or without rotation to see it by."""
+        if self.n < READOUT_FIT_MIN_FRAMES:
+            return None
+        n = self.n
+        sw, sww, st, stw, stt = self._s
+        sxx = float(np.sum(sww - sw * sw / n))
+        if not sxx > 0.0:
+            return None
+        sxy = float(np.sum(stw - sw * st / n))
+        slope = sxy / sxx
+        resid = max(float(np.sum(stt - st * st / n)) - slope * sxy, 0.0)
+        sigma = float(np.sqrt(resid / max(2 * n - 3, 1) / sxx))
+        return float(np.clip(slope, 0.0, max_readout_s)), sigma
 

@@ -84,8 +84,8 @@ class VoConfig:
     #: starting at `rolling_shutter_readout_s`; never beyond the frame interval
     rolling_shutter_estimate: bool = False
     #: estimate each frame's rolling-shutter rotation from the frame itself, beside its pose
-    #: (`rolling_shutter.frame_rotation`; the prior: the readout given, else anywhere within
-    #: the frame interval). None (default): where the camera is not known to be global
+    #: (`rolling_shutter.frame_rotation`; the prior: the readout given, else one learnt from
+    #: the frames, `ReadoutFit`). None (default): where the camera is not known to be global
     #: shutter, its depth is registered to the colour (an unregistered depth's misfit is what
     #: the three extra parameters would fit: 7-Scenes 0-99 0.73 -> 1.0 cm), and neither
     #: `rolling_shutter_readout_s` nor `rolling_shutter_estimate` is set
@@ -190,11 +190,13 @@ class Tracker:
                   and not self.cfg.rolling_shutter_estimate)
         #: each frame's rolling-shutter rotation estimated (`rolling_shutter.frame_rotation`)
         self.per_frame = bool(pf)
-        #: the last frame's rolling-shutter rotation [rad], the rate it went with [rad/s], and
-        #: sums of theta . rate and rate . rate (x, y axes: the readout they imply), |theta|^2 and 1
+        #: the last frame's rolling-shutter rotation [rad] and the rate it went with [rad/s],
+        #: the readout learnt from the frames so far, and the sum of |theta|^2 over the frames
         self._theta = np.zeros(3)
         self._theta_rate: np.ndarray | None = None
-        self._theta_sums = np.zeros(4)
+        self._readout_fit = rolling_shutter.ReadoutFit()
+        self._theta_ss = 0.0
+        self._theta_n = 0
         self._frame_theta: np.ndarray | None = None
         self.last_state = TRACK_LOST
         self.frames_since_kf = 0
@@ -364,7 +366,8 @@ class Tracker:
             return None
         rate = self._rate(*motion)
         change = 0.0 if self._theta_rate is None else float(np.linalg.norm(rate - self._theta_rate))
-        prior, sigma = rolling_shutter.frame_rotation_prior(rate, change, motion[1], self.readout_s)
+        learnt = self._readout_fit.estimate(motion[1])
+        prior, sigma = rolling_shutter.frame_rotation_prior(rate, change, motion[1], self.readout_s, learnt)
         raw = self._raw_feats
         w = self._octave_weights(raw.octave[feat_ids])
         found = rolling_shutter.frame_rotation(self.map.pos[point_ids], raw.uv[feat_ids], raw.kp_uv[feat_ids, 1], w,
@@ -373,16 +376,20 @@ class Tracker:
             return None
         self._theta, self._theta_rate = found[0], rate
         self._frame_theta = found[0].copy()
-        self._theta_sums += [found[0][:2] @ rate[:2], rate[:2] @ rate[:2], found[0] @ found[0], 1.0]
+        if found[2] is not None:
+            self._readout_fit.add(rate, found[2])
+        self._theta_ss += float(found[0] @ found[0])
+        self._theta_n += 1
         frac = rolling_shutter.row_fraction(raw.kp_uv[:, 1], self.camera)
         return replace(raw, uv=rolling_shutter.unroll(raw.uv, frac, self.camera, self._theta))
 
     def frame_rotation_summary(self) -> tuple | None:
-        """(readout [s] the per-frame rotations imply, their RMS [rad]) over the run, or None."""
-        st, sw, ss, n = self._theta_sums
-        if not self.per_frame or sw <= 0.0:
+        """(readout learnt from the frames [s], its 1-sigma [s], the rotations' RMS [rad]) over
+        the run, or None when not estimating per frame or before enough frames."""
+        learnt = self._readout_fit.estimate(0.2) if self.per_frame else None
+        if learnt is None:
             return None
-        return st / sw, float(np.sqrt(ss / n))
+        return learnt[0], learnt[1], float(np.sqrt(self._theta_ss / max(self._theta_n, 1)))
 
     def _update_readout(self, sol, point_ids: np.ndarray, feat_ids: np.ndarray) -> None:
         """Adds this frame's readout estimate to the running one (information-weighted mean)."""
