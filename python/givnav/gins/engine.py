@@ -373,7 +373,8 @@ def estimate_time_offset(imu: ImuLog, gnss: GnssFixes, config: GinsConfig, align
             t, nis = p[:, UPD["t"]], p[:, UPD["nis"]]
             ok = np.isfinite(nis)
             # the first fixes measure the start error, not the clock
-            ok[: min(30, int(ok.sum()) // 4)] = False
+            first = np.flatnonzero(ok)
+            ok[first[: min(30, first.size // 4)]] = False
             total.append(float(np.sum(nis[ok])))
             w = np.clip(np.searchsorted(edges, t[ok], side="right") - 1, 0, CLOCK_WINDOWS - 1)
             np.add.at(per[i], w, nis[ok])
