@@ -321,10 +321,7 @@ class Tracker:
         (`rolling_shutter_readout_s`), by the motion model's rotation rate; estimating each
         frame's rotation, by the last frame's."""
         if self.per_frame:
-            if self.velocity is None:
-                return feats
-            frac = rolling_shutter.row_fraction(feats.kp_uv[:, 1], self.camera)
-            return replace(feats, uv=rolling_shutter.unroll(feats.uv, frac, self.camera, self._theta))
+            return feats if self.velocity is None else self._turned_back(feats, self._theta)
         if self.readout_s <= 0.0 or self.velocity is None or not self.velocity_dt_s > 0.0:
             return feats
         return self._unrolled(feats, self.velocity, self.velocity_dt_s)
@@ -380,8 +377,12 @@ class Tracker:
             self._readout_fit.add(rate, found[2])
         self._theta_ss += float(found[0] @ found[0])
         self._theta_n += 1
-        frac = rolling_shutter.row_fraction(raw.kp_uv[:, 1], self.camera)
-        return replace(raw, uv=rolling_shutter.unroll(raw.uv, frac, self.camera, self._theta))
+        return self._turned_back(raw, self._theta)
+
+    def _turned_back(self, feats: Features, theta_rad: np.ndarray) -> Features:
+        """`feats` carried to mid-frame by a rolling-shutter rotation `theta_rad` (top to bottom row)."""
+        frac = rolling_shutter.row_fraction(feats.kp_uv[:, 1], self.camera)
+        return replace(feats, uv=rolling_shutter.unroll(feats.uv, frac, self.camera, theta_rad))
 
     def frame_rotation_summary(self) -> tuple | None:
         """(readout learnt from the frames [s], its 1-sigma [s], the rotations' RMS [rad]) over
