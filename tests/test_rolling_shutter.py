@@ -175,6 +175,16 @@ def test_frame_rotation_recovers_a_turning_cameras_shear():
     # with the prior taken out again, the frame alone still says readout x rate
     assert np.abs(alone - 0.02 * rate).max() < 2e-4, alone
     assert rolling_shutter.frame_rotation(pw[:5], seen[:5], v[:5], np.ones(5), pose, cam, np.zeros(3), 0.05) is None
+    # the Rust solver refuses what it cannot use, with an error and not a crash
+    from givnav import DataError, _core
+
+    frac = rolling_shutter.row_fraction(v, cam)
+    with pytest.raises(DataError, match="row fractions"):
+        _core.rs_frame_rotation(pw, seen, frac[:10], np.ones(n), cam.k, pose, [0.0, 0.0, 0.0], 0.05)
+    with pytest.raises(DataError, match="sigma > 0"):
+        _core.rs_frame_rotation(pw, seen, frac, np.ones(n), cam.k, pose, [0.0, 0.0, 0.0], 0.0)
+    with pytest.raises(DataError, match="finite"):
+        _core.rs_frame_rotation(pw, seen, frac, np.full(n, np.nan), cam.k, pose, [0.0, 0.0, 0.0], 0.05)
 
 
 def test_fr1_rpy_by_default_estimates_each_frames_rolling_shutter(tmp_path, capsys):

@@ -385,6 +385,22 @@ def pnp_refine(
     min_inliers: int = 6,
     step_tolerance: float = 1e-5,
 ) -> PnpOutput: ...
+def rs_frame_rotation(
+    points: _F64,
+    pixels: _F64,
+    frac: _F64,
+    weights: _F64,
+    k: list[float],
+    pose: _F64,
+    prior: tuple[float, float, float] | list[float],
+    prior_sigma: float,
+    iterations: int = 3,
+    chi2_huber: float = 5.991,
+) -> Optional[tuple[_F64, _F64, Optional[_F64]]]:
+    """A frame's rolling-shutter rotation theta [rad] and T_cw refined beside it (nine-parameter
+    Gauss-Newton PnP under the prior N(prior, prior_sigma^2)), and what the frame alone says of
+    theta (or None); None when not determined."""
+    ...
 def pnp_refine_batch(
     points: _F64,
     pixels: _F64,

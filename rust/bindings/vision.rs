@@ -1,9 +1,11 @@
-//! Bindings of `vision::pnp`: Gauss-Newton PnP on SE(3) (paper eq. 1-6), one frame or many.
+//! Bindings of `vision`: Gauss-Newton PnP on SE(3) (paper eq. 1-6), one frame or many; a frame's
+//! rolling-shutter rotation beside its pose; guided matching; windowed bundle adjustment.
 
 use super::convert::{flat, guarded, rows, to_2d, to_py, DataError};
 use crate::vision::ba::{self, BaConfig, Observation};
 use crate::vision::matching;
 use crate::vision::pnp::{self, Intrinsics, PnpConfig, PnpStatus};
+use crate::vision::rolling_shutter;
 use crate::vision::se3::Pose;
 use nalgebra::{Matrix3, Vector3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
@@ -268,7 +270,48 @@ fn bundle_adjust<'py>(
     })
 }
 
+/// A frame's rolling-shutter rotation theta (3,) [rad] and T_cw (4,4) refined beside it, and
+/// what the frame alone says of theta (or None); None when not determined.
+type FrameRotationOut<'py> = Option<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>, Option<Bound<'py, PyArray1<f64>>>)>;
+
+#[pyfunction]
+#[pyo3(signature = (points, pixels, frac, weights, k, pose, prior, prior_sigma, iterations=3, chi2_huber=5.991))]
+#[allow(clippy::too_many_arguments)]
+fn rs_frame_rotation<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'py, f64>,
+    pixels: PyReadonlyArray2<'py, f64>,
+    frac: PyReadonlyArray1<'py, f64>,
+    weights: PyReadonlyArray1<'py, f64>,
+    k: Vec<f64>,
+    pose: PyReadonlyArray2<'py, f64>,
+    prior: [f64; 3],
+    prior_sigma: f64,
+    iterations: usize,
+    chi2_huber: f64,
+) -> PyResult<FrameRotationOut<'py>> {
+    let pts = rows("points", &points, 3)?;
+    let uv = rows("pixels", &pixels, 2)?;
+    let fr = frac.as_slice().map_err(|_| DataError::new_err("frac: array must be contiguous"))?;
+    let w = weights.as_slice().map_err(|_| DataError::new_err("weights: array must be contiguous"))?;
+    if !fr.iter().chain(w.iter()).all(|v| v.is_finite()) {
+        return Err(DataError::new_err("frac, weights: expected finite values"));
+    }
+    let kk = Intrinsics::from_slice(&k).map_err(to_py)?;
+    let init = pose_from_4x4("pose", pose.as_slice().map_err(|_| DataError::new_err("pose: array must be C-contiguous"))?)?;
+    let prior = Vector3::from(prior);
+    let out = guarded(py, "rs_frame_rotation", || {
+        rolling_shutter::frame_rotation(&kk, pts, uv, fr, w, &init, &prior, prior_sigma, iterations, chi2_huber)
+    })?;
+    Ok(out.map(|r| {
+        let mut m = Vec::with_capacity(16);
+        pose_to_4x4(&r.pose, &mut m);
+        (PyArray1::from_slice(py, r.theta.as_slice()), to_2d(py, m, 4), r.theta_alone.map(|a| PyArray1::from_slice(py, a.as_slice())))
+    }))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(rs_frame_rotation, m)?)?;
     m.add_class::<BaOutput>()?;
     m.add_function(wrap_pyfunction!(bundle_adjust, m)?)?;
     m.add_function(wrap_pyfunction!(match_projected, m)?)?;

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from givnav.rotations import so3_exp
+from givnav import _core
 from givnav.vo.camera import Camera
 
 
@@ -134,48 +134,15 @@ def frame_rotation(points_w: np.ndarray, uv_raw: np.ndarray, v_px: np.ndarray, w
     PnP parameters by Gauss-Newton under a Gaussian prior, the refined `pose_cw`, and what the
     frame alone says of theta (the prior taken out again, for `ReadoutFit`; None if singular);
     or None when not determined. `uv_raw` (N,2) are undistorted pixels as exposed, `v_px` their detected
-    rows, `weights` their inverse pixel variances, `pose_cw` the pose refined without theta."""
-    prior = np.asarray(prior_rad, float).reshape(3)
-    frac = row_fraction(v_px, camera)
-    theta, pose = prior.copy(), np.array(pose_cw, float)
-    eps = 1e-4
-    info_prior = np.eye(3) / prior_sigma_rad**2
-    for _ in range(iterations):
-        pc = points_w @ pose[:3, :3].T + pose[:3, 3]
-        if len(pc) < 12 or np.any(pc[:, 2] <= 0.0):
-            return None
-        d_uv = np.empty((len(pc), 2, 3))
-        for j in range(3):
-            e = np.zeros(3)
-            e[j] = eps
-            d_uv[:, :, j] = (unroll(uv_raw, frac, camera, theta + e) - unroll(uv_raw, frac, camera, theta - e)) / (2.0 * eps)
-        r = unroll(uv_raw, frac, camera, theta) - camera.project(pc)
-        e2 = weights * np.einsum("ni,ni->n", r, r)
-        w = weights * np.where(e2 <= chi2_huber, 1.0, np.sqrt(chi2_huber / np.maximum(e2, 1e-12)))
-        a = np.concatenate([_projection_jacobian(pc, camera), -d_uv], axis=2)  # (N,2,9)
-        h = np.einsum("n,nia,nib->ab", w, a, a)
-        g = np.einsum("n,nia,ni->a", w, a, r)
-        h_data = h.copy()
-        h[6:, 6:] += info_prior
-        g[6:] -= info_prior @ (theta - prior)
-        try:
-            step = np.linalg.solve(h, g)
-        except np.linalg.LinAlgError:
-            return None
-        if not np.isfinite(step).all():
-            return None
-        rot = so3_exp(step[3:6])
-        pose = pose.copy()
-        pose[:3, :3] = rot @ pose[:3, :3]
-        pose[:3, 3] = rot @ pose[:3, 3] + step[:3]
-        theta = theta + step[6:]
-    # the frame's own information on theta (the pose marginalised): the posterior less the prior
-    try:
-        info = h_data[6:, 6:] - h_data[6:, :6] @ np.linalg.solve(h_data[:6, :6], h_data[:6, 6:])
-        alone = np.linalg.solve(info, (info + info_prior) @ theta - info_prior @ prior)
-    except np.linalg.LinAlgError:
-        alone = None
-    return theta, pose, alone
+    rows, `weights` their inverse pixel variances, `pose_cw` the pose refined without theta.
+    The Gauss-Newton solve runs in Rust (`_core.rs_frame_rotation`, rust/vision/rolling_shutter.rs)."""
+    if len(points_w) < 12:
+        return None
+    found = _core.rs_frame_rotation(np.ascontiguousarray(points_w, float), np.ascontiguousarray(uv_raw, float),
+                                    np.ascontiguousarray(row_fraction(v_px, camera)), np.ascontiguousarray(weights, float),
+                                    camera.k, np.ascontiguousarray(pose_cw, float), [float(x) for x in np.asarray(prior_rad).reshape(3)],
+                                    float(prior_sigma_rad), iterations, chi2_huber)
+    return None if found is None else (np.asarray(found[0]), np.asarray(found[1]), found[2])
 
 
 #: frames a `ReadoutFit` needs before its readout replaces the frame-interval bound
