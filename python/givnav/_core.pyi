@@ -48,6 +48,7 @@ __all__ = [
     'match_projected',
     'pnp_refine',
     'pnp_refine_batch',
+    'rs_frame_rotation',
     'PNP_STATUS',
     'VisualCoreConfig',
     'VisualOutput',
