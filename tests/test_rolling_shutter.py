@@ -114,10 +114,10 @@ def test_readout_fit_learns_a_rolling_shutter_and_a_global_one():
     assert neg.estimate(0.033)[0] == 0.0
 
 
-def test_readout_step_recovers_the_readout_of_a_turning_camera():
-    """Points exposed row by row with a 20 ms readout by a camera turning at 1 rad/s, the pose
-    known to 1 mm / 0.05 deg: the readout as a seventh PnP parameter, started at 0, reaches
-    20 ms in three Gauss-Newton steps with the pose marginalised out."""
+def _turning_scene():
+    """300 points seen row by row with a 20 ms readout by a camera turning at [0.4, -0.8, 0.3]
+    rad/s: (camera, world points, true T_cw, rate, pixels as exposed, their rows, the pose
+    nudged 1 mm / 0.05 deg off)."""
     rng = np.random.default_rng(5)
     cam = TUM_FR1
     n = 300
@@ -127,17 +127,24 @@ def test_readout_step_recovers_the_readout_of_a_turning_camera():
     pose[:3, 3] = [0.2, -0.1, 0.3]
     pw = (pc - pose[:3, 3]) @ pose[:3, :3]  # world points whose camera coordinates are pc
     rate = np.array([0.4, -0.8, 0.3])
-    mid = _project(cam, pc)
-    v = mid[:, 1].copy()
+    v = _project(cam, pc)[:, 1].copy()
     for _ in range(5):  # the row a point is exposed in depends on where the turn puts it
         dt = rolling_shutter.row_time_offset_s(v, cam, 0.02)
         seen = np.array([_project(cam, (_rot(rate * d) @ p)[None])[0] for p, d in zip(pc, dt)])
         v = seen[:, 1]
-    w = np.ones(n)
     nudged = np.eye(4)
     nudged[:3, :3] = _rot([0.0, 0.0009, 0.0])
     nudged[:3, 3] = [0.001, 0.0, 0.0]
-    ro, pose_est = 0.0, nudged @ pose
+    return cam, pw, pose, rate, seen, v, nudged @ pose
+
+
+def test_readout_step_recovers_the_readout_of_a_turning_camera():
+    """Points exposed row by row with a 20 ms readout by a camera turning at 1 rad/s, the pose
+    known to 1 mm / 0.05 deg: the readout as a seventh PnP parameter, started at 0, reaches
+    20 ms in three Gauss-Newton steps with the pose marginalised out."""
+    cam, pw, pose, rate, seen, v, nudged = _turning_scene()
+    w = np.ones(len(pw))
+    ro, pose_est = 0.0, nudged
     for _ in range(3):
         ro, info = rolling_shutter.readout_step(pw, seen, v, w, pose_est, rate, cam, ro)
     assert ro == pytest.approx(0.02, abs=2e-4) and info > 0
@@ -150,27 +157,12 @@ def test_frame_rotation_recovers_a_turning_cameras_shear():
     off: the frame's rolling-shutter rotation as three PnP parameters beside the pose, from a
     zero prior 50 mrad wide, comes out at readout x rate to 0.1 mrad; a prior 1 urad wide
     keeps it at the prior; too few points give None."""
-    rng = np.random.default_rng(5)
-    cam = TUM_FR1
-    n = 300
-    pc = np.column_stack([rng.uniform(-1.0, 1.0, n), rng.uniform(-0.7, 0.7, n), rng.uniform(1.0, 4.0, n)])
-    pose = np.eye(4)
-    pose[:3, :3] = _rot([0.1, -0.2, 0.05])
-    pose[:3, 3] = [0.2, -0.1, 0.3]
-    pw = (pc - pose[:3, 3]) @ pose[:3, :3]
-    rate = np.array([0.4, -0.8, 0.3])
-    v = _project(cam, pc)[:, 1]
-    for _ in range(5):
-        dt = rolling_shutter.row_time_offset_s(v, cam, 0.02)
-        seen = np.array([_project(cam, (_rot(rate * d) @ p)[None])[0] for p, d in zip(pc, dt)])
-        v = seen[:, 1]
-    nudged = np.eye(4)
-    nudged[:3, :3] = _rot([0.0, 0.0009, 0.0])
-    nudged[:3, 3] = [0.001, 0.0, 0.0]
-    theta, pose_est, alone = rolling_shutter.frame_rotation(pw, seen, v, np.ones(n), nudged @ pose, cam, np.zeros(3), 0.05)
+    cam, pw, pose, rate, seen, v, nudged = _turning_scene()
+    n = len(pw)
+    theta, pose_est, alone = rolling_shutter.frame_rotation(pw, seen, v, np.ones(n), nudged, cam, np.zeros(3), 0.05)
     assert np.abs(theta - 0.02 * rate).max() < 1e-4, theta
     assert np.abs(pose_est[:3, 3] - pose[:3, 3]).max() < 1e-4
-    held, _, alone = rolling_shutter.frame_rotation(pw, seen, v, np.ones(n), nudged @ pose, cam, np.zeros(3), 1e-6)
+    held, _, alone = rolling_shutter.frame_rotation(pw, seen, v, np.ones(n), nudged, cam, np.zeros(3), 1e-6)
     assert np.abs(held).max() < 1e-5
     # with the prior taken out again, the frame alone still says readout x rate
     assert np.abs(alone - 0.02 * rate).max() < 2e-4, alone
