@@ -138,6 +138,54 @@ def test_visual_akf_on_simulated_walks_and_bad_input():
         VisualFusionConfig.from_dict({"q": 1})
 
 
+def test_heading_states_and_mean_pinning_take_effect_or_are_refused():
+    """The VO's heading and scale errors as states of the visual AKF (`align_heading`, off by
+    default) and the start prior about the segment mean (`align_pins_mean`): each changes the
+    result when asked for, the heading states help a VO whose heading drifts, and their
+    parameters are refused where they would be ignored."""
+    from givnav import gins
+    from givnav.evaluation import evaluate
+    from givnav.gins import GinsConfig
+    from givnav.pipeline import stages
+    from givnav.pipeline.config import FusionSection
+    from givnav.sim.vo import VoErrorModel, simulate_vo
+    from givnav.sim.walk import WalkScenario, simulate_walk
+
+    d = simulate_walk(WalkScenario("field", 52.5, 34.0, laps=1.0), seed=3)
+    gi = gins.run(d.imu, d.fixes, GinsConfig(fading_b=0.97)).trajectory(at=d.spp.t)
+    # the VO-level simulator's VO carries a yaw-rate bias its covariance does not model
+    vo = simulate_vo(d.truth.to_enu(tuple(d.truth.pos[0])), VoErrorModel.xtion_open(), seed=3)
+    out, notes = {}, {}
+    for name, cfg in (("default", VisualFusionConfig()), ("heading", VisualFusionConfig(align_heading=True)),
+                      ("pins_mean", VisualFusionConfig(align_pins_mean=True))):
+        res: dict = {}
+        note: list = []
+        stages.run_fusion(FusionSection(filter=cfg, smoothed=True), gi, d.spp, vo, note, res)
+        out[name] = {k: evaluate(res[k], d.truth)["rmse_m"]["h"] for k in ("fused", "fused_smoothed")}
+        notes[name] = note
+        if name == "default":
+            extra = res["vo"].extra
+    # the alignment says where it pins the VO and how well it knows the yaw
+    assert {"align_pin_e", "align_pin_n", "align_yaw_std"} <= set(extra)
+    assert 0.0 < float(extra["align_yaw_std"][0]) < np.radians(10.0)
+    # measured: smoothed 3.22 m with the heading states against 3.79 m without (causal 3.85 / 3.80)
+    assert out["heading"]["fused_smoothed"] < 0.9 * out["default"]["fused_smoothed"], out
+    assert out["heading"]["fused"] < 1.05 * out["default"]["fused"], out
+    assert out["pins_mean"]["fused"] != out["default"]["fused"], out
+    assert any("heading walk 0 mrad" in n for n in notes["heading"]), notes["heading"]
+    # the heading walk chosen by likelihood is reported
+    res, note = {}, []
+    stages.run_fusion(FusionSection(filter=VisualFusionConfig(align_heading=True, yaw_walk_rad_per_sqrt_m=None)),
+                      gi, d.spp, vo, note, res)
+    assert any("(fitted)" in n and "heading walk" in n for n in note), note
+    assert VisualFusionConfig.from_dict({"align_heading": True, "yaw_walk_rad_per_sqrt_m": "fit"}).yaw_walk_rad_per_sqrt_m is None
+    for bad in ({"scale_std": 0.02}, {"yaw_walk_rad_per_sqrt_m": 0.003}, {"yaw_walk_rad_per_sqrt_m": "fit"}):
+        with pytest.raises(ConfigError, match="align_heading"):
+            VisualFusionConfig.from_dict(bad)
+    with pytest.raises(Exception, match="yaw_walk"):
+        VisualFusionConfig(align_heading=True, yaw_walk_rad_per_sqrt_m=-1.0).to_core()
+
+
 def test_rtklib_pos_and_kfgins_nav_readers():
     from givnav.io import load
 

@@ -251,6 +251,8 @@ class VisualCoreConfig:
         gate_chi2: float = 0.0,
         smooth: bool = False,
         vo_var_scale: float = 1.0,
+        yaw_walk_rad_per_sqrt_m: float = 0.0,
+        scale_std: float = 0.0,
     ) -> VisualCoreConfig: ...
 
 @final
@@ -282,7 +284,8 @@ def visual_fit(
     taus_s: list[float],
     whites_m: list[float],
     vo_var_scales: list[float] = ...,
-) -> tuple[float, float, float, float, float, _F64]: ...
+    yaw_walks_rad_per_sqrt_m: list[float] = ...,
+) -> tuple[float, float, float, float, float, float, _F64]: ...
 
 # --- Gauss-Newton PnP (eq. 1-6)
 @final

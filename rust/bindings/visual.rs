@@ -17,10 +17,12 @@ pub struct PyVisualConfig {
 impl PyVisualConfig {
     #[new]
     #[pyo3(signature = (*, q_vel_psd_m2_s3=0.0, init_vel_std_mps=1e-3, nav_sigma_h_m=3.0, nav_sigma_v_m=9.0, nav_tau_s=30.0,
-        white_std_m=0.3, adaptive=true, fading_b=0.97, r_floor_m2=1e-4, gate_chi2=0.0, smooth=false, vo_var_scale=1.0))]
+        white_std_m=0.3, adaptive=true, fading_b=0.97, r_floor_m2=1e-4, gate_chi2=0.0, smooth=false, vo_var_scale=1.0,
+        yaw_walk_rad_per_sqrt_m=0.0, scale_std=0.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(q_vel_psd_m2_s3: f64, init_vel_std_mps: f64, nav_sigma_h_m: f64, nav_sigma_v_m: f64, nav_tau_s: f64, white_std_m: f64,
-           adaptive: bool, fading_b: f64, r_floor_m2: f64, gate_chi2: f64, smooth: bool, vo_var_scale: f64) -> PyResult<Self> {
+           adaptive: bool, fading_b: f64, r_floor_m2: f64, gate_chi2: f64, smooth: bool, vo_var_scale: f64,
+           yaw_walk_rad_per_sqrt_m: f64, scale_std: f64) -> PyResult<Self> {
         let inner = VisualConfig {
             q_vel_psd: q_vel_psd_m2_s3,
             init_vel_std: init_vel_std_mps,
@@ -34,6 +36,8 @@ impl PyVisualConfig {
             gate_chi2,
             smooth,
             vo_var_scale,
+            yaw_walk: yaw_walk_rad_per_sqrt_m,
+            scale_std,
         };
         inner.validate().map_err(to_py)?;
         Ok(PyVisualConfig { inner })
@@ -44,7 +48,8 @@ impl PyVisualConfig {
     }
 }
 
-/// The visual filter's results per row: fused ENU position, state [dr_vis, dv_vis, dr_nav, b_nav]
+/// The visual filter's results per row: fused ENU position, state [dr_vis, dv_vis, dr_nav, b_nav,
+/// dpsi_vis, ds_vis]
 /// and its std, flag (index into `VISUAL_FLAGS`), NIS, R diagonal; fallbacks, segment resets
 /// and the -2 log-likelihood of the horizontal innovations.
 #[pyclass(module = "givnav._core", frozen, get_all)]
@@ -63,7 +68,8 @@ pub struct VisualOutput {
 /// The second adaptive filter (paper eq. 12-13) over whole aligned streams (GIL released).
 /// rows (K, VISUAL_IN_COLS): t, segment, has_vis, r_vis ENU, r_nav ENU, nav std ENU [m], VO
 /// variance increment ENU [m^2], initial VO error variance at a segment start ENU [m^2], prior
-/// variance of the navigation's constant error over the segment ENU [m^2].
+/// variance of the navigation's constant error over the segment ENU [m^2], the VO heading
+/// error's variance at a segment start [rad^2], the start's offset from the alignment's pin E, N [m].
 #[pyfunction]
 fn visual_run<'py>(py: Python<'py>, rows: PyReadonlyArray2<'py, f64>, config: &PyVisualConfig) -> PyResult<VisualOutput> {
     let r = flat("rows", &rows, visual::IN_COLS)?;
@@ -82,22 +88,24 @@ fn visual_run<'py>(py: Python<'py>, rows: PyReadonlyArray2<'py, f64>, config: &P
     })
 }
 
-/// Maximum-likelihood (sigma_h [m], tau [s], white std [m]) of the navigation-error model and
-/// the scale of the VO's variance over the grids, the filter run for each candidate across
-/// cores; returns (sigma_h, tau, white, VO variance scale, -2 log L, table (C,5) of every
-/// candidate).
-/// (sigma_h, tau, white, VO variance scale, -2 log L, candidate table)
-type FitTuple<'py> = (f64, f64, f64, f64, f64, Bound<'py, PyArray2<f64>>);
+/// Maximum-likelihood navigation-error model (sigma_h [m], tau [s], white std [m]), scale of
+/// the VO's variance and VO heading walk [rad/sqrt(m)] over the grids, the filter run for each
+/// candidate across cores; returns (sigma_h, tau, white, VO variance scale, heading walk,
+/// -2 log L, table (C,6) of every candidate).
+type FitTuple<'py> = (f64, f64, f64, f64, f64, f64, Bound<'py, PyArray2<f64>>);
 
 #[pyfunction]
-#[pyo3(signature = (rows, config, sigmas_m, taus_s, whites_m, vo_var_scales=vec![1.0]))]
+#[pyo3(signature = (rows, config, sigmas_m, taus_s, whites_m, vo_var_scales=vec![1.0], yaw_walks_rad_per_sqrt_m=vec![0.0]))]
+#[allow(clippy::too_many_arguments)]
 fn visual_fit<'py>(py: Python<'py>, rows: PyReadonlyArray2<'py, f64>, config: &PyVisualConfig, sigmas_m: Vec<f64>, taus_s: Vec<f64>,
-                   whites_m: Vec<f64>, vo_var_scales: Vec<f64>) -> PyResult<FitTuple<'py>> {
+                   whites_m: Vec<f64>, vo_var_scales: Vec<f64>, yaw_walks_rad_per_sqrt_m: Vec<f64>) -> PyResult<FitTuple<'py>> {
     let r = flat("rows", &rows, visual::IN_COLS)?;
     let cfg = &config.inner;
-    let f = guarded(py, "visual_fit", || visual::fit(cfg, r, &sigmas_m, &taus_s, &whites_m, &vo_var_scales))?;
+    let grid = visual::FitGrid { sigmas: &sigmas_m, taus: &taus_s, whites: &whites_m, vo_scales: &vo_var_scales,
+                                 yaw_walks: &yaw_walks_rad_per_sqrt_m };
+    let f = guarded(py, "visual_fit", || visual::fit(cfg, r, &grid))?;
     let table: Vec<f64> = f.table.iter().flatten().copied().collect();
-    Ok((f.nav_sigma_h, f.nav_tau, f.white_std, f.vo_var_scale, f.neg2_log_likelihood, to_2d(py, table, 5)))
+    Ok((f.nav_sigma_h, f.nav_tau, f.white_std, f.vo_var_scale, f.yaw_walk, f.neg2_log_likelihood, to_2d(py, table, 6)))
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

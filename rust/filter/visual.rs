@@ -12,6 +12,12 @@
 //! * dr_nav is first-order Gauss-Markov (std sigma_h / sigma_v, correlation time tau): GNSS
 //!   errors (multipath, NLOS) and a GNSS/IMU filter's memory last tens of seconds, and a filter
 //!   that took them for white noise would average them away far too confidently.
+//! * dpsi_vis and ds_vis are the aligned VO's heading and scale errors: each VO step Δr adds
+//!   dpsi_vis × Δr + ds_vis Δr to dr_vis (drift per distance and per angle, which a random walk
+//!   in position cannot follow: a heading error makes the error grow in proportion to the
+//!   distance walked). Both start at the alignment's uncertainty -- its yaw std, and the scale
+//!   std given -- correlated with dr_vis through the segment start's offset from the point the
+//!   alignment pins (its centroid); dpsi_vis walks per metre travelled (the VO's heading drift).
 //! * b_nav is a random constant per VO segment. Over a segment the offset between the aligned
 //!   VO and the navigation is either the alignment's error or a bias of the navigation, and no
 //!   innovation can tell which; a filter without b_nav gives all of it to the VO (a
@@ -26,8 +32,11 @@ use super::config::AdaptiveMode;
 use crate::error::{config_err, data_err, ensure_finite, ensure_increasing, CoreError, CoreResult};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-/// state size: dr_vis, dv_vis, dr_nav, b_nav (3 each)
-pub const NX: usize = 12;
+/// state size: dr_vis, dv_vis, dr_nav, b_nav (3 each), dpsi_vis, ds_vis
+pub const NX: usize = 14;
+/// index of the VO's heading error dpsi_vis [rad] and scale error ds_vis in the state
+pub const YAW: usize = 12;
+pub const SCALE: usize = 13;
 type MX = SMatrix<f64, NX, NX>;
 type VX = SVector<f64, NX>;
 
@@ -54,13 +63,18 @@ pub struct VisualConfig {
     pub smooth: bool,
     /// the VO's variance increments are multiplied by this (1: as the VO reports them)
     pub vo_var_scale: f64,
+    /// random walk of the VO's heading error per sqrt(metre) travelled [rad/sqrt(m)]
+    pub yaw_walk: f64,
+    /// std of the aligned VO's scale error at a segment start (0: no scale error)
+    pub scale_std: f64,
 }
 
 impl VisualConfig {
     pub fn validate(&self) -> CoreResult<()> {
         for (name, v) in [("q_vel_psd", self.q_vel_psd), ("init_vel_std", self.init_vel_std), ("nav_sigma_h", self.nav_sigma_h),
                           ("nav_sigma_v", self.nav_sigma_v), ("white_std", self.white_std), ("r_floor", self.r_floor),
-                          ("vo_var_scale", self.vo_var_scale)] {
+                          ("vo_var_scale", self.vo_var_scale),
+                          ("yaw_walk", self.yaw_walk), ("scale_std", self.scale_std)] {
             if !(v.is_finite() && v >= 0.0) {
                 return config_err(format!("visual filter: {name} must be finite and >= 0, got {v}"));
             }
@@ -81,8 +95,9 @@ impl VisualConfig {
 /// Input columns: t, segment id, has_vis (0/1), r_vis ENU (3), r_nav ENU (3), nav std ENU (3),
 /// VO variance increment since the previous row ENU (3) [m^2], initial VO error variance at a
 /// segment start ENU (3) [m^2], prior variance of the navigation's constant error over the
-/// segment ENU (3) [m^2].
-pub const IN_COLS: usize = 21;
+/// segment ENU (3) [m^2], variance of the VO's heading error at a segment start [rad^2], the
+/// segment start's offset from the point its alignment pins (E, N) [m].
+pub const IN_COLS: usize = 24;
 
 pub const NO_VIS: u8 = 0;
 pub const ACCEPTED: u8 = 1;
@@ -115,16 +130,27 @@ fn check(rows: &[f64]) -> CoreResult<()> {
     let t: Vec<f64> = rows.chunks_exact(IN_COLS).map(|r| r[0]).collect();
     ensure_increasing("visual fusion input", &t)?;
     for (i, r) in rows.chunks_exact(IN_COLS).enumerate() {
-        if r[12..IN_COLS].iter().any(|v| *v < 0.0) {
+        if r[12..22].iter().any(|v| *v < 0.0) {
             return data_err(format!("visual fusion input: negative variance in row {i}"));
         }
     }
     Ok(())
 }
 
-fn transition(dt: f64, cfg: &VisualConfig, vo_inc: &Vector3<f64>) -> (MX, MX) {
+/// `step`: the VO's own ENU displacement since the row before [m]; `heading`: dpsi_vis and
+/// ds_vis are modelled (otherwise they stay zero and apart, and the filter is the 12-state one).
+fn transition(dt: f64, cfg: &VisualConfig, vo_inc: &Vector3<f64>, step: &Vector3<f64>, heading: bool) -> (MX, MX) {
     let mut f = MX::identity();
     let mut q = MX::zeros();
+    if heading {
+        // a heading error turns each step, a scale error stretches it
+        f[(0, YAW)] = -step.y;
+        f[(1, YAW)] = step.x;
+        for i in 0..3 {
+            f[(i, SCALE)] = step[i];
+        }
+        q[(YAW, YAW)] = cfg.yaw_walk * cfg.yaw_walk * step.xy().norm();
+    }
     let a = (-dt / cfg.nav_tau).exp();
     let qv = cfg.q_vel_psd;
     let sig = [cfg.nav_sigma_h, cfg.nav_sigma_h, cfg.nav_sigma_v];
@@ -141,7 +167,10 @@ fn transition(dt: f64, cfg: &VisualConfig, vo_inc: &Vector3<f64>) -> (MX, MX) {
     (f, q)
 }
 
-fn start_cov(cfg: &VisualConfig, init_var: &Vector3<f64>, bias_var: &Vector3<f64>) -> MX {
+/// The state's covariance at a segment start: the alignment pins the VO at `offset` (E, N)
+/// from the start, so a heading or scale error of the alignment is an error of the start too
+/// (dr_vis = dt + J [dpsi, ds], J = [-off_n, off_e; off_e, off_n] with off = start - pin).
+fn start_cov(cfg: &VisualConfig, init_var: &Vector3<f64>, bias_var: &Vector3<f64>, yaw_var: f64, offset: (f64, f64)) -> MX {
     let mut p = MX::zeros();
     let sig = [cfg.nav_sigma_h, cfg.nav_sigma_h, cfg.nav_sigma_v];
     for i in 0..3 {
@@ -149,6 +178,20 @@ fn start_cov(cfg: &VisualConfig, init_var: &Vector3<f64>, bias_var: &Vector3<f64
         p[(i + 3, i + 3)] = cfg.init_vel_std.powi(2).max(1e-12);
         p[(i + 6, i + 6)] = (sig[i] * sig[i]).max(1e-8);
         p[(i + 9, i + 9)] = bias_var[i].max(1e-8);
+    }
+    p[(YAW, YAW)] = yaw_var.max(1e-12);
+    p[(SCALE, SCALE)] = (cfg.scale_std * cfg.scale_std).max(1e-12);
+    let (oe, on) = offset;
+    let j = [[-on, oe], [oe, on]];
+    for a in 0..2 {
+        for (k, idx) in [YAW, SCALE].into_iter().enumerate() {
+            let c = j[a][k] * p[(idx, idx)];
+            p[(a, idx)] = c;
+            p[(idx, a)] = c;
+        }
+        for b in 0..2 {
+            p[(a, b)] += j[a][0] * j[b][0] * p[(YAW, YAW)] + j[a][1] * j[b][1] * p[(SCALE, SCALE)];
+        }
     }
     p
 }
@@ -185,6 +228,8 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
     let mode = if cfg.adaptive { AdaptiveMode::Innovation } else { AdaptiveMode::Off };
     let mut ar = AdaptiveR::<3>::new(mode, cfg.fading_b, cfg.r_floor).with_relative_floor(0.1);
     let mut last_t = f64::NAN;
+    let mut last_vis = Vector3::zeros();
+    let heading = cfg.yaw_walk > 0.0 || cfg.scale_std > 0.0 || rows.chunks_exact(IN_COLS).any(|r| r[21] > 0.0);
     let mut segment = f64::NAN;
     let mut started = false;
     let mut hist: Vec<Hist> = if cfg.smooth { Vec::with_capacity(n) } else { Vec::new() };
@@ -202,6 +247,7 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
         let vo_inc = Vector3::new(r[12], r[13], r[14]);
         let init_var = Vector3::new(r[15], r[16], r[17]);
         let bias_var = Vector3::new(r[18], r[19], r[20]);
+        let (yaw_var, offset) = (r[21], (r[22], r[23]));
         let mut start = false;
         if has_vis && (!started || seg != segment) {
             // a new VO segment (first, or re-aligned after loss): its error starts afresh at the
@@ -213,7 +259,7 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
             let nav_err = x.fixed_rows::<3>(6).into_owned();
             let p_nav = p.fixed_view::<3, 3>(6, 6).into_owned();
             x = VX::zeros();
-            p = start_cov(cfg, &init_var, &bias_var);
+            p = start_cov(cfg, &init_var, &bias_var, yaw_var, offset);
             if started {
                 x.fixed_rows_mut::<3>(6).copy_from(&nav_err);
                 p.fixed_view_mut::<3, 3>(6, 6).copy_from(&p_nav);
@@ -221,10 +267,16 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
             segment = seg;
             started = true;
             last_t = ti;
+            last_vis = vis;
             start = true;
         } else if started {
             let dt = ti - last_t;
-            let (f, q) = transition(dt, cfg, &vo_inc);
+            // the VO's own step since its last row (none across rows without VO)
+            let step = if has_vis { vis - last_vis } else { Vector3::zeros() };
+            if has_vis {
+                last_vis = vis;
+            }
+            let (f, q) = transition(dt, cfg, &vo_inc, &step, heading);
             x = f * x;
             p = f * p * f.transpose() + q;
             last_t = ti;
@@ -343,66 +395,93 @@ fn push(out: &mut VisualOutput, x: &VX, p: &MX, vis: Vector3<f64>, nav: Vector3<
     out.r_diag.extend_from_slice(r.as_slice());
 }
 
-/// The result of a likelihood fit of the navigation-error model and the VO's variance scale.
+/// The result of a likelihood fit of the navigation-error model, the VO's variance scale and
+/// its heading walk.
 #[derive(Clone, Debug)]
 pub struct FitResult {
     pub nav_sigma_h: f64,
     pub nav_tau: f64,
     pub white_std: f64,
     pub vo_var_scale: f64,
+    pub yaw_walk: f64,
     pub neg2_log_likelihood: f64,
-    /// every candidate tried: (sigma_h, tau, white, VO variance scale, -2 log L)
-    pub table: Vec<[f64; 5]>,
+    /// every candidate tried: (sigma_h, tau, white, VO variance scale, heading walk, -2 log L)
+    pub table: Vec<[f64; 6]>,
+}
+
+/// The grids `fit` searches; each needs at least one value.
+pub struct FitGrid<'a> {
+    pub sigmas: &'a [f64],
+    pub taus: &'a [f64],
+    pub whites: &'a [f64],
+    pub vo_scales: &'a [f64],
+    /// candidate heading walks [rad/sqrt(m)]; 0 is allowed (no heading drift)
+    pub yaw_walks: &'a [f64],
 }
 
 /// Maximum-likelihood choice of the navigation's correlated error (sigma_h, tau; the vertical
-/// sigma keeps its ratio to the horizontal), the white noise and the scale of the VO's own
+/// sigma keeps its ratio to the horizontal), the white noise, the scale of the VO's own
 /// variance (a VO whose covariance is too optimistic -- unmodelled scale or heading drift --
-/// is caught here rather than trusted), over the given grids: the filter is run for every
-/// candidate (across cores) and the innovations scored.
-pub fn fit(cfg: &VisualConfig, rows: &[f64], sigmas: &[f64], taus: &[f64], whites: &[f64], vo_scales: &[f64]) -> CoreResult<FitResult> {
+/// is caught here rather than trusted) and the VO's heading walk, over the given grids: the
+/// filter is run for every candidate (across cores) and the innovations scored.
+pub fn fit(cfg: &VisualConfig, rows: &[f64], grid: &FitGrid) -> CoreResult<FitResult> {
     cfg.validate()?;
     check(rows)?;
-    if sigmas.is_empty() || taus.is_empty() || whites.is_empty() || vo_scales.is_empty() {
+    let g = [grid.sigmas, grid.taus, grid.whites, grid.vo_scales];
+    if g.iter().chain([&grid.yaw_walks]).any(|v| v.is_empty()) {
         return config_err("visual fit: every grid needs at least one value");
     }
-    if sigmas.iter().chain(taus).chain(whites).chain(vo_scales).any(|v| !(v.is_finite() && *v > 0.0)) {
+    if g.iter().flat_map(|v| v.iter()).any(|v| !(v.is_finite() && *v > 0.0)) {
         return config_err("visual fit: grid values must be finite and > 0");
     }
+    if grid.yaw_walks.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+        return config_err("visual fit: heading walks must be finite and >= 0");
+    }
     let ratio = if cfg.nav_sigma_h > 0.0 { cfg.nav_sigma_v / cfg.nav_sigma_h } else { 3.0 };
-    let mut cands = Vec::with_capacity(sigmas.len() * taus.len() * whites.len() * vo_scales.len());
-    for &s in sigmas {
-        for &t in taus {
-            for &w in whites {
-                for &k in vo_scales {
-                    cands.push((s, t, w, k));
+    let mut cands = Vec::new();
+    for &s in grid.sigmas {
+        for &t in grid.taus {
+            for &w in grid.whites {
+                for &k in grid.vo_scales {
+                    for &y in grid.yaw_walks {
+                        cands.push((s, t, w, k, y));
+                    }
                 }
             }
         }
     }
     use rayon::prelude::*;
-    let table: Vec<[f64; 5]> = crate::parallel::on_local_pool(None, || {
+    let table: Vec<[f64; 6]> = crate::parallel::on_local_pool(None, || {
         cands
             .par_iter()
-            .map(|&(s, t, w, k)| {
+            .map(|&(s, t, w, k, y)| {
                 let mut c = cfg.clone();
                 c.nav_sigma_h = s;
                 c.nav_sigma_v = s * ratio;
                 c.nav_tau = t;
                 c.white_std = w;
                 c.vo_var_scale = k;
+                c.yaw_walk = y;
                 c.smooth = false;
                 c.adaptive = false; // the likelihood of the model itself, not of its adapted R
-                [s, t, w, k, run_checked(&c, rows).neg2_log_likelihood]
+                [s, t, w, k, y, run_checked(&c, rows).neg2_log_likelihood]
             })
             .collect()
     })?;
     let best = table
         .iter()
-        .filter(|r| r[4].is_finite())
-        .min_by(|a, b| a[4].total_cmp(&b[4]))
+        .filter(|r| r[5].is_finite())
+        .min_by(|a, b| a[5].total_cmp(&b[5]))
         .ok_or_else(|| CoreError::Numerical("visual fit: no candidate had a finite likelihood".into()))?;
-    Ok(FitResult { nav_sigma_h: best[0], nav_tau: best[1], white_std: best[2], vo_var_scale: best[3], neg2_log_likelihood: best[4], table: table.clone() })
+    Ok(FitResult {
+        nav_sigma_h: best[0],
+        nav_tau: best[1],
+        white_std: best[2],
+        vo_var_scale: best[3],
+        yaw_walk: best[4],
+        neg2_log_likelihood: best[5],
+        table: table.clone(),
+    })
 }
 
 #[cfg(test)]
@@ -423,6 +502,8 @@ mod tests {
             gate_chi2: 0.0,
             smooth: false,
             vo_var_scale: 1.0,
+            yaw_walk: 0.0,
+            scale_std: 0.0,
         }
     }
 
@@ -452,7 +533,7 @@ mod tests {
             let vis = tr + rw;
             let nav = tr + gm + Vector3::new(gauss(&mut s), gauss(&mut s), gauss(&mut s)) * 0.3;
             let inc = if i == 0 { 0.0 } else { 1e-4 };
-            rows.extend_from_slice(&[t, 0.0, 1.0, vis.x, vis.y, vis.z, nav.x, nav.y, nav.z, 3.0, 3.0, 3.0, inc, inc, inc, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0]);
+            rows.extend_from_slice(&[t, 0.0, 1.0, vis.x, vis.y, vis.z, nav.x, nav.y, nav.z, 3.0, 3.0, 3.0, inc, inc, inc, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
             truth.push(tr);
         }
         (rows, truth)
@@ -493,7 +574,9 @@ mod tests {
     #[test]
     fn the_likelihood_finds_the_correlation_of_the_navigation_error() {
         let (rows, _) = scene(1500, 11);
-        let r = fit(&cfg(), &rows, &[0.5, 1.0, 2.0, 3.0, 5.0, 8.0], &[3.0, 10.0, 30.0, 100.0, 300.0], &[0.1, 0.3, 1.0], &[1.0]).unwrap();
+        let grid = FitGrid { sigmas: &[0.5, 1.0, 2.0, 3.0, 5.0, 8.0], taus: &[3.0, 10.0, 30.0, 100.0, 300.0], whites: &[0.1, 0.3, 1.0],
+                             vo_scales: &[1.0], yaw_walks: &[0.0] };
+        let r = fit(&cfg(), &rows, &grid).unwrap();
         assert!((2.0..=5.0).contains(&r.nav_sigma_h), "{r:?}");
         assert!((10.0..=100.0).contains(&r.nav_tau), "{r:?}");
         assert_eq!(r.table.len(), 6 * 5 * 3);
@@ -524,12 +607,65 @@ mod tests {
     }
 
     #[test]
+    fn heading_states_follow_a_vo_whose_heading_drifts() {
+        // a walk round a 40 m square; the VO's heading error walks (3 mrad/sqrt(m)) on top of a
+        // 2 deg alignment error, its position covariance saying nothing of it; the navigation
+        // has a 1.5 m, 60 s correlated error. With the heading states (the true walk rate and
+        // the alignment's yaw std as prior) the fused result is well ahead of the filter
+        // without them, summed over the seeds
+        let (mut with_h, mut without_h) = (0.0, 0.0);
+        for seed in 1..=6u64 {
+            let mut s = seed;
+            let a = (-1.0f64 / 60.0).exp();
+            let mut gm = Vector3::zeros();
+            let (mut psi, mut err) = (0.035, Vector3::zeros());
+            let mut prev = Vector3::zeros();
+            let mut rows = Vec::new();
+            let mut truth = Vec::new();
+            for i in 0..320 {
+                let d = (i as f64 * 1.0) % 160.0;
+                let (e, n) = match (d / 40.0) as i32 {
+                    0 => (d, 0.0),
+                    1 => (40.0, d - 40.0),
+                    2 => (120.0 - d, 40.0),
+                    _ => (0.0, 160.0 - d),
+                };
+                let tr = Vector3::new(e - 20.0, n - 20.0, 0.0);
+                let step = if i == 0 { Vector3::zeros() } else { tr - prev };
+                prev = tr;
+                psi += 0.003 * step.xy().norm().sqrt() * gauss(&mut s);
+                err += Vector3::new(-psi * step.y, psi * step.x, 0.0);
+                gm = gm * a + Vector3::new(gauss(&mut s), gauss(&mut s), gauss(&mut s)) * 1.5 * (1.0 - a * a).sqrt();
+                let vis = tr + err;
+                let nav = tr + gm;
+                let inc = if i == 0 { 0.0 } else { 1e-4 };
+                rows.extend_from_slice(&[i as f64, 0.0, 1.0, vis.x, vis.y, vis.z, nav.x, nav.y, nav.z, 1.5, 1.5, 1.5, inc, inc, inc,
+                                         1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.035f64.powi(2), -20.0, -20.0]);
+                truth.push(tr);
+            }
+            let mut c = cfg();
+            c.nav_sigma_h = 1.5;
+            c.nav_tau = 60.0;
+            c.smooth = true;
+            let mut off = rows.clone();
+            for r in off.chunks_exact_mut(IN_COLS) {
+                r[21] = 0.0;
+            }
+            without_h += rms(&run(&c, &off).unwrap(), &off, &truth, false);
+            c.yaw_walk = 0.003;
+            with_h += rms(&run(&c, &rows).unwrap(), &rows, &truth, false);
+        }
+        // measured: 5.52 m against 8.10 m summed over the six seeds
+        assert!(with_h < 0.75 * without_h, "with heading states {with_h}, without {without_h}");
+    }
+
+    #[test]
     fn rows_without_vo_keep_navigation_and_segments_reset() {
         let mut rows = Vec::new();
         for i in 0..20 {
             let has = if (8..12).contains(&i) { 0.0 } else { 1.0 };
             let seg = if i < 12 { 0.0 } else { 1.0 };
-            rows.extend_from_slice(&[i as f64, seg, has, 5.0, 5.0, 0.0, 1.0, 1.0, 0.0, 2.0, 2.0, 2.0, 1e-4, 1e-4, 1e-4, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0]);
+            rows.extend_from_slice(&[i as f64, seg, has, 5.0, 5.0, 0.0, 1.0, 1.0, 0.0, 2.0, 2.0, 2.0, 1e-4, 1e-4, 1e-4, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
         }
         let out = run(&cfg(), &rows).unwrap();
         assert_eq!(out.flag[9], NO_VIS);

@@ -49,6 +49,11 @@ class VoAlignment:
     #: a rotation from the second trajectory was refused: its yaw was this many stds of the
     #: reference's own fit away (0: not refused)
     rotation_refused: float = 0.0
+    #: the point the fit pins, ENU [m]: the weighted centroid of the aligned VO at the fixes
+    #: kept (a yaw or scale error of the fit turns or stretches the VO about it)
+    pin_enu: np.ndarray | None = None
+    #: std of the fitted yaw [rad] (`yaw_std_rad`)
+    yaw_std: float | None = None
 
     @property
     def rms_m(self) -> dict:
@@ -70,6 +75,10 @@ class VoAlignment:
         if self.position_std_m is not None:
             for i, ax in enumerate("enu"):
                 extra[f"align_std_{ax}"] = np.full(len(vo), float(self.position_std_m[i]))
+        if self.pin_enu is not None and self.yaw_std is not None:
+            extra["align_pin_e"] = np.full(len(vo), float(self.pin_enu[0]))
+            extra["align_pin_n"] = np.full(len(vo), float(self.pin_enu[1]))
+            extra["align_yaw_std"] = np.full(len(vo), float(self.yaw_std))
         return Trajectory(vo.t, pos, Frame.enu(self.ref_llh), quat=quat, cov=cov, extra=extra, name=vo.name + "_enu")
 
     def summary(self) -> str:
@@ -197,7 +206,11 @@ def align_vo(vo: Trajectory, ref: Trajectory, mode: str = "se3", window_s: float
     span = float(t[used][-1] - t[used][0]) if n_used > 1 else 0.0
     std = np.array([_mean_std(w, g, tau, n_used, span) for w, g, tau in models])
     hm = tuple(float(np.mean([models[i][k] for i in range(2)])) for k in range(3))
-    return VoAlignment(sim, ref_llh, t, dev, used, mode, std, hm, "segment" if window_s is None else f"first {window_s:g} s")
+    al = VoAlignment(sim, ref_llh, t, dev, used, mode, std, hm, "segment" if window_s is None else f"first {window_s:g} s")
+    at_fixes = sim.apply(src[used])
+    al.pin_enu = np.average(at_fixes, axis=0, weights=w_all[used])
+    al.yaw_std = yaw_std_rad(al, at_fixes)
+    return al
 
 
 def align_sliding(vo: Trajectory, ref: Trajectory, window_s: float, mode: str = "se3", ref_llh=None, **kw) -> Trajectory:

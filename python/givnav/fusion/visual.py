@@ -37,6 +37,28 @@ class VisualFusionConfig:
     default_vo_drift_m_per_sqrt_m: float = 0.1
     #: the aligned VO's initial error std where the alignment does not say [m]
     default_align_std_m: float = 1.0
+    #: the aligned VO's heading and scale errors as states (dpsi_vis, ds_vis: each VO step
+    #: turned and stretched by them), the heading's prior the alignment's own yaw std about the
+    #: point it pins. Off by default: on the demo's walks (seeds 1-18) the extra freedom lets
+    #: the navigation's correlated error into the fused result (causal fused / best input, mean
+    #: 1.048 -> 1.08-1.13); it pays where the VO's heading drifts (field walks: smoothed
+    #: 1.94 -> 1.56 m, 2.81 -> 2.24 m with the heading walk chosen by likelihood)
+    align_heading: bool = False
+    #: the VO's heading error walks by this per sqrt(metre) travelled [rad/sqrt(m)] (with
+    #: `align_heading`); None (or "fit" in a TOML file): chosen by maximum likelihood over
+    #: `fit_yaw_walk`
+    yaw_walk_rad_per_sqrt_m: float | None = 0.0
+    fit_yaw_walk: tuple = (0.0, 0.001, 0.003, 0.01)
+    #: std of the aligned VO's scale error (with `align_heading`; 0: none). 1 %: the
+    #: depth-scale calibration error of structured-light RGB-D sensors (Khoshelham & Elberink
+    #: 2012, Kinect: ~1 % of range)
+    scale_std: float = 0.01
+    #: the alignment fits the whole segment, so it pins the VO error's mean over it, not its
+    #: value at the start: the start's prior variance gains the VO walk's variance about its
+    #: own mean (a third of its total over the segment). False (default): the start carries
+    #: only the alignment's std. On the demo's walks (seeds 1-18) it takes the worst causal
+    #: fused / GNSS/IMU from 1.30 to 1.085 but moves single walks both ways by up to 29 %
+    align_pins_mean: bool = False
     #: the navigation error model; None: maximum likelihood over `fit_*` grids
     nav_sigma_h_m: float | None = None
     nav_tau_s: float | None = None
@@ -66,8 +88,14 @@ class VisualFusionConfig:
     #: VO is interpolated to a navigation epoch only inside keyframe gaps up to this [s]
     max_gap_s: float = 2.0
 
+    def __post_init__(self):
+        if not self.align_heading and (self.yaw_walk_rad_per_sqrt_m != 0.0 or self.scale_std != 0.01):
+            raise ConfigError("fusion: yaw_walk_rad_per_sqrt_m and scale_std model the VO's heading and scale errors, "
+                              "which are states only with align_heading = true")
+
     def to_core(self, nav_sigma_h_m: float | None = None, nav_tau_s: float | None = None,
-                white_std_m: float | None = None, vo_cov_scale: float | None = None) -> "_core.VisualCoreConfig":
+                white_std_m: float | None = None, vo_cov_scale: float | None = None,
+                yaw_walk: float | None = None) -> "_core.VisualCoreConfig":
         """The typed SI configuration the Rust filter runs with (the navigation error model and
         the VO variance scale as given here, else as fitted)."""
         sig = float(nav_sigma_h_m if nav_sigma_h_m is not None else (self.nav_sigma_h_m or 3.0))
@@ -79,6 +107,9 @@ class VisualFusionConfig:
             adaptive=bool(self.adaptive), fading_b=float(self.fading_b), r_floor_m2=float(self.r_floor_m2),
             gate_chi2=float(self.gate_chi2), smooth=bool(self.smooth),
             vo_var_scale=float(vo_cov_scale if vo_cov_scale is not None else (self.vo_cov_scale or 1.0)),
+            yaw_walk_rad_per_sqrt_m=float(yaw_walk if yaw_walk is not None else (self.yaw_walk_rad_per_sqrt_m or 0.0))
+            if self.align_heading else 0.0,
+            scale_std=float(self.scale_std) if self.align_heading else 0.0,
         )
 
     @classmethod
@@ -89,6 +120,9 @@ class VisualFusionConfig:
         for k in d:
             if k not in known:
                 raise ConfigError(f"fusion: unknown key {k!r}{nearest_key(k, known)}")
+        d = dict(d)
+        if d.get("yaw_walk_rad_per_sqrt_m") == "fit":  # TOML has no None
+            d["yaw_walk_rad_per_sqrt_m"] = None
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
 
 
@@ -114,7 +148,8 @@ class FusionResult:
         return (f"{n} epochs: {a} fused, {r} gated out, {v} without VO (navigation kept); "
                 f"{self.resets} VO segment reset(s), {self.fallbacks} adaptive-R fallback(s); navigation error ({how}) "
                 f"{m.get('sigma_h_m', float('nan')):.2f} m over {m.get('tau_s', float('nan')):.0f} s + white {m.get('white_m', float('nan')):.2f} m"
-                f", VO variance x{m.get('vo_cov_scale', float('nan')):g}")
+                f", VO variance x{m.get('vo_cov_scale', float('nan')):g}"
+                f", VO heading walk {1e3 * m.get('yaw_walk_rad_per_sqrt_m', float('nan')):g} mrad/sqrt(m)")
 
 
 def _vo_variance(vo_enu: Trajectory, t: np.ndarray, cfg: VisualFusionConfig) -> np.ndarray:
@@ -156,13 +191,26 @@ def fusion_rows(nav: Trajectory, vo_enu: Trajectory, cfg: VisualFusionConfig, re
         a = np.column_stack([np.asarray(vo_enu.extra[f"align_std_{ax}"], float)[i] for ax in "enu"])
     else:
         a = np.full((len(n_enu), 3), cfg.default_align_std_m)
+    init_var = a * a
+    extra = vo_enu.extra
+    pinned = cfg.align_heading and all(k in extra for k in ("align_pin_e", "align_pin_n", "align_yaw_std"))
+    yaw_var = np.asarray(extra["align_yaw_std"], float)[i] ** 2 if pinned else np.zeros(len(n_enu))
+    offset = np.zeros((len(n_enu), 2))
     bias = np.zeros((len(n_enu), 3))
-    if cfg.nav_bias:
-        for s in np.unique(seg[ok]):
-            m = ok & (seg == s)
+    for s in np.unique(seg[ok]):
+        m = ok & (seg == s)
+        if cfg.nav_bias:
             bias[seg == s] = np.mean(vis[m] - n_enu.pos[m], axis=0) ** 2
-    rows = np.column_stack([n_enu.t, seg, ok.astype(float), np.where(ok[:, None], vis, 0.0), n_enu.pos, std, inc, a * a,
-                            bias])
+        if cfg.align_pins_mean:
+            # a random walk's variance about its mean over [0, T] is a third of its variance at T
+            init_var[seg == s] += inc[seg == s].sum(axis=0) / 3.0
+        if pinned:
+            first = np.flatnonzero(m)[0]
+            pin = np.column_stack([np.asarray(extra[f"align_pin_{ax}"], float)[i] for ax in "en"])
+            offset[seg == s] = vis[first, :2] - pin[first]
+    yaw_var = np.where(np.isfinite(yaw_var), yaw_var, 0.0)
+    rows = np.column_stack([n_enu.t, seg, ok.astype(float), np.where(ok[:, None], vis, 0.0), n_enu.pos, std, inc, init_var,
+                            bias, yaw_var, offset])
     return np.ascontiguousarray(rows), n_enu
 
 
@@ -178,23 +226,24 @@ def fuse(nav: Trajectory, vo_enu: Trajectory, config: VisualFusionConfig | None 
     ref = tuple(ref_llh) if ref_llh is not None else vo_enu.frame.ref_llh
     rows, n_enu = fusion_rows(nav, vo_enu, cfg, ref)
     sig, tau, white, k = cfg.nav_sigma_h_m, cfg.nav_tau_s, cfg.white_std_m, cfg.vo_cov_scale
-    fitted = sig is None or tau is None or white is None or k is None
+    yw = cfg.yaw_walk_rad_per_sqrt_m if cfg.align_heading else 0.0
+    fitted = sig is None or tau is None or white is None or k is None or yw is None
     if fitted:
         has = rows[:, 2] > 0
         span = float(rows[has, 0][-1] - rows[has, 0][0]) if has.sum() > 1 else 0.0
         taus = [float(v) for v in cfg.fit_tau_s if v <= span] or [float(min(cfg.fit_tau_s))]
         grid = lambda given, default: [float(given)] if given is not None else [float(v) for v in default]
-        sig, tau, white, k, _, _ = _core.visual_fit(
+        sig, tau, white, k, yw, _, _ = _core.visual_fit(
             rows, cfg.to_core(), grid(sig, cfg.fit_sigma_m), [float(tau)] if tau is not None else taus,
-            grid(white, cfg.fit_white_m), grid(k, cfg.fit_vo_cov_scale))
-    out = _core.visual_run(rows, cfg.to_core(sig, tau, white, k))
+            grid(white, cfg.fit_white_m), grid(k, cfg.fit_vo_cov_scale), grid(yw, cfg.fit_yaw_walk))
+    out = _core.visual_run(rows, cfg.to_core(sig, tau, white, k, yw))
     std = out.std[:, :3]
     cov = np.zeros((len(n_enu), 3, 3))
     for ax in range(3):
         cov[:, ax, ax] = std[:, ax] ** 2
     fused = Trajectory(n_enu.t, out.fused, Frame.enu(ref), cov=cov, extra={"flag": out.flag.astype(float)}, name="fused")
     model = {"sigma_h_m": float(sig), "tau_s": float(tau), "white_m": float(white), "vo_cov_scale": float(k),
-             "fitted": bool(fitted)}
+             "yaw_walk_rad_per_sqrt_m": float(yw), "fitted": bool(fitted)}
     return FusionResult(fused, out.flag, out.state[:, :3], out.nis, out.r_diag, out.fallbacks, out.resets, model, std)
 
 

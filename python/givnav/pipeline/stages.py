@@ -238,7 +238,8 @@ def run_fusion(f, nav: Trajectory, spp: Trajectory | None, vo: Trajectory, notes
     if f.smoothed and not f.filter.smooth:
         m = fr.nav_model
         fs = fuse(nav, vo_enu, replace(f.filter, smooth=True, nav_sigma_h_m=m["sigma_h_m"], nav_tau_s=m["tau_s"],
-                                       white_std_m=m["white_m"], vo_cov_scale=m["vo_cov_scale"]), ref_llh=ref)
+                                       white_std_m=m["white_m"], vo_cov_scale=m["vo_cov_scale"],
+                                       yaw_walk_rad_per_sqrt_m=m["yaw_walk_rad_per_sqrt_m"]), ref_llh=ref)
         fs.fused.name = "fused_smoothed"
         results["fused_smoothed"] = fs.fused
     return first
