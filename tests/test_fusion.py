@@ -173,6 +173,9 @@ def test_heading_states_and_mean_pinning_take_effect_or_are_refused():
     assert out["heading"]["fused"] < 1.05 * out["default"]["fused"], out
     assert out["pins_mean"]["fused"] != out["default"]["fused"], out
     assert any("heading walk 0 mrad" in n for n in notes["heading"]), notes["heading"]
+    # the report gives the heading and scale corrections estimated per segment, with their stds
+    assert any(re.search(r"segment 0: heading [+-]\d+\.\d+ \+- \d+\.\d+ deg, scale", n) for n in notes["heading"]), notes
+    assert not any("segment 0: heading" in n for n in notes["default"])
     # the heading walk chosen by likelihood is reported
     res, note = {}, []
     stages.run_fusion(FusionSection(filter=VisualFusionConfig(align_heading=True, yaw_walk_rad_per_sqrt_m=None)),

@@ -312,3 +312,37 @@ def test_accuracy_matrix_rows_and_baseline(tmp_path, capsys):
     assert main(["bench", "--accuracy", "--groups", "drive", "--gins", "fading_bb=0.9"]) == 1
     assert "fading_b" in capsys.readouterr().err
     assert main(["bench", "--gins", "fading_b=0.9"]) == 1  # only with --accuracy
+
+
+def test_accuracy_matrix_fusion_rows(capsys):
+    """Issue 26: the simulated walks through the visual AKF with a VO-level VO, one row per
+    figure the issue scores, reproducing the committed baseline (deterministic); a fusion key
+    tried across the rows takes effect, a bad one is refused before any work."""
+    from givnav.bench import accuracy as acc
+    from givnav.cli import main
+
+    base = acc.load_baseline()
+    assert ("fusion.field-obstructed.s12", "smoothed_over_best") in base
+    # the README's statement: the causal fused result worse than GNSS/IMU in 32 of the 60 walks
+    ratios = [v for (case, m), v in base.items() if m == "fused_over_gnss_imu"]
+    assert len(ratios) == 60 and sum(v >= 1.0 for v in ratios) == 32
+    assert main(["bench", "--accuracy", "--json", "--groups", "fusion", "--seeds", "3", "--workers", "2"]) == 0
+    rows = [json.loads(l) for l in capsys.readouterr().out.splitlines()]
+    by = {(r["case"], r["metric"]): r for r in rows}
+    for sc in acc.WALK_SCENARIOS:
+        case = f"fusion.{sc}.s3"
+        got = {m: by[(case, m)]["value"] for m in ("fused_rmse_h", "fused_smoothed_rmse_h", "vo_rmse_h", "gnss_imu_rmse_h",
+                                                    "fused_over_gnss_imu", "smoothed_over_best")}
+        assert got["fused_over_gnss_imu"] == pytest.approx(got["fused_rmse_h"] / got["gnss_imu_rmse_h"])
+        assert got["smoothed_over_best"] == pytest.approx(got["fused_smoothed_rmse_h"] / min(got["vo_rmse_h"], got["gnss_imu_rmse_h"]))
+        assert all(abs(by[(case, m)]["change_pct"]) < 0.5 for m in got), [by[(case, m)] for m in got]
+    # the same walks' GNSS/IMU figure as the walk rows
+    assert by[("fusion.open.s3", "gnss_imu_rmse_h")]["value"] == pytest.approx(base[("walk.open.s3", "gnss_imu_rmse_h")])
+    assert main(["bench", "--accuracy", "--json", "--groups", "fusion", "--seeds", "3", "--workers", "2",
+                 "--fusion", "align_heading=true"]) == 0
+    tried = {(r["case"], r["metric"]): r["value"] for r in map(json.loads, capsys.readouterr().out.splitlines())}
+    assert tried[("fusion.field-open.s3", "fused_smoothed_rmse_h")] != by[("fusion.field-open.s3", "fused_smoothed_rmse_h")]["value"]
+    assert main(["bench", "--accuracy", "--groups", "fusion", "--fusion", "align_headng=true"]) == 1
+    assert "align_heading" in capsys.readouterr().err
+    assert main(["bench", "--accuracy", "--groups", "drive", "--fusion", "align_heading=true"]) == 1
+    assert "add fusion to --groups" in capsys.readouterr().err

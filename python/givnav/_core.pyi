@@ -56,6 +56,7 @@ __all__ = [
     'visual_fit',
     'VISUAL_IN_COLS',
     'VISUAL_FLAGS',
+    'VISUAL_STATE',
     '__version__',
 ]
 
@@ -81,6 +82,7 @@ UPDATE_KINDS: tuple[str, ...]
 UPDATE_STATUS: tuple[str, ...]
 PNP_STATUS: tuple[str, ...]
 VISUAL_FLAGS: tuple[str, ...]
+VISUAL_STATE: tuple[str, ...]
 VISUAL_IN_COLS: int
 
 # --- geodesy and rotations

@@ -114,6 +114,11 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(visual_run, m)?)?;
     m.add_function(wrap_pyfunction!(visual_fit, m)?)?;
     m.add("VISUAL_IN_COLS", visual::IN_COLS)?;
+    // the state's names in column order (`VisualOutput.state` / `std`)
+    let names = ["dr_vis_e", "dr_vis_n", "dr_vis_u", "dv_vis_e", "dv_vis_n", "dv_vis_u", "dr_nav_e", "dr_nav_n", "dr_nav_u",
+                 "b_nav_e", "b_nav_n", "b_nav_u", "dpsi_vis", "ds_vis"];
+    debug_assert!(names.len() == visual::NX && names[visual::YAW] == "dpsi_vis" && names[visual::SCALE] == "ds_vis");
+    m.add("VISUAL_STATE", pyo3::types::PyTuple::new(m.py(), names)?)?;
     m.add("VISUAL_FLAGS", pyo3::types::PyTuple::new(m.py(), ["no_vis", "accepted", "rejected"])?)?;
     Ok(())
 }

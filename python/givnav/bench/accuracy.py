@@ -14,6 +14,10 @@ Cases (each skipped with its reason when its data are absent):
 * ``walk.<scenario>.s<seed>``: simulated walks of the paper's experiment (every scenario,
   seeds 1-12 unless asked otherwise) through `givnav run` without the camera: GNSS/IMU RMSE
   against the simulator's truth, beside SPP's.
+* ``fusion.<scenario>.s<seed>``: the same walks with the VO-level simulator's VO (`[vo]
+  simulate`, keyframes with scale and heading drift) through the visual AKF (eq. 12-13):
+  causal and smoothed fused RMSE, the aligned VO's and GNSS/IMU's, and the ratios issue #26
+  scores (causal fused / GNSS/IMU, smoothed fused / the better input).
 * ``drive.sim``: the simulated KF-GINS car drive (tactical IMU, RTK): horizontal RMSE.
 
 Lower is better for every figure except ``accepted``; `change_pct` is (new - base) / base.
@@ -38,6 +42,8 @@ BASELINE = Path(__file__).resolve().with_name("accuracy_baseline.json")  # shipp
 #: GinsConfig keys set on every case (`givnav bench --accuracy --gins KEY=VALUE`): a change
 #: tried across the whole matrix before it becomes a default
 OVERRIDES: dict = {}
+#: the same for the visual AKF's keys (VisualFusionConfig) on the fusion rows (`--fusion KEY=VALUE`)
+FUSION_OVERRIDES: dict = {}
 
 
 def _cfg(**kw):
@@ -161,24 +167,62 @@ def walk_rows(seeds=range(1, 13), scenarios=WALK_SCENARIOS, workers: int = 2):
 
 
 def _walk_job(job) -> list:
+    key, seed, overrides = job
+    t0 = time.perf_counter()
+    m = _simulated_run(key, seed, overrides, None)
+    secs = time.perf_counter() - t0
+    case = f"walk.{key}.s{seed}"
+    return [Row(case, f"{sol}_rmse_h", m[sol], seconds=secs) for sol in ("gnss_imu", "spp") if sol in m]
+
+
+def _simulated_run(key: str, seed: int, gins_overrides: dict, fusion: dict | None) -> dict:
+    """{solution: horizontal RMSE [m]} of a simulated walk through `givnav run`: without the
+    camera when `fusion` is None, else with the VO-level simulator's VO and these [fusion] keys."""
     from givnav.pipeline import load_config, run_chain
     from givnav.sim import scenario as sc
 
-    key, seed, overrides = job
-    t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="givnav-acc-") as tmp:
-        sim = sc.build(sc.SCENARIOS[key](), seed=seed)
+        scenario = sc.SCENARIOS[key]()
+        sim = sc.build(scenario, seed=seed)
         toml = sc.write(sim, Path(tmp), frames=False)
         cfg, base = load_config(toml)
         for section in ("vo", "fusion"):
             cfg.pop(section, None)
-        cfg.setdefault("gins", {}).update(overrides)
+        if fusion is not None:
+            cfg["vo"] = {"simulate": "dim" if key == "poor-camera" else "open", "seed": seed}
+            cfg["fusion"] = {"mode": "akf", "smoothed": True, **fusion}
+        cfg.setdefault("gins", {}).update(gins_overrides)
         cfg.setdefault("run", {})["cache"] = ""
         res = run_chain(cfg, base, Path(tmp) / "out", plots=False)
+    return {k: v["rmse_m"]["h"] for k, v in res.metrics.items()}
+
+
+def fusion_rows(seeds=range(1, 13), scenarios=WALK_SCENARIOS, workers: int = 2):
+    """The simulated walks with a VO-level VO through the visual AKF, causal and smoothed."""
+    jobs = [(sc, int(s), dict(OVERRIDES), dict(FUSION_OVERRIDES)) for sc in scenarios for s in seeds]
+    if workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers) as ex:
+            for rows in ex.map(_fusion_job, jobs):
+                yield from rows
+    else:
+        for j in jobs:
+            yield from _fusion_job(j)
+
+
+def _fusion_job(job) -> list:
+    key, seed, overrides, fusion = job
+    t0 = time.perf_counter()
+    m = _simulated_run(key, seed, overrides, fusion)
     secs = time.perf_counter() - t0
-    case = f"walk.{key}.s{seed}"
-    return [Row(case, f"{sol}_rmse_h", res.metrics[sol]["rmse_m"]["h"], seconds=secs) for sol in ("gnss_imu", "spp")
-            if sol in res.metrics]
+    case = f"fusion.{key}.s{seed}"
+    rows = [Row(case, f"{sol}_rmse_h", m[sol], seconds=secs) for sol in ("fused", "fused_smoothed", "vo", "gnss_imu")
+            if sol in m]
+    if {"fused", "fused_smoothed", "vo", "gnss_imu"} <= set(m):
+        rows.append(Row(case, "fused_over_gnss_imu", m["fused"] / m["gnss_imu"], unit="ratio"))
+        rows.append(Row(case, "smoothed_over_best", m["fused_smoothed"] / min(m["vo"], m["gnss_imu"]), unit="ratio"))
+    return rows
 
 
 def drive_rows(duration_s: float = 1200.0, seed: int = 2):
@@ -199,14 +243,15 @@ def drive_rows(duration_s: float = 1200.0, seed: int = 2):
     yield Row("drive.sim", "rmse_h", float(np.sqrt(np.mean(err[:, 0] ** 2 + err[:, 1] ** 2))), seconds=time.perf_counter() - t0)
 
 
-GROUPS = {"rtkx": rtkx_rows, "comma2k19": comma2k19_rows, "kfgins": kfgins_rows, "walks": walk_rows, "drive": drive_rows}
+GROUPS = {"rtkx": rtkx_rows, "comma2k19": comma2k19_rows, "kfgins": kfgins_rows, "walks": walk_rows, "fusion": fusion_rows,
+          "drive": drive_rows}
 
 
 def run_matrix(groups=None, seeds=range(1, 13), workers: int = 2, progress=None):
     """Every row of the chosen groups (default all)."""
     for g in groups or list(GROUPS):
         fn = GROUPS[g]
-        rows = fn(seeds=seeds, workers=workers) if g == "walks" else fn()
+        rows = fn(seeds=seeds, workers=workers) if g in ("walks", "fusion") else fn()
         for row in rows:
             if progress:
                 progress(row)
@@ -252,14 +297,27 @@ def format_table(compared: list) -> str:
 
 
 def summary(compared: list) -> dict:
-    """Group means of the walks (the issue's targets) and the rtkx headline figures."""
+    """Group means of the walks' GNSS/IMU (issue #24's targets) and the fusion rows' ratios
+    (issue #26's: worst, mean, and the runs over its bound)."""
     s = {}
     for grp, keys in (("open", ("open", "field-open")), ("obstructed", ("obstructed", "field-obstructed"))):
-        v = [d["value"] for d in compared if d["metric"] == "gnss_imu_rmse_h" and d["case"].split(".")[1] in keys]
-        b = [d["baseline"] for d in compared if d["metric"] == "gnss_imu_rmse_h" and d["case"].split(".")[1] in keys
-             and d["baseline"] is not None]
+        walks = [d for d in compared if d["case"].startswith("walk.") and d["metric"] == "gnss_imu_rmse_h"
+                 and d["case"].split(".")[1] in keys]
+        v = [d["value"] for d in walks]
+        b = [d["baseline"] for d in walks if d["baseline"] is not None]
         if v:
             s[f"walks_{grp}_gnss_imu_mean"] = float(np.mean(v))
         if b and len(b) == len(v):
             s[f"walks_{grp}_gnss_imu_mean_baseline"] = float(np.mean(b))
+    for metric, bound in (("fused_over_gnss_imu", 1.0), ("smoothed_over_best", 1.05)):
+        v = [d["value"] for d in compared if d["metric"] == metric and d["value"] is not None]
+        if v:
+            s[f"fusion_{metric}_worst"] = float(np.max(v))
+            s[f"fusion_{metric}_mean"] = float(np.mean(v))
+            # the issue's bounds: causal fused below GNSS/IMU, smoothed within 5 % of the better input
+            a = np.asarray(v)
+            if bound == 1.0:
+                s[f"fusion_{metric}_runs_not_below_1"] = int(np.sum(a >= bound))
+            else:
+                s[f"fusion_{metric}_runs_over_{bound:g}"] = int(np.sum(a > bound))
     return s

@@ -1,5 +1,5 @@
 """`givnav bench [--json] [--only NAME]`: the throughput table, each figure a same-run ratio;
-`givnav bench --accuracy`: the GNSS/IMU accuracy matrix against the committed baseline."""
+`givnav bench --accuracy`: the GNSS/IMU (and visual fusion) accuracy matrix against the committed baseline."""
 from __future__ import annotations
 
 import json
@@ -14,13 +14,17 @@ def configure(p):
     p.add_argument("--quick", action="store_true", help="smaller inputs (seconds, not minutes)")
     p.add_argument("--accuracy", action="store_true",
                    help="the GNSS/IMU accuracy matrix instead: every scorable case (real drive, comma2k19, simulated walks "
-                        "of every scenario, simulated car drive) beside the committed baseline and the change")
-    p.add_argument("--groups", default=None, help="with --accuracy: a comma list of rtkx, comma2k19, kfgins, walks, drive")
+                        "of every scenario, the same walks through the visual fusion, simulated car drive) beside the "
+                        "committed baseline and the change")
+    p.add_argument("--groups", default=None, help="with --accuracy: a comma list of rtkx, comma2k19, kfgins, walks, fusion, drive")
     p.add_argument("--seeds", default="1-12", help="with --accuracy: walk seeds, e.g. 1-12 or 13,14 (default 1-12)")
     p.add_argument("--baseline", default=None, help="with --accuracy: baseline JSON (default: the one shipped, givnav/bench/accuracy_baseline.json)")
     p.add_argument("--write-baseline", metavar="FILE", default=None, help="with --accuracy: also write this run as a baseline file")
     p.add_argument("--gins", action="append", default=[], metavar="KEY=VALUE",
                    help="with --accuracy: a GinsConfig key set on every case (to try a change across the matrix)")
+    p.add_argument("--fusion", action="append", default=[], metavar="KEY=VALUE",
+                   help="with --accuracy: a visual-AKF key (VisualFusionConfig, e.g. align_heading=true) set on every "
+                        "fusion row")
     p.add_argument("--workers", type=int, default=2, help="with --accuracy: processes for the walks (default 2)")
     p.add_argument("--data", metavar="DIR", help="the real data sets (a shared/ or shared/data folder; default ../shared beside "
                                                "the current directory, then $GIVNAV_SHARED); rows without their data say so")
@@ -35,7 +39,7 @@ def run(args) -> int:
     harness.set_data_root(root)
     if args.accuracy:
         return _accuracy(args, root)
-    for name in ("groups", "baseline", "write_baseline", "gins"):
+    for name in ("groups", "baseline", "write_baseline", "gins", "fusion"):
         if getattr(args, name):
             raise ConfigError(f"--{name.replace('_', '-')} goes with --accuracy")
     recs = []
@@ -81,14 +85,20 @@ def _accuracy(args, root) -> int:
     from givnav.batch import parse_value
     from givnav.gins import GinsConfig
 
-    acc.OVERRIDES.clear()
-    for kv in args.gins:
-        k, sep, v = kv.partition("=")
-        if not sep:
-            raise ConfigError(f"--gins {kv!r}: expected KEY=VALUE")
-        acc.OVERRIDES[k.strip()] = parse_value(v)
-    if acc.OVERRIDES:
-        GinsConfig.from_dict(dict(acc.OVERRIDES))  # a bad key or value is refused before any work
+    from givnav.fusion import VisualFusionConfig
+
+    for flag, target, check in (("gins", acc.OVERRIDES, GinsConfig.from_dict),
+                                ("fusion", acc.FUSION_OVERRIDES, VisualFusionConfig.from_dict)):
+        target.clear()
+        for kv in getattr(args, flag):
+            k, sep, v = kv.partition("=")
+            if not sep:
+                raise ConfigError(f"--{flag} {kv!r}: expected KEY=VALUE")
+            target[k.strip()] = parse_value(v)
+        if target:
+            check(dict(target))  # a bad key or value is refused before any work
+    if acc.FUSION_OVERRIDES and groups is not None and "fusion" not in groups:
+        raise ConfigError("--fusion sets keys of the fusion rows: add fusion to --groups")
     for g in groups or []:
         if g not in acc.GROUPS:
             raise ConfigError(f"--groups: unknown group {g!r}; choose from {', '.join(acc.GROUPS)}")
@@ -112,7 +122,7 @@ def _accuracy(args, root) -> int:
         print(f"data: {root or 'not found (rows say so)'}; baseline: {args.baseline or acc.BASELINE}")
         print(acc.format_table(cmp))
         for k, v in acc.summary(cmp).items():
-            print(f"{k}: {v:.3f} m")
+            print(f"{k}: {v}" if isinstance(v, int) else f"{k}: {v:.3f}{'' if k.startswith('fusion_') else ' m'}")
         worse = acc.regressions(cmp)
         print(f"{len(cmp)} rows in {time.perf_counter() - t0:.0f} s; {len(worse)} worse than the baseline by more than 1 %"
               + "".join(f"\n  worse: {d['case']} {d['metric']} {d['change_pct']:+.1f} %" for d in worse))

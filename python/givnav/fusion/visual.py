@@ -139,6 +139,10 @@ class FusionResult:
     nav_model: dict = field(default_factory=dict)
     #: std of the fused position (the VO error's) per epoch, ENU [m]
     std_enu: np.ndarray | None = None
+    #: with `align_heading`: per VO segment, the heading and scale corrections the filter
+    #: estimated for the aligned VO at the segment's last epoch, with their stds:
+    #: {segment: (dpsi [deg], its std [deg], ds, its std)}
+    heading: dict = field(default_factory=dict)
 
     def summary(self) -> str:
         n = len(self.flag)
@@ -149,7 +153,9 @@ class FusionResult:
                 f"{self.resets} VO segment reset(s), {self.fallbacks} adaptive-R fallback(s); navigation error ({how}) "
                 f"{m.get('sigma_h_m', float('nan')):.2f} m over {m.get('tau_s', float('nan')):.0f} s + white {m.get('white_m', float('nan')):.2f} m"
                 f", VO variance x{m.get('vo_cov_scale', float('nan')):g}"
-                f", VO heading walk {1e3 * m.get('yaw_walk_rad_per_sqrt_m', float('nan')):g} mrad/sqrt(m)")
+                f", VO heading walk {1e3 * m.get('yaw_walk_rad_per_sqrt_m', float('nan')):g} mrad/sqrt(m)"
+                + "".join(f"; segment {k}: heading {a:+.2f} +- {sa:.2f} deg, scale {100 * b:+.2f} +- {100 * sb:.2f} %"
+                          for k, (a, sa, b, sb) in self.heading.items()))
 
 
 def _vo_variance(vo_enu: Trajectory, t: np.ndarray, cfg: VisualFusionConfig) -> np.ndarray:
@@ -244,7 +250,16 @@ def fuse(nav: Trajectory, vo_enu: Trajectory, config: VisualFusionConfig | None 
     fused = Trajectory(n_enu.t, out.fused, Frame.enu(ref), cov=cov, extra={"flag": out.flag.astype(float)}, name="fused")
     model = {"sigma_h_m": float(sig), "tau_s": float(tau), "white_m": float(white), "vo_cov_scale": float(k),
              "yaw_walk_rad_per_sqrt_m": float(yw), "fitted": bool(fitted)}
-    return FusionResult(fused, out.flag, out.state[:, :3], out.nis, out.r_diag, out.fallbacks, out.resets, model, std)
+    heading = {}
+    if cfg.align_heading:
+        yaw, scale = _core.VISUAL_STATE.index("dpsi_vis"), _core.VISUAL_STATE.index("ds_vis")
+        seg, has = rows[:, 1], rows[:, 2] > 0
+        for sg in np.unique(seg[has]):
+            last = np.flatnonzero(has & (seg == sg))[-1]
+            heading[int(sg)] = (float(np.degrees(out.state[last, yaw])), float(np.degrees(out.std[last, yaw])),
+                                float(out.state[last, scale]), float(out.std[last, scale]))
+    return FusionResult(fused, out.flag, out.state[:, :3], out.nis, out.r_diag, out.fallbacks, out.resets, model, std,
+                        heading)
 
 
 def vo_velocity_updates(vo_enu: Trajectory, pos_std_m: float = 0.05, keyframes_only: bool = True,
