@@ -39,10 +39,11 @@ class VisualFusionConfig:
     default_align_std_m: float = 1.0
     #: the aligned VO's heading and scale errors as states (dpsi_vis, ds_vis: each VO step
     #: turned and stretched by them), the heading's prior the alignment's own yaw std about the
-    #: point it pins. Off by default: on the demo's walks (seeds 1-18) the extra freedom lets
-    #: the navigation's correlated error into the fused result (causal fused / best input, mean
-    #: 1.048 -> 1.08-1.13); it pays where the VO's heading drifts (field walks: smoothed
-    #: 1.94 -> 1.56 m, 2.81 -> 2.24 m with the heading walk chosen by likelihood)
+    #: point it pins. Off by default, a trade: on the demo's walks (seeds 1-18, VO with its
+    #: covariance) the extra freedom lets the navigation's correlated error in (causal fused /
+    #: GNSS/IMU, mean 0.725 -> 0.756); on a VO without a covariance (the accuracy matrix's
+    #: fusion rows) it helps on average (1.091 -> 1.043), and on field walks whose VO heading
+    #: drifts (smoothed 2.81 -> 2.45 m, 1.94 -> 1.85 m with the heading walk by likelihood)
     align_heading: bool = False
     #: the VO's heading error walks by this per sqrt(metre) travelled [rad/sqrt(m)] (with
     #: `align_heading`); None (or "fit" in a TOML file): chosen by maximum likelihood over
