@@ -152,18 +152,23 @@ def kfgins_rows():
     yield _skip("kfgins_ds2", "the set has GNSS and truth but no IMU log (PROVENANCE): nothing for the GNSS/IMU filter to run on")
 
 
-def walk_rows(seeds=range(1, 13), scenarios=WALK_SCENARIOS, workers: int = 2):
-    """Simulated walks through `givnav run` (SPP -> GNSS/IMU, no camera), scored on the truth."""
-    jobs = [(sc, int(s), dict(OVERRIDES)) for sc in scenarios for s in seeds]
+def _run_jobs(job_fn, jobs: list, workers: int):
+    """The rows of every job, across `workers` processes when more than one, in job order."""
     if workers > 1:
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(workers) as ex:
-            for rows in ex.map(_walk_job, jobs):
+            for rows in ex.map(job_fn, jobs):
                 yield from rows
     else:
         for j in jobs:
-            yield from _walk_job(j)
+            yield from job_fn(j)
+
+
+def walk_rows(seeds=range(1, 13), scenarios=WALK_SCENARIOS, workers: int = 2):
+    """Simulated walks through `givnav run` (SPP -> GNSS/IMU, no camera), scored on the truth."""
+    jobs = [(sc, int(s), dict(OVERRIDES)) for sc in scenarios for s in seeds]
+    yield from _run_jobs(_walk_job, jobs, workers)
 
 
 def _walk_job(job) -> list:
@@ -200,15 +205,7 @@ def _simulated_run(key: str, seed: int, gins_overrides: dict, fusion: dict | Non
 def fusion_rows(seeds=range(1, 13), scenarios=WALK_SCENARIOS, workers: int = 2):
     """The simulated walks with a VO-level VO through the visual AKF, causal and smoothed."""
     jobs = [(sc, int(s), dict(OVERRIDES), dict(FUSION_OVERRIDES)) for sc in scenarios for s in seeds]
-    if workers > 1:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(workers) as ex:
-            for rows in ex.map(_fusion_job, jobs):
-                yield from rows
-    else:
-        for j in jobs:
-            yield from _fusion_job(j)
+    yield from _run_jobs(_fusion_job, jobs, workers)
 
 
 def _fusion_job(job) -> list:

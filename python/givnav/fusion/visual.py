@@ -203,6 +203,8 @@ def fusion_rows(nav: Trajectory, vo_enu: Trajectory, cfg: VisualFusionConfig, re
     pinned = cfg.align_heading and all(k in extra for k in ("align_pin_e", "align_pin_n", "align_yaw_std"))
     yaw_var = np.asarray(extra["align_yaw_std"], float)[i] ** 2 if pinned else np.zeros(len(n_enu))
     offset = np.zeros((len(n_enu), 2))
+    if pinned:
+        pin = np.column_stack([np.asarray(extra[f"align_pin_{ax}"], float)[i] for ax in "en"])
     bias = np.zeros((len(n_enu), 3))
     for s in np.unique(seg[ok]):
         m = ok & (seg == s)
@@ -213,7 +215,6 @@ def fusion_rows(nav: Trajectory, vo_enu: Trajectory, cfg: VisualFusionConfig, re
             init_var[seg == s] += inc[seg == s].sum(axis=0) / 3.0
         if pinned:
             first = np.flatnonzero(m)[0]
-            pin = np.column_stack([np.asarray(extra[f"align_pin_{ax}"], float)[i] for ax in "en"])
             offset[seg == s] = vis[first, :2] - pin[first]
     yaw_var = np.where(np.isfinite(yaw_var), yaw_var, 0.0)
     rows = np.column_stack([n_enu.t, seg, ok.astype(float), np.where(ok[:, None], vis, 0.0), n_enu.pos, std, inc, init_var,
