@@ -158,6 +158,27 @@ def test_spp_cli_writes_csv(tmp_path):
     assert len(tr) >= 110 and tr.frame.kind == "ecef"
 
 
+def test_spp_cli_states_the_doppler_velocity_std_from_the_log(tmp_path):
+    """`givnav spp --doppler-sigma-from-data` on a static geodetic station (ESBC, 2 h, G+E+C;
+    true velocity zero): the vel_std_e/n/u columns state the realised Doppler velocity error --
+    measured RMS 4.4 / 7.0 / 14 mm/s against a stated median 4.6 / 6.0 / 13 mm/s, normalised RMS
+    0.87 / 1.11 / 1.00. Without the flag no std is written (the filter then assumes 0.3 m/s)."""
+    from givnav.cli import main
+    from givnav.io import read_csv
+
+    d = data_path("gnss", "esbc00dnk_2020177")
+    obs, nav = d / "DERIVED_ESBC00DNK_20201770200-0400_30S_MO.rnx", d / "ESBC00DNK_R_20201770000_01D_MN.rnx.gz"
+    assert main(["spp", str(obs), str(nav), "--systems", "GEC", "-o", str(tmp_path / "plain.csv")]) == 0
+    assert "vel_std_e" not in read_csv(tmp_path / "plain.csv").extra
+    assert main(["spp", str(obs), str(nav), "--systems", "GEC", "--doppler-sigma-from-data", "-o", str(tmp_path / "s.csv")]) == 0
+    tr = read_csv(tmp_path / "s.csv").to_enu()
+    sd = np.column_stack([tr.extra[f"vel_std_{ax}"] for ax in "enu"])
+    ok = np.isfinite(tr.vel).all(axis=1) & np.isfinite(sd).all(axis=1)
+    assert ok.mean() > 0.95
+    z = np.sqrt(np.mean((tr.vel[ok] / sd[ok]) ** 2, axis=0))
+    assert ((z > 0.75) & (z < 1.3)).all(), z
+
+
 def test_pixel5_with_precise_orbits_reaches_the_target():
     """Issue 3: Pixel 5 drive with the CODE MGEX SP3 (G+R+E; the broadcast file is GPS-only):
     >= 97 % of epochs solved with horizontal RMSE <= 12 m. Measured 100 %, 6.21 m on L1
@@ -176,6 +197,23 @@ def test_pixel5_with_precise_orbits_reaches_the_target():
     enu = np.einsum("nij,nj->ni", geodesy.enu_rotation(llh[ok]), res.ecef[ok] - truth[ok])
     assert np.sqrt(np.mean(enu[:, 0] ** 2 + enu[:, 1] ** 2)) <= 12.0
     assert set(res.systems) == set("GRE")
+    # issue #24, `doppler_sigma_from_data`: the Doppler velocity's stated std comes from the
+    # log's own residuals and matches its realised error against SPAN's derivative: normalised
+    # RMS E/N measured 1.20 / 1.09, robust (median |z| / 0.674) 1.00 / 0.92; the 0.3 m/s the
+    # filter assumes without it gives 0.50 / 0.42, two to three times too loose
+    assert "vel_std_e" not in res.to_trajectory().extra  # off by default: no std stated
+    res = solve_spp(obs, read_nav(d / "hour1180.21n"), SppConfig.smartphone(systems="GRE", doppler_sigma_from_data=True),
+                    precise=sp3)
+    tr = res.to_trajectory()
+    r = geodesy.enu_rotation(llh[ok])
+    vt = np.einsum("nij,nj->ni", r, np.gradient(truth, res.t, axis=0)[ok])
+    ve = np.einsum("nij,nj->ni", r, res.vel_ecef[ok])
+    sd = np.column_stack([tr.extra["vel_std_e"], tr.extra["vel_std_n"]])
+    good = np.isfinite(ve).all(axis=1)
+    assert good.mean() > 0.95 and np.isfinite(sd[good]).all()
+    z = (ve - vt)[good, :2] / sd[good]
+    rms_z, robust_z = np.sqrt(np.mean(z**2, axis=0)), np.median(np.abs(z), axis=0) / 0.6745
+    assert ((rms_z > 0.9) & (rms_z < 1.4)).all() and ((robust_z > 0.8) & (robust_z < 1.2)).all(), (rms_z, robust_z)
 
 
 def test_sp3_interpolation_and_agreement_with_broadcast():
@@ -433,3 +471,18 @@ def test_gsdc_device_imu_and_gnsslogger_imu_errors(tmp_path):
     q.write_text("# Raw,utcTimeMillis,TimeNanos,FullBiasNanos\nRaw,1,2,3\n")
     with pytest.raises(givnav.FormatError, match="no accel lines"):
         read_gnsslogger_imu(q)
+
+
+def test_doppler_variance_factor_is_the_logs_own():
+    """The pooled a-posteriori variance factor: sum chi^2 / sum dof, recovering a Doppler noise
+    0.27x the configured sigma (factor 0.0729) to 5 % from 200 epochs of 12 dof; on too short a
+    log the configured sigma stands (factor 1)."""
+    from givnav.gnss.spp import MIN_DOPPLER_EPOCHS, doppler_variance_factor
+
+    rng = np.random.default_rng(5)
+    dof = np.full(200, 12.0)
+    chi2 = 0.0729 * rng.chisquare(12, 200)
+    assert abs(doppler_variance_factor(chi2, dof) / 0.0729 - 1.0) < 0.05
+    assert doppler_variance_factor(chi2[: MIN_DOPPLER_EPOCHS - 1], dof[: MIN_DOPPLER_EPOCHS - 1]) == 1.0
+    with pytest.raises(givnav.errors.ConfigError, match="doppler_sigma_from_data"):
+        SppConfig(doppler_sigma_from_data="yes").validate()

@@ -312,6 +312,18 @@ def test_accuracy_matrix_rows_and_baseline(tmp_path, capsys):
     assert main(["bench", "--accuracy", "--groups", "drive", "--gins", "fading_bb=0.9"]) == 1
     assert "fading_b" in capsys.readouterr().err
     assert main(["bench", "--gins", "fading_b=0.9"]) == 1  # only with --accuracy
+    # an SppConfig key on the walks' SPP takes effect (`doppler_sigma_from_data`: GNSS/IMU on
+    # open s3 2.835 -> 2.484 m, field-open s3 2.049 -> 1.654 m, measured) or is refused
+    assert main(["bench", "--accuracy", "--json", "--groups", "walks", "--seeds", "3", "--workers", "2",
+                 "--spp", "doppler_sigma_from_data=true"]) == 0
+    tried = {(r["case"], r["metric"]): r["value"] for r in map(json.loads, capsys.readouterr().out.splitlines())}
+    assert tried[("walk.open.s3", "gnss_imu_rmse_h")] == pytest.approx(2.4838, rel=5e-3)
+    assert tried[("walk.field-open.s3", "gnss_imu_rmse_h")] == pytest.approx(1.6541, rel=5e-3)
+    assert tried[("walk.open.s3", "spp_rmse_h")] == pytest.approx(base[("walk.open.s3", "spp_rmse_h")])  # positions unchanged
+    assert main(["bench", "--accuracy", "--groups", "walks", "--spp", "doppler_sigma=0.1"]) == 1
+    assert "doppler_sigma_from_data" in capsys.readouterr().err
+    assert main(["bench", "--accuracy", "--groups", "drive", "--spp", "doppler_sigma_from_data=true"]) == 1
+    assert "add walks or fusion" in capsys.readouterr().err
 
 
 def test_accuracy_matrix_fusion_rows(capsys):

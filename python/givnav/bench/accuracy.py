@@ -44,6 +44,8 @@ BASELINE = Path(__file__).resolve().with_name("accuracy_baseline.json")  # shipp
 OVERRIDES: dict = {}
 #: the same for the visual AKF's keys (VisualFusionConfig) on the fusion rows (`--fusion KEY=VALUE`)
 FUSION_OVERRIDES: dict = {}
+#: ... and SppConfig keys on the simulated walks' SPP, walk and fusion rows (`--spp KEY=VALUE`)
+SPP_OVERRIDES: dict = {}
 
 
 def _cfg(**kw):
@@ -167,22 +169,23 @@ def _run_jobs(job_fn, jobs: list, workers: int):
 
 def walk_rows(seeds=range(1, 13), scenarios=WALK_SCENARIOS, workers: int = 2):
     """Simulated walks through `givnav run` (SPP -> GNSS/IMU, no camera), scored on the truth."""
-    jobs = [(sc, int(s), dict(OVERRIDES)) for sc in scenarios for s in seeds]
+    jobs = [(sc, int(s), dict(OVERRIDES), dict(SPP_OVERRIDES)) for sc in scenarios for s in seeds]
     yield from _run_jobs(_walk_job, jobs, workers)
 
 
 def _walk_job(job) -> list:
-    key, seed, overrides = job
+    key, seed, overrides, spp = job
     t0 = time.perf_counter()
-    m = _simulated_run(key, seed, overrides, None)
+    m = _simulated_run(key, seed, overrides, None, spp)
     secs = time.perf_counter() - t0
     case = f"walk.{key}.s{seed}"
     return [Row(case, f"{sol}_rmse_h", m[sol], seconds=secs) for sol in ("gnss_imu", "spp") if sol in m]
 
 
-def _simulated_run(key: str, seed: int, gins_overrides: dict, fusion: dict | None) -> dict:
+def _simulated_run(key: str, seed: int, gins_overrides: dict, fusion: dict | None, spp_overrides: dict) -> dict:
     """{solution: horizontal RMSE [m]} of a simulated walk through `givnav run`: without the
-    camera when `fusion` is None, else with the VO-level simulator's VO and these [fusion] keys."""
+    camera when `fusion` is None, else with the VO-level simulator's VO and these [fusion] keys;
+    `gins_overrides` are set on its [gins] section, `spp_overrides` (SppConfig keys) on [gnss]."""
     from givnav.pipeline import load_config, run_chain
     from givnav.sim import scenario as sc
 
@@ -197,6 +200,7 @@ def _simulated_run(key: str, seed: int, gins_overrides: dict, fusion: dict | Non
             cfg["vo"] = {"simulate": "dim" if key == "poor-camera" else "open", "seed": seed}
             cfg["fusion"] = {"mode": "akf", "smoothed": True, **fusion}
         cfg.setdefault("gins", {}).update(gins_overrides)
+        cfg["gnss"].update(spp_overrides)  # the SPP's keys sit in [gnss]
         cfg.setdefault("run", {})["cache"] = ""
         res = run_chain(cfg, base, Path(tmp) / "out", plots=False)
     return {k: v["rmse_m"]["h"] for k, v in res.metrics.items()}
@@ -204,14 +208,14 @@ def _simulated_run(key: str, seed: int, gins_overrides: dict, fusion: dict | Non
 
 def fusion_rows(seeds=range(1, 13), scenarios=WALK_SCENARIOS, workers: int = 2):
     """The simulated walks with a VO-level VO through the visual AKF, causal and smoothed."""
-    jobs = [(sc, int(s), dict(OVERRIDES), dict(FUSION_OVERRIDES)) for sc in scenarios for s in seeds]
+    jobs = [(sc, int(s), dict(OVERRIDES), dict(FUSION_OVERRIDES), dict(SPP_OVERRIDES)) for sc in scenarios for s in seeds]
     yield from _run_jobs(_fusion_job, jobs, workers)
 
 
 def _fusion_job(job) -> list:
-    key, seed, overrides, fusion = job
+    key, seed, overrides, fusion, spp = job
     t0 = time.perf_counter()
-    m = _simulated_run(key, seed, overrides, fusion)
+    m = _simulated_run(key, seed, overrides, fusion, spp)
     secs = time.perf_counter() - t0
     case = f"fusion.{key}.s{seed}"
     rows = [Row(case, f"{sol}_rmse_h", m[sol], seconds=secs) for sol in ("fused", "fused_smoothed", "vo", "gnss_imu")

@@ -25,6 +25,9 @@ def configure(p):
     p.add_argument("--fusion", action="append", default=[], metavar="KEY=VALUE",
                    help="with --accuracy: a visual-AKF key (VisualFusionConfig, e.g. align_heading=true) set on every "
                         "fusion row")
+    p.add_argument("--spp", action="append", default=[], metavar="KEY=VALUE",
+                   help="with --accuracy: an SppConfig key (e.g. doppler_sigma_from_data=true) set on the simulated "
+                        "walks' SPP (walk and fusion rows)")
     p.add_argument("--workers", type=int, default=2, help="with --accuracy: processes for the walks (default 2)")
     p.add_argument("--data", metavar="DIR", help="the real data sets (a shared/ or shared/data folder; default ../shared beside "
                                                "the current directory, then $GIVNAV_SHARED); rows without their data say so")
@@ -39,7 +42,7 @@ def run(args) -> int:
     harness.set_data_root(root)
     if args.accuracy:
         return _accuracy(args, root)
-    for name in ("groups", "baseline", "write_baseline", "gins", "fusion"):
+    for name in ("groups", "baseline", "write_baseline", "gins", "fusion", "spp"):
         if getattr(args, name):
             raise ConfigError(f"--{name.replace('_', '-')} goes with --accuracy")
     recs = []
@@ -88,7 +91,8 @@ def _accuracy(args, root) -> int:
     from givnav.fusion import VisualFusionConfig
 
     for flag, target, check in (("gins", acc.OVERRIDES, GinsConfig.from_dict),
-                                ("fusion", acc.FUSION_OVERRIDES, VisualFusionConfig.from_dict)):
+                                ("fusion", acc.FUSION_OVERRIDES, VisualFusionConfig.from_dict),
+                                ("spp", acc.SPP_OVERRIDES, _check_spp)):
         target.clear()
         for kv in getattr(args, flag):
             k, sep, v = kv.partition("=")
@@ -99,6 +103,8 @@ def _accuracy(args, root) -> int:
             check(dict(target))  # a bad key or value is refused before any work
     if acc.FUSION_OVERRIDES and groups is not None and "fusion" not in groups:
         raise ConfigError("--fusion sets keys of the fusion rows: add fusion to --groups")
+    if acc.SPP_OVERRIDES and groups is not None and not {"walks", "fusion"} & set(groups):
+        raise ConfigError("--spp sets keys of the simulated walks' SPP: add walks or fusion to --groups")
     for g in groups or []:
         if g not in acc.GROUPS:
             raise ConfigError(f"--groups: unknown group {g!r}; choose from {', '.join(acc.GROUPS)}")
@@ -133,3 +139,17 @@ def _accuracy(args, root) -> int:
 
         Path(args.write_baseline).write_text(json.dumps({"version": __version__, "rows": [r.as_dict() for r in rows]}, indent=1) + "\n")
     return 0
+
+
+def _check_spp(kw: dict) -> None:
+    """Refuses an unknown SppConfig key or a bad value (ConfigError) before any work."""
+    from dataclasses import fields
+
+    from givnav.errors import ConfigError
+    from givnav.gnss import SppConfig
+
+    known = {f.name for f in fields(SppConfig)}
+    bad = sorted(set(kw) - known)
+    if bad:
+        raise ConfigError(f"--spp: unknown SppConfig key(s) {', '.join(bad)}; known: {', '.join(sorted(known))}")
+    SppConfig(**kw).validate()

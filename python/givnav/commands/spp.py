@@ -37,6 +37,9 @@ def configure(p):
     p.add_argument("--l1-only", action="store_true", help="no L5/E5a pseudoranges even where logged (--phone uses them)")
     p.add_argument("--carrier-smoothing", action="store_true",
                    help="Hatch-filter the code with the carrier phase (100 s; see README before using on phones)")
+    p.add_argument("--doppler-sigma-from-data", action="store_true",
+                   help="state each Doppler velocity's std from the log's own range-rate residuals and write it "
+                        "(vel_std_e/n/u columns, which `givnav gins` reads) instead of none")
     p.add_argument("--all-epochs", action="store_true", help="also write unsolved epochs (NaN, status 0)")
 
 
@@ -49,7 +52,7 @@ def run(args) -> int:
     precise = _merge_sp3([read_sp3(p) for p in sp3]) if sp3 else None
     extra = f"; precise {precise.systems} ({len(precise.sats)} satellites)" if precise else ""
     print(f"read {obs.summary()}; nav {nav.summary()}{extra} ({time.perf_counter() - t0:.2f} s)", file=sys.stderr)
-    extra_cfg = dict(robust=args.robust, carrier_smoothing=args.carrier_smoothing)
+    extra_cfg = dict(robust=args.robust, carrier_smoothing=args.carrier_smoothing, doppler_sigma_from_data=args.doppler_sigma_from_data)
     if args.l1_only:
         extra_cfg["dual_frequency"] = False
     cfg = (SppConfig.smartphone if args.phone else SppConfig)(systems=args.systems, elevation_mask_deg=args.mask, **extra_cfg)

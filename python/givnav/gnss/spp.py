@@ -59,6 +59,15 @@ class SppConfig:
     #: 100 s window). Off: on the Pixel 5 drive its code-minus-carrier drifts up to ~1 m/s
     #: per satellite, and smoothing made the solution worse (L1: 6.21 -> 15.9 m RMSE)
     carrier_smoothing: bool = False
+    #: state each Doppler velocity's std from the log's own range-rate residuals
+    #: (`doppler_variance_factor`) instead of `doppler_sigma_mps`, and write it with the fixes
+    #: (vel_std_e/n/u), where the GNSS/IMU filter takes it as the velocity's std. Off: the
+    #: velocity carries no std and the filter assumes 0.3 m/s. On the Pixel 5 drive it states
+    #: the realised error to 0.9-1.2x (0.3 m/s is 2-3x too loose); on simulated walks it lowers
+    #: the GNSS/IMU error on some walks and raises it on others (issue #24). Not the default:
+    #: it moves the visual fusion's likelihood fit, and two of the six demo runs then fuse
+    #: worse than GNSS/IMU (issue #26). The PV smoother (`--phone`) weighs the Doppler by it too
+    doppler_sigma_from_data: bool = False
 
     def validate(self):
         if not set(self.systems) <= set("GRECJ"):
@@ -71,6 +80,8 @@ class SppConfig:
             raise ConfigError("code_sigma_a_m / code_sigma_b_m must be >= 0")
         if self.robust not in ("none", "huber", "igg3"):
             raise ConfigError(f"robust: expected 'none', 'huber' or 'igg3', got {self.robust!r}")
+        if not isinstance(self.doppler_sigma_from_data, bool):
+            raise ConfigError(f"doppler_sigma_from_data: expected true or false, got {self.doppler_sigma_from_data!r}")
 
     @staticmethod
     def smartphone(**kw) -> "SppConfig":
@@ -100,6 +111,8 @@ class SppResult:
     vel_cov_ecef: np.ndarray
     n_excluded: np.ndarray
     missing_nav: dict = field(default_factory=dict)  # system -> observations without ephemeris
+    #: the trajectory carries the velocity std (`SppConfig.doppler_sigma_from_data`)
+    velocity_std_stated: bool = False
 
     @property
     def solved(self) -> np.ndarray:
@@ -111,8 +124,19 @@ class SppResult:
         vel = self.vel_ecef[m] if has_vel.any() else None
         extra = {"n_sat": self.n_sat[m], "pdop": self.pdop[m], "hdop": self.hdop[m], "gdop": self.gdop[m],
                  "status": self.status[m], "n_excluded": self.n_excluded[m]}
+        if vel is not None and self.velocity_std_stated:
+            extra.update(self._velocity_std_enu(m))
         return Trajectory(self.t[m], self.ecef[m], Frame.ecef(), vel=vel, cov=self.cov_ecef[m], extra=extra, name="spp",
                           epochs_given=int(self.t.size))
+
+    def _velocity_std_enu(self, m: np.ndarray) -> dict:
+        """vel_std_e/n/u [m/s] of the Doppler velocities (their covariance turned to the local
+        ENU axes), NaN where an epoch has none."""
+        llh = geodesy.ecef_to_llh(np.where(np.isfinite(self.ecef[m]), self.ecef[m], 0.0))
+        r = geodesy.enu_rotation(llh)
+        c = np.einsum("nij,njk,nlk->nil", r, self.vel_cov_ecef[m], r)
+        std = np.sqrt(np.maximum(np.diagonal(c, axis1=1, axis2=2), 0.0))
+        return {"vel_std_e": std[:, 0], "vel_std_n": std[:, 1], "vel_std_u": std[:, 2]}
 
     def summary(self) -> str:
         n = self.t.size
@@ -433,7 +457,23 @@ def solve_spp(obs: ObsData, nav: NavData, config: SppConfig | None = None, preci
 
     vel, vcov = _doppler_velocity(o, E, x, use, ok, cfg)
     return SppResult(obs.t.copy(), ecef, cov, np.where(ok[:, None], x[:, 3:], np.nan), "".join(dict.fromkeys(c[0] for c in systems)),
-                     nuse, gdop, pdop, hdop, vdop, status, reason, vel, vcov, n_excl, missing)
+                     nuse, gdop, pdop, hdop, vdop, status, reason, vel, vcov, n_excl, missing,
+                     velocity_std_stated=cfg.doppler_sigma_from_data)
+
+
+#: epochs of Doppler residuals below which the log's own Doppler noise is not estimated
+MIN_DOPPLER_EPOCHS = 30
+
+
+def doppler_variance_factor(chi2: np.ndarray, dof: np.ndarray) -> float:
+    """The log's a-posteriori variance factor of the Doppler range rates against the configured
+    `doppler_sigma_mps` (sum chi^2 / sum dof over the epochs whose velocity is reported), or 1
+    (the configured sigma) on fewer than MIN_DOPPLER_EPOCHS epochs. A phone's Doppler noise
+    differs between chips and scenes by a factor of several; a fixed sigma states every
+    velocity that much too loose or too tight, and the GNSS/IMU filter weighs it so."""
+    if chi2.size < MIN_DOPPLER_EPOCHS or dof.sum() <= 0:
+        return 1.0
+    return float(np.sum(chi2) / np.sum(dof))
 
 
 def _doppler_velocity(o: _Obs, E: int, x: np.ndarray, use: np.ndarray, ok: np.ndarray, cfg: SppConfig):
@@ -479,7 +519,8 @@ def _doppler_velocity(o: _Obs, E: int, x: np.ndarray, use: np.ndarray, ok: np.nd
     s0 = chi2 / dof
     # a velocity whose residuals still fail the test is not reported: better none than wrong
     good = (n >= 6) & (chi2 <= _chi2_quantile(n - 4, cfg.chi2_alpha))
-    Q = np.linalg.inv(N)[:, :3, :3] * (cfg.doppler_sigma_mps**2) * np.maximum(s0, 1.0)[:, None, None] / cfg.doppler_sigma_mps**2
+    factor = doppler_variance_factor(chi2[good], dof[good]) if cfg.doppler_sigma_from_data else 1.0
+    Q = np.linalg.inv(N)[:, :3, :3] * (cfg.doppler_sigma_mps**2) * np.maximum(s0, factor)[:, None, None] / cfg.doppler_sigma_mps**2
     vel[good] = v[good, :3]
     vcov[good] = Q[good]
     return vel, vcov
