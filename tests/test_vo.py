@@ -178,9 +178,10 @@ def test_tum_ate_agrees_with_evo():
 
 def test_local_ba_on_a_real_window_lowers_the_cost_and_the_dense_peer_agrees(monkeypatch):
     """A 7-Scenes local window as the tracker meets it (10 free + 10 fixed keyframes, ~2200
-    points, mono + RGB-D 'stereo' observations): LM with the Schur complement lowers the robust
-    cost (measured 1515.9 -> 1384.6 on GTSAM's objective, -8.7 %, the same final cost as
-    GTSAM's LM to 1e-8), and the dense full normal equations take the same steps."""
+    points, mono + RGB-D 'stereo' observations as (u, v, disparity)): LM with the Schur
+    complement lowers the robust cost (measured 1150.5 -> 1058.0 on GTSAM's objective, -8.0 %,
+    the same final cost as GTSAM's LM on the same model to 5e-10, `givnav bench --only ba`),
+    and the dense full normal equations take the same steps."""
     monkeypatch.setenv("GIVNAV_SHARED", str(data_path("vo").parents[1]))
     from givnav.bench.suites import ba_window, cut_window
     from givnav.vo.local_ba import solve
@@ -221,14 +222,15 @@ def test_bundle_adjust_rejects_bad_input():
 
 
 def test_vo_with_local_ba_keeps_tracking_and_reports_its_covariance():
-    """BA on (opt-in): 7-Scenes 0-99 stays tracked; ATE measured 0.86 cm (0.73 without BA);
-    each adjusted keyframe gets the window's marginal covariance."""
+    """BA on (opt-in): 7-Scenes 0-99 stays tracked; ATE measured 0.81 cm (0.73 without BA; 0.86
+    with u_r beside u as its own row); each adjusted keyframe gets the window's marginal
+    covariance."""
     from givnav.vo.tracker import Tracker, VoConfig
 
     seq = open_sequence(data_path("vo", "sevenscenes_redkitchen_300"))
     res = run_vo(seq, SEVEN_SCENES, VoConfig(local_ba=True), stop=100)
     assert (res.state != TRACK_LOST).all()
-    assert ate(res.trajectory(), seq.truth()).rmse_m <= 0.010
+    assert ate(res.trajectory(), seq.truth()).rmse_m <= 0.0085
     kf_cov = res.cov[res.keyframe][1:]
     assert np.isfinite(kf_cov).all() and all(np.linalg.eigvalsh(c).min() > 0 for c in kf_cov)
     tr = Tracker(SEVEN_SCENES, VoConfig(local_ba=True))
@@ -236,3 +238,20 @@ def test_vo_with_local_ba_keeps_tracking_and_reports_its_covariance():
         tr.track(seq.read(i))
     pairs = [(p, b) for p, b in tr.ba_stats if p is not None and b is not None]
     assert len(pairs) >= 5
+
+
+def test_local_ba_on_a_calibrated_camera_beats_tracking_alone_where_its_keyframes_are_sharp():
+    """Issue #25, TUM fr1_rpy (calibrated, registered): with the depth as a disparity row of its
+    own (`rust/vision/ba.rs`), `--local-ba` gives ATE 1.37 cm on frames 0-99 and 1.39 cm on
+    50-149, below tracking alone (1.45, 1.50; u_r as its own row gave 1.54, 1.75). Not yet on
+    100-199 (2.38 against 1.10): a motion-blurred keyframe (frame 114, 41 tracked points)
+    whose depth rows pull its weakly held pose 35 mm."""
+    from givnav.vo import load_camera
+    from givnav.vo.tracker import VoConfig
+
+    d = data_path("vo", "tum_fr1_rpy_000_199")
+    seq, cam = open_sequence(d), load_camera(d / "TUM1.yaml")
+    for (a, b), measured in (((0, 100), 0.0137), ((50, 150), 0.0139)):
+        res = run_vo(seq, cam, VoConfig(local_ba=True), start=a, stop=b)
+        assert ate(res.trajectory(), seq.truth()).rmse_m == pytest.approx(measured, abs=3e-4), (a, b)
+

@@ -3,8 +3,12 @@
 //! Unknowns: the free keyframe poses T_cw (left perturbation, twist [rho, phi] as in eq. 6) and
 //! the 3-D points. Each observation is a pixel (u, v) and, where the keyframe had depth, the
 //! virtual right-image coordinate u_r = u - bf / z (ORB-SLAM2's RGB-D "stereo" observation), so
-//! the residual is eq. (2) extended by one row. Cost: sum of Huber rho(chi^2), chi^2 = w |e|^2,
-//! w = 1/sigma^2 of the ORB octave.
+//! the residual is eq. (2) extended by one row. That row is the disparity d = u - u_r = bf / z,
+//! not u_r itself: the depth was read at the pixel, so u_r's error is u's error plus the
+//! depth's, and ORB-SLAM2's independent rows (u, v, u_r) count u's error twice and tie the
+//! depth to it. (u, v, d) at one sigma each is that model with u_r's covariance
+//! [[s2, s2], [s2, 2 s2]] against u made explicit (`tests`: the GTSAM peer solves exactly it).
+//! Cost: sum of Huber rho(chi^2), chi^2 = w |e|^2, w = 1/sigma^2 of the ORB octave.
 //!
 //! Levenberg-Marquardt on the normal equations. The camera block H_cc is block-diagonal and the
 //! point block H_pp is 3x3-block-diagonal, so the points are eliminated by the Schur complement
@@ -111,8 +115,8 @@ struct Linearized {
     hcp: Vec<Matrix6x3>,
 }
 
-/// Residual z - h(x) of one observation at camera-frame point `pc`, its rows (2 or 3), and
-/// dh/dpc.
+/// Residual z - h(x) of one observation at camera-frame point `pc`, its rows (2 or 3: u, v and
+/// the disparity u - u_r = bf / z), and dh/dpc.
 #[inline]
 fn residual(k: &Intrinsics, bf: f64, o: &Observation, pc: &Vector3<f64>) -> ([f64; 3], [[f64; 3]; 3], usize) {
     let iz = 1.0 / pc.z;
@@ -122,9 +126,8 @@ fn residual(k: &Intrinsics, bf: f64, o: &Observation, pc: &Vector3<f64>) -> ([f6
     let du = [k.fx * iz, 0.0, -k.fx * pc.x * iz2];
     let dv = [0.0, k.fy * iz, -k.fy * pc.y * iz2];
     if o.ur.is_finite() {
-        let ur = u - bf * iz;
-        let dur = [k.fx * iz, 0.0, -k.fx * pc.x * iz2 + bf * iz2];
-        ([o.u - u, o.v - v, o.ur - ur], [du, dv, dur], 3)
+        let dd = [0.0, 0.0, -bf * iz2];
+        ([o.u - u, o.v - v, (o.u - o.ur) - bf * iz], [du, dv, dd], 3)
     } else {
         ([o.u - u, o.v - v, 0.0], [du, dv, [0.0; 3]], 2)
     }
@@ -668,6 +671,28 @@ mod tests {
         for (p, q) in a.poses.iter().zip(&b.poses) {
             assert!((p.t - q.t).norm() < 1e-9);
         }
+    }
+
+    #[test]
+    fn a_stereo_observation_counts_its_pixel_once() {
+        // one point seen by two held cameras: camera 0 monocular and exact, camera 1 with its
+        // pixel 3 px off in u and the depth read there exact (u_r carries the same 3 px). The
+        // two u rows weigh alike, so their residuals are equal (measured 0.84 / 0.84 px); with
+        // u_r as its own row beside u, camera 1's pixel counted twice (0.39 / 0.88 px)
+        let (k, poses, _, _) = window(2, 0.0, 6);
+        let x = Vector3::new(0.3, -0.2, 3.0);
+        let mut obs = vec![];
+        for (i, p) in poses.iter().enumerate() {
+            let pc = p.transform(&x);
+            let du = if i == 1 { 3.0 } else { 0.0 };
+            let u = k.fx * pc.x / pc.z + k.cx + du;
+            let ur = if i == 1 { u - 40.0 / pc.z } else { f64::NAN };
+            obs.push(Observation { kf: i, point: 0, u, v: k.fy * pc.y / pc.z + k.cy, ur, inv_sigma2: 1.0 });
+        }
+        let cfg = BaConfig { iterations: 30, rounds: 1, ..Default::default() };
+        let r = solve(&k, &poses, &[true, true], &[x], &obs, &cfg).unwrap();
+        let e: Vec<f64> = obs.iter().map(|o| residual(&k, 40.0, o, &poses[o.kf].transform(&r.points[0])).0[0]).collect();
+        assert!((e[0].abs() - e[1].abs()).abs() < 0.05 * e[1].abs(), "u residuals {e:?}");
     }
 
     #[test]

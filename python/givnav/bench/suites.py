@@ -436,8 +436,11 @@ def _gtsam_graph(win, k, bf):
     for (i, j), (u, v, ur), w in zip(win.obs_index, win.obs, win.inv_sigma2):
         sigma = 1.0 / np.sqrt(w)
         if np.isfinite(ur):
+            # givnav's rows are (u, v, disparity u - u_r) at sigma each: in GTSAM's (u_L, u_R, v)
+            # that is u_R's error u's plus the disparity's (`rust/vision/ba.rs`)
+            cov = sigma**2 * np.array([[1.0, 1.0, 0.0], [1.0, 2.0, 0.0], [0.0, 0.0, 1.0]])
             noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(np.sqrt(7.815)),
-                                                   gtsam.noiseModel.Isotropic.Sigma(3, sigma))
+                                                   gtsam.noiseModel.Gaussian.Covariance(cov))
             graph.add(gtsam.GenericStereoFactor3D(gtsam.StereoPoint2(u, ur, v), noise, X(int(i)), L(int(j)), stereo_k))
         else:
             noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(np.sqrt(5.991)),

@@ -59,9 +59,10 @@ class VoConfig:
     #: after this many frames lost in a row, start a new map (a new VO segment, with its own
     #: start frame); 0 never gives up on relocalising
     reinit_after_lost: int = 5
-    #: windowed bundle adjustment after each keyframe insertion. Off by default: on 7-Scenes
-    #: (colour not registered to depth, nominal intrinsics) it raised ATE 0-299 from 2.38 to
-    #: 3.50 cm (2.00 monocular), the BA optimum fitting the camera-model error (issue #17)
+    #: windowed bundle adjustment after each keyframe insertion. Off by default: it is still
+    #: worse than none on 7-Scenes (colour not registered to depth, nominal intrinsics: ATE
+    #: 0-299 2.99 against 2.38 cm) and on TUM fr1_rpy 0-199 (1.63 against 1.53 cm; better
+    #: on 0-99 and 50-149), where a blurred keyframe's depth pulls its weakly held pose (#25)
     local_ba: bool = False
     #: keyframes refined by it (older ones that see their points are held fixed)
     ba_window: int = 10
