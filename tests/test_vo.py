@@ -223,8 +223,9 @@ def test_bundle_adjust_rejects_bad_input():
 
 def test_vo_with_local_ba_keeps_tracking_and_reports_its_covariance():
     """BA on (opt-in): 7-Scenes 0-99 stays tracked; ATE measured 0.81 cm (0.73 without BA; 0.86
-    with u_r beside u as its own row); each adjusted keyframe gets the window's marginal
-    covariance."""
+    with its unregistered depth as BA rows); each adjusted keyframe gets the window's marginal
+    covariance. 7-Scenes' depth is not registered to the colour, so its BA rows are monocular
+    (0-299: 2.00 cm against 2.38 without BA and 2.99 with the depth rows)."""
     from givnav.vo.tracker import Tracker, VoConfig
 
     seq = open_sequence(data_path("vo", "sevenscenes_redkitchen_300"))
@@ -238,6 +239,9 @@ def test_vo_with_local_ba_keeps_tracking_and_reports_its_covariance():
         tr.track(seq.read(i))
     pairs = [(p, b) for p, b in tr.ba_stats if p is not None and b is not None]
     assert len(pairs) >= 5
+    assert all(np.isnan(kf.obs_ur).all() for kf in tr.keyframes)
+    whole = run_vo(seq, SEVEN_SCENES, VoConfig(local_ba=True))
+    assert ate(whole.trajectory(), seq.truth()).rmse_m == pytest.approx(0.0200, abs=4e-4)
 
 
 def test_local_ba_on_a_calibrated_camera_beats_tracking_alone_where_its_keyframes_are_sharp():

@@ -59,10 +59,11 @@ class VoConfig:
     #: after this many frames lost in a row, start a new map (a new VO segment, with its own
     #: start frame); 0 never gives up on relocalising
     reinit_after_lost: int = 5
-    #: windowed bundle adjustment after each keyframe insertion. Off by default: it is still
-    #: worse than none on 7-Scenes (colour not registered to depth, nominal intrinsics: ATE
-    #: 0-299 2.99 against 2.38 cm) and on TUM fr1_rpy 0-199 (1.63 against 1.53 cm; better
-    #: on 0-99 and 50-149), where a blurred keyframe's depth pulls its weakly held pose (#25)
+    #: windowed bundle adjustment after each keyframe insertion (monocular rows where the
+    #: depth is not registered to the colour). Off by default: it is still worse than none on
+    #: TUM fr1_rpy 0-199 (1.63 against 1.53 cm; better on 0-99 and 50-149), where a blurred
+    #: keyframe's depth pulls its weakly held pose, and on 7-Scenes 0-99 (0.81 against 0.73
+    #: cm; better on 0-299, 2.00 against 2.38) (#25)
     local_ba: bool = False
     #: keyframes refined by it (older ones that see their points are held fixed)
     ba_window: int = 10
@@ -543,7 +544,9 @@ class Tracker:
         uv = feats.uv[fids]
         zf = z[fids]
         bf = self.camera.fx * self.cfg.ba_baseline_m
-        stereo = np.isfinite(zf) & (zf <= self.cfg.ba_stereo_max_depth_m)
+        # a depth not registered to the colour image belongs to another ray than the feature's:
+        # it places the new point (as the tracker must) but is no measurement of it for BA
+        stereo = np.isfinite(zf) & (zf <= self.cfg.ba_stereo_max_depth_m) & self.camera.depth_registered
         ur = np.where(stereo, uv[:, 0] - bf / np.where(stereo, zf, 1.0), np.nan)
         w = self._octave_weights(feats.octave[fids])
         self.keyframes.append(Keyframe(kf_id, frame.index, frame.t, tr.pose_cw.copy(), ids, feats.desc[fids], ids,
