@@ -158,11 +158,12 @@ def test_spp_cli_writes_csv(tmp_path):
     assert len(tr) >= 110 and tr.frame.kind == "ecef"
 
 
-def test_spp_cli_states_the_doppler_velocity_std_from_the_log(tmp_path):
+def test_spp_cli_states_the_doppler_velocity_std_from_the_log(tmp_path, capsys):
     """`givnav spp --doppler-sigma-from-data` on a static geodetic station (ESBC, 2 h, G+E+C;
     true velocity zero): the vel_std_e/n/u columns state the realised Doppler velocity error --
     measured RMS 4.4 / 7.0 / 14 mm/s against a stated median 4.6 / 6.0 / 13 mm/s, normalised RMS
-    0.87 / 1.11 / 1.00. Without the flag no std is written (the filter then assumes 0.3 m/s)."""
+    0.87 / 1.11 / 1.00, from a range-rate noise of 0.013 m/s it reports. Without the flag no std
+    is written (the filter then assumes 0.3 m/s)."""
     from givnav.cli import main
     from givnav.io import read_csv
 
@@ -171,6 +172,7 @@ def test_spp_cli_states_the_doppler_velocity_std_from_the_log(tmp_path):
     assert main(["spp", str(obs), str(nav), "--systems", "GEC", "-o", str(tmp_path / "plain.csv")]) == 0
     assert "vel_std_e" not in read_csv(tmp_path / "plain.csv").extra
     assert main(["spp", str(obs), str(nav), "--systems", "GEC", "--doppler-sigma-from-data", "-o", str(tmp_path / "s.csv")]) == 0
+    assert "Doppler range-rate noise 0.013 m/s from the log's own residuals" in capsys.readouterr().err  # what it estimated
     tr = read_csv(tmp_path / "s.csv").to_enu()
     sd = np.column_stack([tr.extra[f"vel_std_{ax}"] for ax in "enu"])
     ok = np.isfinite(tr.vel).all(axis=1) & np.isfinite(sd).all(axis=1)

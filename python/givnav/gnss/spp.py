@@ -111,8 +111,10 @@ class SppResult:
     vel_cov_ecef: np.ndarray
     n_excluded: np.ndarray
     missing_nav: dict = field(default_factory=dict)  # system -> observations without ephemeris
-    #: the trajectory carries the velocity std (`SppConfig.doppler_sigma_from_data`)
+    #: the trajectory carries the velocity std (`SppConfig.doppler_sigma_from_data`), and the
+    #: log's Doppler range-rate noise it was stated from [m/s] (NaN when not estimated)
     velocity_std_stated: bool = False
+    doppler_sigma_estimated_mps: float = float("nan")
 
     @property
     def solved(self) -> np.ndarray:
@@ -149,6 +151,9 @@ class SppResult:
         for sys_, k in self.missing_nav.items():
             if k:
                 parts.append(f"{k} {sys_} observations without a usable ephemeris")
+        if self.velocity_std_stated and np.isfinite(self.doppler_sigma_estimated_mps):
+            parts.append(f"Doppler range-rate noise {self.doppler_sigma_estimated_mps:.3f} m/s from the log's own residuals "
+                         "(the velocity std written with the fixes)")
         return "; ".join(parts)
 
 
@@ -455,10 +460,11 @@ def solve_spp(obs: ObsData, nav: NavData, config: SppConfig | None = None, preci
     ok = status > 0
     ecef = np.where(ok[:, None], x[:, :3], np.nan)
 
-    vel, vcov = _doppler_velocity(o, E, x, use, ok, cfg)
+    vel, vcov, factor = _doppler_velocity(o, E, x, use, ok, cfg)
     return SppResult(obs.t.copy(), ecef, cov, np.where(ok[:, None], x[:, 3:], np.nan), "".join(dict.fromkeys(c[0] for c in systems)),
                      nuse, gdop, pdop, hdop, vdop, status, reason, vel, vcov, n_excl, missing,
-                     velocity_std_stated=cfg.doppler_sigma_from_data)
+                     velocity_std_stated=cfg.doppler_sigma_from_data,
+                     doppler_sigma_estimated_mps=cfg.doppler_sigma_mps * np.sqrt(factor) if cfg.doppler_sigma_from_data else float("nan"))
 
 
 #: epochs of Doppler residuals below which the log's own Doppler noise is not estimated
@@ -477,12 +483,13 @@ def doppler_variance_factor(chi2: np.ndarray, dof: np.ndarray) -> float:
 
 
 def _doppler_velocity(o: _Obs, E: int, x: np.ndarray, use: np.ndarray, ok: np.ndarray, cfg: SppConfig):
-    """Receiver velocity [m/s] and its covariance from Doppler (one common clock drift)."""
+    """Receiver velocity [m/s], its covariance from Doppler (one common clock drift) and the
+    variance factor that covariance was scaled by (1: the configured sigma)."""
     vel = np.full((E, 3), np.nan)
     vcov = np.full((E, 3, 3), np.nan)
     dm = use & np.isfinite(o.D) & ok[o.ep]
     if not dm.any():
-        return vel, vcov
+        return vel, vcov, 1.0
     rr = x[o.ep, :3]
     d = o.rs - rr
     los = d / np.linalg.norm(d, axis=1)[:, None]
@@ -523,4 +530,4 @@ def _doppler_velocity(o: _Obs, E: int, x: np.ndarray, use: np.ndarray, ok: np.nd
     Q = np.linalg.inv(N)[:, :3, :3] * (cfg.doppler_sigma_mps**2) * np.maximum(s0, factor)[:, None, None] / cfg.doppler_sigma_mps**2
     vel[good] = v[good, :3]
     vcov[good] = Q[good]
-    return vel, vcov
+    return vel, vcov, factor
