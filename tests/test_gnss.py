@@ -207,6 +207,10 @@ def test_pixel5_with_precise_orbits_reaches_the_target():
     res = solve_spp(obs, read_nav(d / "hour1180.21n"), SppConfig.smartphone(systems="GRE", doppler_sigma_from_data=True),
                     precise=sp3)
     tr = res.to_trajectory()
+    assert "from the log's own residuals" in res.summary()
+    from dataclasses import replace
+
+    assert "not estimated" in replace(res, doppler_sigma_estimated_mps=float("nan")).summary()  # a log too short
     r = geodesy.enu_rotation(llh[ok])
     vt = np.einsum("nij,nj->ni", r, np.gradient(truth, res.t, axis=0)[ok])
     ve = np.einsum("nij,nj->ni", r, res.vel_ecef[ok])
@@ -478,13 +482,13 @@ def test_gsdc_device_imu_and_gnsslogger_imu_errors(tmp_path):
 def test_doppler_variance_factor_is_the_logs_own():
     """The pooled a-posteriori variance factor: sum chi^2 / sum dof, recovering a Doppler noise
     0.27x the configured sigma (factor 0.0729) to 5 % from 200 epochs of 12 dof; on too short a
-    log the configured sigma stands (factor 1)."""
+    log none is estimated (NaN: the configured sigma stands, and the summary says so)."""
     from givnav.gnss.spp import MIN_DOPPLER_EPOCHS, doppler_variance_factor
 
     rng = np.random.default_rng(5)
     dof = np.full(200, 12.0)
     chi2 = 0.0729 * rng.chisquare(12, 200)
     assert abs(doppler_variance_factor(chi2, dof) / 0.0729 - 1.0) < 0.05
-    assert doppler_variance_factor(chi2[: MIN_DOPPLER_EPOCHS - 1], dof[: MIN_DOPPLER_EPOCHS - 1]) == 1.0
+    assert np.isnan(doppler_variance_factor(chi2[: MIN_DOPPLER_EPOCHS - 1], dof[: MIN_DOPPLER_EPOCHS - 1]))
     with pytest.raises(givnav.errors.ConfigError, match="doppler_sigma_from_data"):
         SppConfig(doppler_sigma_from_data="yes").validate()

@@ -154,6 +154,9 @@ class SppResult:
         if self.velocity_std_stated and np.isfinite(self.doppler_sigma_estimated_mps):
             parts.append(f"Doppler range-rate noise {self.doppler_sigma_estimated_mps:.3f} m/s from the log's own residuals "
                          "(the velocity std written with the fixes)")
+        elif self.velocity_std_stated:
+            parts.append(f"Doppler range-rate noise not estimated (fewer than {MIN_DOPPLER_EPOCHS} velocity epochs): the "
+                         "velocity std written with the fixes is from the configured doppler_sigma_mps")
         return "; ".join(parts)
 
 
@@ -464,7 +467,7 @@ def solve_spp(obs: ObsData, nav: NavData, config: SppConfig | None = None, preci
     return SppResult(obs.t.copy(), ecef, cov, np.where(ok[:, None], x[:, 3:], np.nan), "".join(dict.fromkeys(c[0] for c in systems)),
                      nuse, gdop, pdop, hdop, vdop, status, reason, vel, vcov, n_excl, missing,
                      velocity_std_stated=cfg.doppler_sigma_from_data,
-                     doppler_sigma_estimated_mps=cfg.doppler_sigma_mps * np.sqrt(factor) if cfg.doppler_sigma_from_data else float("nan"))
+                     doppler_sigma_estimated_mps=cfg.doppler_sigma_mps * np.sqrt(factor))
 
 
 #: epochs of Doppler residuals below which the log's own Doppler noise is not estimated
@@ -473,23 +476,23 @@ MIN_DOPPLER_EPOCHS = 30
 
 def doppler_variance_factor(chi2: np.ndarray, dof: np.ndarray) -> float:
     """The log's a-posteriori variance factor of the Doppler range rates against the configured
-    `doppler_sigma_mps` (sum chi^2 / sum dof over the epochs whose velocity is reported), or 1
-    (the configured sigma) on fewer than MIN_DOPPLER_EPOCHS epochs. A phone's Doppler noise
+    `doppler_sigma_mps` (sum chi^2 / sum dof over the epochs whose velocity is reported), or NaN
+    on fewer than MIN_DOPPLER_EPOCHS epochs (too few to estimate it: the configured sigma stands). A phone's Doppler noise
     differs between chips and scenes by a factor of several; a fixed sigma states every
     velocity that much too loose or too tight, and the GNSS/IMU filter weighs it so."""
     if chi2.size < MIN_DOPPLER_EPOCHS or dof.sum() <= 0:
-        return 1.0
+        return float("nan")
     return float(np.sum(chi2) / np.sum(dof))
 
 
 def _doppler_velocity(o: _Obs, E: int, x: np.ndarray, use: np.ndarray, ok: np.ndarray, cfg: SppConfig):
     """Receiver velocity [m/s], its covariance from Doppler (one common clock drift) and the
-    variance factor that covariance was scaled by (1: the configured sigma)."""
+    variance factor estimated from the log that scales it (NaN: the configured sigma kept)."""
     vel = np.full((E, 3), np.nan)
     vcov = np.full((E, 3, 3), np.nan)
     dm = use & np.isfinite(o.D) & ok[o.ep]
     if not dm.any():
-        return vel, vcov, 1.0
+        return vel, vcov, float("nan")
     rr = x[o.ep, :3]
     d = o.rs - rr
     los = d / np.linalg.norm(d, axis=1)[:, None]
@@ -526,8 +529,9 @@ def _doppler_velocity(o: _Obs, E: int, x: np.ndarray, use: np.ndarray, ok: np.nd
     s0 = chi2 / dof
     # a velocity whose residuals still fail the test is not reported: better none than wrong
     good = (n >= 6) & (chi2 <= _chi2_quantile(n - 4, cfg.chi2_alpha))
-    factor = doppler_variance_factor(chi2[good], dof[good]) if cfg.doppler_sigma_from_data else 1.0
+    estimate = doppler_variance_factor(chi2[good], dof[good]) if cfg.doppler_sigma_from_data else float("nan")
+    factor = estimate if np.isfinite(estimate) else 1.0
     Q = np.linalg.inv(N)[:, :3, :3] * (cfg.doppler_sigma_mps**2) * np.maximum(s0, factor)[:, None, None] / cfg.doppler_sigma_mps**2
     vel[good] = v[good, :3]
     vcov[good] = Q[good]
-    return vel, vcov, factor
+    return vel, vcov, estimate
