@@ -334,8 +334,9 @@ def test_rtkx_outage_drift_causal_ekf_and_smoothed(tmp_path):
     NHC: causal mean drift at the end <= 5.5 m (GNSS_IMU on the same windows 5.55 m with ZUPT +
     NHC, givnav before 6.5 m); measured 1.88 m (2.03 before the bias wander came from the log's
     standstills). The plain EKF within 2x: measured 1.95 m (2.12). With
-    the RTS smoother the error at the end of an outage <= 0.5 m: measured 0.035 m mean (the
-    largest error inside an outage 0.49 m RMS)."""
+    the RTS smoother the error at the end of an outage <= 0.5 m: measured 0.024 m mean (0.034
+    before the epoch just ahead of the first fix was smoothed through the transition up to that
+    fix; the largest error inside an outage 0.50 m RMS)."""
     from givnav.cli import main
 
     root = data_path("gins", "rtkx_drive0708")
@@ -358,7 +359,7 @@ def test_rtkx_outage_drift_causal_ekf_and_smoothed(tmp_path):
     _, imu, fixes = _rtkx()
     rep = run_with_outages(imu, fixes, _rtkx_config(nhc=True, smooth=True), schedule="60:15")
     s = rep.summary()
-    assert s["drift_end_mean_m_smoothed"] <= 0.5
+    assert s["drift_end_mean_m_smoothed"] <= 0.03
     assert s["drift_max_rms_m_smoothed"] < s["drift_max_rms_m"] / 3
 
 

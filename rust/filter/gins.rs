@@ -257,6 +257,12 @@ impl GinsFilter {
         }
     }
 
+    /// How much of the covariance propagation is pending in the current block [s] (0: P is
+    /// at the filter's time).
+    pub fn pending_cov_s(&self) -> f64 {
+        self.block.as_ref().map_or(0.0, |b| b.dt)
+    }
+
     /// Brings the covariance up to the filter's time (before an update or a snapshot).
     pub fn flush_cov(&mut self) {
         if let Some(b) = self.block.take() {

@@ -293,6 +293,10 @@ mod tests {
     /// A level IMU moving north at a constant 10 m/s with a gyro bias, 1 Hz fixes that stop
     /// for 20 s: the batch run, the sequencer's splitting, and the smoother.
     fn drive(smooth: bool) -> (Vec<f64>, Vec<f64>, BatchOutput) {
+        drive_with(smooth, 0.0)
+    }
+
+    fn drive_with(smooth: bool, cov_interval_s: f64) -> (Vec<f64>, Vec<f64>, BatchOutput) {
         let (lat, h) = (0.6, 50.0);
         let g = normal_gravity(lat, h);
         let dt = 0.01;
@@ -319,6 +323,7 @@ mod tests {
         let noise = ImuNoise { arw: 2e-4, vrw: 2e-3, gyro_bias_std: 1e-3, accel_bias_std: 1e-2, gyro_scale_std: 1e-4, accel_scale_std: 1e-4, corr_time: 3600.0 };
         let mut cfg = GinsConfig::with_noise(noise);
         cfg.adaptive = AdaptiveMode::Off;
+        cfg.cov_interval_s = cov_interval_s;
         cfg.init_pos_std = Vector3::new(0.1, 0.1, 0.1);
         cfg.init_vel_std = Vector3::new(0.05, 0.05, 0.05);
         cfg.init_att_std = Vector3::new(0.01, 0.01, 0.02);
@@ -369,5 +374,31 @@ mod tests {
         assert!(s.std[k * STD_COLS] < fwd.forward.std[k * STD_COLS]);
         // the forward part of a smoothing run is the forward run
         assert_eq!(sm.forward.nav, fwd.forward.nav);
+    }
+
+    /// Largest change of the north error from one output epoch to the next within (t_lo, t_hi).
+    fn north_step(track: &Track, t_lo: f64, t_hi: f64) -> f64 {
+        let rm = crate::geodesy::earth::meridian_radius(0.6) + 50.0;
+        let e: Vec<(f64, f64)> = track.nav.chunks_exact(NAV_COLS).map(|r| (r[0], (r[1] - (0.6 + 10.0 * r[0] / rm)) * rm)).collect();
+        e.windows(2).filter(|w| w[0].0 > t_lo && w[1].0 < t_hi).map(|w| (w[1].1 - w[0].1).abs()).fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn the_smoothed_track_is_continuous_into_the_fix_after_an_outage() {
+        // the fixes fall 5 ms after an IMU epoch: the epoch before each one is smoothed through
+        // the transition up to the fix (before, with the next node's adjoint as if it were at
+        // the fix: a step 15x the others there); inside a covariance block of `cov_interval_s`
+        // with P at the block's two ends (before, the block start's: a bridge 17 % worse)
+        let (_, _, sm) = drive_with(true, 0.0);
+        let s = sm.smoothed.as_ref().unwrap();
+        let (inside, at_fix) = (north_step(s, 35.0, 49.9), north_step(s, 49.95, 50.05));
+        assert!(at_fix < 1.5 * inside, "step at the fix {at_fix:.2e} m, inside the outage {inside:.2e} m");
+        let bridge = north_error(s, 30.0, 50.0);
+        let (_, _, blocks) = drive_with(true, 0.05);
+        let b = blocks.smoothed.as_ref().unwrap();
+        let (inside_b, at_fix_b) = (north_step(b, 35.0, 49.9), north_step(b, 49.95, 50.05));
+        assert!(at_fix_b < 1.5 * inside_b, "blocks: step at the fix {at_fix_b:.2e} m, inside {inside_b:.2e} m");
+        let bridge_b = north_error(b, 30.0, 50.0);
+        assert!((bridge_b - bridge).abs() < 0.05 * bridge, "blocks of 50 ms: bridge {bridge_b:.3e} m, every sample {bridge:.3e} m");
     }
 }

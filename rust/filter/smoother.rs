@@ -279,11 +279,15 @@ pub fn between(kf_template: &GinsFilter, imu: &[f64], step: &BackwardStep, t_nex
     kf.set_sensors(&node.sensors);
     kf.record_transitions = Some(Vec::new());
     let rows = imu.len() / 7;
-    let mut out_nav = Vec::with_capacity(times.len());
+    let mut out: Vec<Pending> = Vec::with_capacity(times.len());
+    // outputs inside the covariance block being accumulated (`cov_interval_s`), waiting for its end
+    let mut waiting: Vec<usize> = Vec::new();
     let mut row = node.imu_row;
     let mut ti = 0usize;
     let mut piece: Option<ImuSample> = None;
-    while ti < times.len() && row < rows {
+    // on to t_next itself, as the forward run went, so that the transitions recorded here are
+    // the blocks the forward run accumulated into the next node's Phi
+    while row < rows && kf.t < t_next - 1e-12 {
         let r = &imu[row * 7..row * 7 + 7];
         if r[0] <= kf.t && piece.is_none() {
             row += 1;
@@ -299,7 +303,8 @@ pub fn between(kf_template: &GinsFilter, imu: &[f64], step: &BackwardStep, t_nex
         if s.t - s.dt < kf.t - 1e-12 {
             s = s.split(kf.t).1;
         }
-        let target = times[ti].min(t_next);
+        let target = if ti < times.len() { times[ti].min(t_next) } else { t_next };
+        let flushed = n_recorded(&kf);
         if target < s.t {
             let (a, b) = s.split(target);
             kf.propagate(&a);
@@ -308,20 +313,30 @@ pub fn between(kf_template: &GinsFilter, imu: &[f64], step: &BackwardStep, t_nex
             kf.propagate(&s);
             row += 1;
         }
-        while ti < times.len() && times[ti] <= kf.t + 1e-9 {
-            out_nav.push((kf.t, kf.nav, kf.sensors(), kf.p, kf.record_transitions.as_ref().map_or(0, |v| v.len())));
-            ti += 1;
-        }
         if kf.t >= t_next - 1e-12 {
-            break;
+            kf.flush_cov(); // the forward run flushes before the next node's updates
+        }
+        if n_recorded(&kf) > flushed {
+            for &w in &waiting {
+                out[w].end = Some((kf.t, kf.p));
+            }
+            waiting.clear();
+        }
+        while ti < times.len() && times[ti] <= kf.t + 1e-9 {
+            let open = kf.pending_cov_s();
+            if open > 0.0 {
+                waiting.push(out.len());
+            }
+            out.push(Pending { t: kf.t, nav: kf.nav, sensors: kf.sensors(), p: kf.p, n_applied: n_recorded(&kf), t_start: kf.t - open, end: None });
+            ti += 1;
         }
     }
     let trans = kf.record_transitions.take().unwrap_or_default();
-    let mut res = Vec::with_capacity(out_nav.len());
+    let mut res = Vec::with_capacity(out.len());
     match &step.next {
         None => {
-            for (t, nav, sensors, p, _) in out_nav {
-                res.push(SmoothedEpoch { t, nav, sensors, std: std_of(&p) });
+            for o in out {
+                res.push(SmoothedEpoch { t: o.t, nav: o.nav, sensors: o.sensors, std: std_of(&o.p) });
             }
         }
         Some((lambda, delta)) => {
@@ -329,23 +344,56 @@ pub fn between(kf_template: &GinsFilter, imu: &[f64], step: &BackwardStep, t_nex
             let mut mu = *lambda;
             let mut psi = *delta;
             let mut idx = trans.len();
-            for (t, nav, sensors, p, n_applied) in out_nav.into_iter().rev() {
-                while idx > n_applied {
-                    idx -= 1;
-                    let a: &TransitionRows = &trans[idx];
-                    mu = a.transpose_times(&mu);
+            let sweep_to = |n: usize, mu: &mut Vec21, psi: &mut Mat21, idx: &mut usize| {
+                while *idx > n {
+                    *idx -= 1;
+                    let a: &TransitionRows = &trans[*idx];
+                    *mu = a.transpose_times(mu);
                     let phi = dense_phi(a);
-                    psi = phi.transpose() * psi * phi;
+                    *psi = phi.transpose() * *psi * phi;
                 }
-                let e = p * mu;
-                let ps = p + p * psi * p;
-                let (nav_s, sens_s) = apply(&nav, &sensors, &e);
-                res.push(SmoothedEpoch { t, nav: nav_s, sensors: sens_s, std: std_of(&ps) });
+            };
+            for o in out.into_iter().rev() {
+                let (e, ps) = match o.end {
+                    // inside a covariance block: P is known at its two ends only, and the
+                    // correction between them is taken linearly in time
+                    Some((t_end, p_end)) if t_end > o.t_start => {
+                        sweep_to(o.n_applied + 1, &mut mu, &mut psi, &mut idx);
+                        let (e1, ps1) = (p_end * mu, p_end + p_end * psi * p_end);
+                        sweep_to(o.n_applied, &mut mu, &mut psi, &mut idx);
+                        let (e0, ps0) = (o.p * mu, o.p + o.p * psi * o.p);
+                        let w = ((o.t - o.t_start) / (t_end - o.t_start)).clamp(0.0, 1.0);
+                        (e0 + (e1 - e0) * w, ps0 + (ps1 - ps0) * w)
+                    }
+                    _ => {
+                        sweep_to(o.n_applied, &mut mu, &mut psi, &mut idx);
+                        (o.p * mu, o.p + o.p * psi * o.p)
+                    }
+                };
+                let (nav_s, sens_s) = apply(&o.nav, &o.sensors, &e);
+                res.push(SmoothedEpoch { t: o.t, nav: nav_s, sensors: sens_s, std: std_of(&ps) });
             }
             res.reverse();
         }
     }
     Ok(res)
+}
+
+/// An output epoch of `between` before its backward sweep: the state at it, P and the count of
+/// transitions recorded when it was reached, the start of the covariance block it fell in,
+/// and (once that block was applied) the block's end time and P.
+struct Pending {
+    t: f64,
+    nav: NavState,
+    sensors: [f64; 12],
+    p: Mat21,
+    n_applied: usize,
+    t_start: f64,
+    end: Option<(f64, Mat21)>,
+}
+
+fn n_recorded(kf: &GinsFilter) -> usize {
+    kf.record_transitions.as_ref().map_or(0, |v| v.len())
 }
 
 /// The smoothed epoch of a node itself.
