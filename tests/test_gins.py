@@ -156,29 +156,37 @@ def test_noise_free_synthesis_navigates_back_300s_200hz():
 def test_streaming_in_chunks_matches_the_batch_run():
     """Issue 4: the streaming API (push IMU/GNSS, pull state) is the batch filter fed in
     pieces; on the comma2k19 log, chunks of 37 IMU samples give the batch trajectory to
-    rounding (the same arithmetic in the same order)."""
+    rounding (the same arithmetic in the same order), with the covariance once per 20 ms (the
+    default) and at every sample. The stream's state() brings the covariance to its time;
+    the batch's last output row carries it as of its last 20 ms block (measured 1.2 % apart in
+    std), so the std is the same to rounding at every sample only."""
     imu, ub, _ = _comma()
     fixes = GnssFixes.from_trajectory(ub, default_std_m=(2.0, 2.0, 30.0), default_vel_std_mps=0.2)
-    cfg = GinsConfig()
-    batch = gins.run(imu, fixes, cfg)
-    al = batch.alignment
-    s = gins.GinsStream(al, cfg, nominal_dt_s=float(np.median(np.diff(imu.t))))
-    s.push_fixes(fixes.select(fixes.t > al.t0))
-    rows = []
-    for i in range(0, imu.t.size, 37):
-        sl = slice(i, i + 37)
-        rows.append(s.push_imu(gins.ImuLog(imu.t[sl], imu.dtheta[sl], imu.dvel[sl])))
-    nav = np.vstack(rows)
-    assert nav.shape[0] == batch.t.size
-    assert np.max(np.abs(nav[:, 1:3] - batch.llh[:, :2])) * 6.4e6 < 1e-6  # metres
-    st = s.state()
-    assert st.t == batch.t[-1] and np.allclose(st.std, batch.std[-1], rtol=1e-9)
-    assert np.allclose(st.cov, st.cov.T) and np.all(np.linalg.eigvalsh(st.cov) > -1e-12)
-    ups = s.take_updates()
-    assert ups.shape == batch.updates.shape and s.counters["late"] == 0
-    # a fix for a time already passed is counted, not applied
-    s.push_fixes(fixes.select(np.arange(fixes.t.size) == 3))
-    assert s.counters["late"] == 2  # the position fix and its velocity
+    for cfg in (GinsConfig(), GinsConfig(cov_interval_s=0.0)):
+        batch = gins.run(imu, fixes, cfg)
+        al = batch.alignment
+        s = gins.GinsStream(al, cfg, nominal_dt_s=float(np.median(np.diff(imu.t))))
+        s.push_fixes(fixes.select(fixes.t > al.t0))
+        rows = []
+        for i in range(0, imu.t.size, 37):
+            sl = slice(i, i + 37)
+            rows.append(s.push_imu(gins.ImuLog(imu.t[sl], imu.dtheta[sl], imu.dvel[sl])))
+        nav = np.vstack(rows)
+        assert nav.shape[0] == batch.t.size
+        assert np.max(np.abs(nav[:, 1:3] - batch.llh[:, :2])) * 6.4e6 < 1e-6  # metres
+        st = s.state()
+        assert st.t == batch.t[-1]
+        if cfg.cov_interval_s == 0.0:
+            assert np.allclose(st.std, batch.std[-1], rtol=1e-9)
+        else:
+            assert np.allclose(st.std, batch.std[-1], rtol=0.02)
+        assert np.allclose(st.cov, st.cov.T) and np.all(np.linalg.eigvalsh(st.cov) > -1e-12)
+        ups = s.take_updates()
+        assert ups.shape == batch.updates.shape and s.counters["late"] == 0
+        assert np.array_equal(ups[:, :4], batch.updates[:, :4])  # t, kind, status, NIS
+        # a fix for a time already passed is counted, not applied
+        s.push_fixes(fixes.select(np.arange(fixes.t.size) == 3))
+        assert s.counters["late"] == 2  # the position fix and its velocity
 
 
 def _drive_errors(d, r):
@@ -332,8 +340,9 @@ def test_rtkx_real_consumer_imu_takes_the_rtk_fixes_and_follows_them():
 def test_rtkx_outage_drift_causal_ekf_and_smoothed(tmp_path):
     """Issue 19/14 targets on the 8 outages of 15 s every 60 s (`--outages 60:15`) with ZUPT +
     NHC: causal mean drift at the end <= 5.5 m (GNSS_IMU on the same windows 5.55 m with ZUPT +
-    NHC, givnav before 6.5 m); measured 1.88 m (2.03 before the bias wander came from the log's
-    standstills). The plain EKF within 2x: measured 1.95 m (2.12). With
+    NHC, givnav before 6.5 m); measured 1.89 m with the covariance once per 20 ms (1.88 at every
+    sample; 2.03 before the bias wander came from the log's standstills). The plain EKF within
+    2x: measured 1.96 m (2.12). With
     the RTS smoother the error at the end of an outage <= 0.5 m: measured 0.024 m mean (0.034
     before the epoch just ahead of the first fix was smoothed through the transition up to that
     fix; the largest error inside an outage 0.50 m RMS)."""
@@ -489,7 +498,7 @@ def test_rtkx_bias_wander_from_standstills_makes_the_preset_a_prior():
     is a turn-on spread; taken as the Gauss-Markov sigma of the bias it made the result hinge on
     the preset typed (NHC, `60:15`: 3.07 m with the default BMI260, 2.03 m with the chip's).
     The drive's three standstills bound the wander (<= 3.8 deg/h/sqrt(s), the y gyro), and with
-    that both presets give 1.93 / 1.88 m mean drift: each <= 2.5 m, within 10 % of each other."""
+    that both presets give 1.92 / 1.89 m mean drift: each <= 2.5 m, within 10 % of each other."""
     from givnav.gins.noise import bias_wander
     from givnav.gins.outages import run_with_outages
 
@@ -537,7 +546,7 @@ def test_rtkx_imu_clock_offset_and_rate_estimated_from_the_fixes():
     assert o.applied == "offset, rate"
     assert o.estimate_s == pytest.approx(0.0176, abs=0.001) and o.std_s < 0.003
     assert o.rate_ppm == pytest.approx(-331.0, abs=5.0) and o.rate_std_ppm < 20.0
-    assert any("rate -331 +- 11 ppm" in n for n in r.notes)
+    assert any("rate -332 +- 11 ppm" in n for n in r.notes)
     _, d = antenna_errors(r.forward, fixes, (0.0, -0.05, 0.0))
     assert r.accepted_fraction >= 0.98
     assert np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2)) < 0.0165
@@ -545,7 +554,7 @@ def test_rtkx_imu_clock_offset_and_rate_estimated_from_the_fixes():
     drift = np.array([x.drift_end_m for x in rep.outages])
     assert len(drift) == 8
     assert drift.mean() < 3.9 and np.median(drift) < 4.1 and drift.max() < 10.6, drift
-    # with NHC (the README's figures): chip's preset 1.38 / 3.54 m, the default BMI260 1.61 m
+    # with NHC (the README's figures): chip's preset 1.33 / 3.54 m, the default BMI260 1.61 m
     nhc = {p: run_with_outages(imu, fixes, _rtkx_config(nhc=True, estimate_time_offset=True).with_(imu=p), schedule="60:15").summary()
            for p in ("icm45686", "bmi260")}
     assert nhc["icm45686"]["drift_end_mean_m"] < 1.45 and nhc["icm45686"]["drift_end_max_m"] < 3.75, nhc

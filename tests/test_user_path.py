@@ -229,7 +229,7 @@ def test_every_gins_flag_takes_effect_with_kfgins_or_is_refused(tmp_path, capsys
     for flags, key, changes in ((["--ekf"], "adaptive=False", False), (["--nhc"], "nhc=True", True),
                                 (["--preset", "icm45686"], "imu=icm45686", True), (["--no-zupt"], "zupt=False", False),
                                 (["--fading-b", "0.9", "--config", str(_gins_toml(tmp_path, "adaptive = true"))], "fading_b=0.9", True),
-                                (["--cov-interval", "0.02"], "cov_interval_s=0.02", True)):
+                                (["--cov-interval", "0"], "cov_interval_s=0", True)):
         nav, log = run(*flags, name=key.split("=")[0])
         assert key in log, (flags, log)
         assert np.array_equal(nav.pos, plain.pos) != changes, flags
@@ -318,7 +318,7 @@ def test_accuracy_matrix_rows_and_baseline(tmp_path, capsys):
                  "--spp", "doppler_sigma_from_data=true"]) == 0
     tried = {(r["case"], r["metric"]): r["value"] for r in map(json.loads, capsys.readouterr().out.splitlines())}
     assert tried[("walk.open.s3", "gnss_imu_rmse_h")] == pytest.approx(2.4838, rel=5e-3)
-    assert tried[("walk.field-open.s3", "gnss_imu_rmse_h")] == pytest.approx(1.6541, rel=5e-3)
+    assert tried[("walk.field-open.s3", "gnss_imu_rmse_h")] == pytest.approx(1.6429, rel=5e-3)
     assert tried[("walk.open.s3", "spp_rmse_h")] == pytest.approx(base[("walk.open.s3", "spp_rmse_h")])  # positions unchanged
     assert main(["bench", "--accuracy", "--groups", "walks", "--spp", "doppler_sigma=0.1"]) == 1
     assert "doppler_sigma_from_data" in capsys.readouterr().err
@@ -338,7 +338,7 @@ def test_accuracy_matrix_fusion_rows(capsys):
     # the README's statement: the causal fused result worse than GNSS/IMU in 32 of the 60 walks
     ratios = [v for (case, m), v in base.items() if m == "fused_over_gnss_imu"]
     assert len(ratios) == 60 and sum(v >= 1.0 for v in ratios) == 32
-    assert main(["bench", "--accuracy", "--json", "--groups", "fusion", "--seeds", "3", "--workers", "2"]) == 0
+    assert main(["bench", "--accuracy", "--json", "--groups", "fusion,walks", "--seeds", "3", "--workers", "2"]) == 0
     rows = [json.loads(l) for l in capsys.readouterr().out.splitlines()]
     by = {(r["case"], r["metric"]): r for r in rows}
     for sc in acc.WALK_SCENARIOS:
@@ -348,8 +348,8 @@ def test_accuracy_matrix_fusion_rows(capsys):
         assert got["fused_over_gnss_imu"] == pytest.approx(got["fused_rmse_h"] / got["gnss_imu_rmse_h"])
         assert got["smoothed_over_best"] == pytest.approx(got["fused_smoothed_rmse_h"] / min(got["vo_rmse_h"], got["gnss_imu_rmse_h"]))
         assert all(abs(by[(case, m)]["change_pct"]) < 0.5 for m in got), [by[(case, m)] for m in got]
-    # the same walks' GNSS/IMU figure as the walk rows
-    assert by[("fusion.open.s3", "gnss_imu_rmse_h")]["value"] == pytest.approx(base[("walk.open.s3", "gnss_imu_rmse_h")])
+    # the same walks' GNSS/IMU figure as the walk rows of the same run
+    assert by[("fusion.open.s3", "gnss_imu_rmse_h")]["value"] == pytest.approx(by[("walk.open.s3", "gnss_imu_rmse_h")]["value"])
     assert main(["bench", "--accuracy", "--json", "--groups", "fusion", "--seeds", "3", "--workers", "2",
                  "--fusion", "align_heading=true"]) == 0
     tried = {(r["case"], r["metric"]): r["value"] for r in map(json.loads, capsys.readouterr().out.splitlines())}

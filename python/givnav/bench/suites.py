@@ -58,26 +58,27 @@ def gins_suite(quick: bool = False):
     imu, gnss, init = synthetic_drive(hours)
     # the filter the numpy reference implements: no gate, no standstill detection
     g = GinsConfig(gate_chi2=0.0, zupt=False, nis_reset=0.0)
-    cfg = g.to_core()
+    cfg = g.to_core()  # the default: the covariance once per 20 ms (DEFAULT_COV_INTERVAL_S)
+    # as the numpy reference does it: the covariance at every epoch
+    every = g.with_(cov_interval_s=0.0).to_core()
     n = imu.shape[0]
     empty = np.empty((0, 7))
     peer_n = 2000 if quick else 6000
     ref = lambda: run_reference(imu, gnss, init, g, peer_n)
     yield measure(
-        "gins.imu_epochs (1 core, 1 Hz output)", n,
-        lambda: _core.gins_run(imu, gnss, empty, float(imu[0, 0]), init, cfg, 200),
+        "gins.imu_epochs (1 core, 1 Hz output, covariance every epoch)", n,
+        lambda: _core.gins_run(imu, gnss, empty, float(imu[0, 0]), init, every, 200),
         peer="numpy reference", peer_fn=ref, repeat=3, peer_repeat=1, peer_n=peer_n,
     )
-    fast = g.with_(cov_interval_s=0.02).to_core()
     yield measure(
-        "gins.imu_epochs (1 core, 1 Hz output, covariance every 20 ms)", n,
-        lambda: _core.gins_run(imu, gnss, empty, float(imu[0, 0]), init, fast, 200),
-        peer="same, covariance every epoch", peer_fn=lambda: _core.gins_run(imu, gnss, empty, float(imu[0, 0]), init, cfg, 200),
+        "gins.imu_epochs (1 core, 1 Hz output, covariance every 20 ms: the default)", n,
+        lambda: _core.gins_run(imu, gnss, empty, float(imu[0, 0]), init, cfg, 200),
+        peer="same, covariance every epoch", peer_fn=lambda: _core.gins_run(imu, gnss, empty, float(imu[0, 0]), init, every, 200),
         repeat=3, peer_repeat=3,
     )
     yield measure(
-        "gins.imu_epochs (1 core, every epoch out)", n,
-        lambda: _core.gins_run(imu, gnss, empty, float(imu[0, 0]), init, cfg, 1),
+        "gins.imu_epochs (1 core, every epoch out, covariance every epoch)", n,
+        lambda: _core.gins_run(imu, gnss, empty, float(imu[0, 0]), init, every, 1),
         peer="numpy reference", peer_fn=ref, repeat=3, peer_repeat=1, peer_n=peer_n,
     )
 

@@ -82,6 +82,9 @@ PRESETS = {s.name.lower(): s for s in (BMI260, ICM45686, ADIS16465, TACTICAL)}
 
 ADAPTIVE_FORMS = ("residual", "innovation")
 
+#: the covariance propagation interval of a causal run [s] (`GinsConfig.cov_interval_s`)
+DEFAULT_COV_INTERVAL_S = 0.02
+
 
 def imu_spec(imu) -> ImuSpec:
     """An ImuSpec from a preset name (any case), a table of ImuSpec keys, or an ImuSpec."""
@@ -177,8 +180,13 @@ class GinsConfig:
     nhc_max_yaw_rate_dps: float = 30.0
     nhc_interval_s: float = 0.1
     #: propagate the covariance once per this interval with the summed increments (0: every
-    #: IMU sample); the mechanization always runs at every sample
-    cov_interval_s: float = 0.0
+    #: IMU sample); the mechanization always runs at every sample. None (default):
+    #: DEFAULT_COV_INTERVAL_S for a causal run, every sample for a smoothed one. On the
+    #: accuracy matrix (`givnav bench --accuracy --gins cov_interval_s=0.02`) 20 ms moves the
+    #: causal rows within 2 % (walks within 0.4 %), as much as 10 ms and 20 ms blocks differ
+    #: from each other, at 2.4x the throughput; it moves the smoother's outage bridging by up
+    #: to 4x, which needs every sample's transition
+    cov_interval_s: float | None = None
     #: the initial heading [deg] for a log whose GNSS never moves fast enough to give one (a
     #: static log); None: from the GNSS course once moving
     yaw_deg: float | None = None
@@ -225,7 +233,7 @@ class GinsConfig:
             v = getattr(self, name)
             if len(v) != 3:
                 raise ConfigError(f"{name}: expected 3 numbers, got {v!r}")
-        if not 0.0 <= self.cov_interval_s <= 1.0:
+        if self.cov_interval_s is not None and not 0.0 <= self.cov_interval_s <= 1.0:
             raise ConfigError(f"cov_interval_s: expected 0..1 s, got {self.cov_interval_s}")
         if not (np.isfinite(self.imu_clock_rate_ppm) and abs(self.imu_clock_rate_ppm) <= 1e4):
             raise ConfigError(f"imu_clock_rate_ppm: expected a clock rate error within +-10000 ppm, got {self.imu_clock_rate_ppm}")
@@ -237,7 +245,14 @@ class GinsConfig:
 
         return euler_to_dcm(np.radians(np.asarray(self.mounting_rpy_deg, float)))
 
-    def to_core(self) -> "_core.GinsCoreConfig":
+    def covariance_interval_s(self, smooth: bool | None = None) -> float:
+        """The covariance propagation interval a run uses [s] (`cov_interval_s`; ``smooth``:
+        whether the run smooths, default the config's)."""
+        if self.cov_interval_s is not None:
+            return float(self.cov_interval_s)
+        return 0.0 if (self.smooth if smooth is None else smooth) else DEFAULT_COV_INTERVAL_S
+
+    def to_core(self, smooth: bool | None = None) -> "_core.GinsCoreConfig":
         """The typed SI configuration the Rust filter runs with."""
         self.validate()
         s = self.imu
@@ -287,7 +302,7 @@ class GinsConfig:
             nhc_min_speed_mps=float(self.nhc_min_speed_mps),
             nhc_max_yaw_rate_rad_s=float(self.nhc_max_yaw_rate_dps) * DEG,
             nhc_interval_s=float(self.nhc_interval_s),
-            cov_interval_s=float(self.cov_interval_s),
+            cov_interval_s=self.covariance_interval_s(smooth),
         )
 
     @staticmethod

@@ -265,7 +265,7 @@ def _diagnose(res: GinsResult):
 
 def _core_run(body: ImuLog, pos, vel, al: Alignment, cfg: GinsConfig, output_stride: int, smooth: bool):
     gnss_vel, aided = vel
-    return _core.gins_run(body.as_array(), pos, gnss_vel, float(al.t0), al.as_init(), cfg.to_core(), int(output_stride),
+    return _core.gins_run(body.as_array(), pos, gnss_vel, float(al.t0), al.as_init(), cfg.to_core(smooth), int(output_stride),
                           heading_reset=al.heading_reset, smooth=bool(smooth), aided_vel=aided)
 
 
@@ -424,6 +424,6 @@ def run_many(jobs, output_stride: int = 1, threads: int | None = None, alignment
     prepared = [_prepare(imu, gnss, cfg, alignment, None) for imu, gnss, cfg in jobs]
     outs = _core.gins_run_many([p[0].as_array() for p in prepared], [p[1] for p in prepared], [p[2][0] for p in prepared],
                                [float(p[3].t0) for p in prepared], [p[3].as_init() for p in prepared],
-                               [p[4].to_core() for p in prepared], int(output_stride), threads,
+                               [p[4].to_core(smooth=False) for p in prepared], int(output_stride), threads,
                                [p[3].heading_reset for p in prepared])
     return [_result(o, p[3], p[4], p[5]) for o, p in zip(outs, prepared)]
