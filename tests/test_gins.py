@@ -593,6 +593,8 @@ def test_imu_clock_settings_are_checked_and_taken_everywhere(tmp_path):
     al = gins.Alignment(0.0, np.array([0.5, 0.1, 10.0]), np.zeros(3), np.zeros(3), "given")
     with pytest.raises(givnav.ConfigError, match="a stream cannot estimate the IMU clock"):
         gins.GinsStream(al, GinsConfig(estimate_time_offset=True))
+    with pytest.raises(givnav.ConfigError, match="smooth: a stream is the causal filter"):
+        gins.GinsStream(al, GinsConfig(smooth=True))
     from givnav.gins.kfgins_run import run_config, write_dataset
     from givnav.sim.drive import DriveScenario, simulate_drive
 

@@ -42,13 +42,16 @@ class GinsStream:
     def __init__(self, alignment: Alignment, config: GinsConfig | None = None, nominal_dt_s: float | None = None):
         """A stream takes the IMU clock as given (`imu_time_offset_s`, `imu_clock_rate_ppm`):
         estimating it needs the whole log, so `estimate_time_offset` = True is refused and
-        "auto" (the default) does nothing here."""
+        "auto" does nothing here; so is `smooth` = True."""
         self.config = config or GinsConfig()
-        if self.config.estimate_time_offset is True:
-            from givnav.errors import ConfigError
+        from givnav.errors import ConfigError
 
+        if self.config.estimate_time_offset is True:
             raise ConfigError("estimate_time_offset: a stream cannot estimate the IMU clock (it needs the whole log); "
                               "give imu_time_offset_s / imu_clock_rate_ppm, or run givnav.gins.run")
+        if self.config.smooth:
+            raise ConfigError("smooth: a stream is the causal filter (the RTS pass needs the whole log); "
+                              "run givnav.gins.run with smooth = true")
         self._t_ref: float | None = None
         self._c_bs = (rotations.euler_to_dcm(np.radians([self.config.mounting_rpy_deg]))[0]
                       if np.any(self.config.mounting_rpy_deg) else None)
