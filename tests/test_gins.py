@@ -372,6 +372,23 @@ def test_rtkx_outage_drift_causal_ekf_and_smoothed(tmp_path):
     assert s["drift_max_rms_m_smoothed"] < s["drift_max_rms_m"] / 3
 
 
+def test_accuracy_matrix_scores_the_smoother_inside_the_outages():
+    """The smoothed solution's error at an outage's end is pinned by the next fix (2.4 cm,
+    ICM-45686 with NHC, `60:15`); the matrix's smoothed rows also carry ``drift_max_rms``, the
+    RMS over the outages of each one's largest error: measured 0.50 m there (0.54 m without
+    NHC; the causal filter's 2.45 m)."""
+    from givnav.bench import accuracy as acc
+
+    data_path("gins", "rtkx_drive0708")  # skips without the data
+    rows = {(r.case, r.metric): r.value for r in acc.rtkx_rows(schedules=("60:15",))}
+    for preset in ("icm45686", "bmi260"):
+        for nhc in ("nhc", "no_nhc"):
+            case = f"rtkx.{preset}.{nhc}.smoothed.60:15"
+            assert rows[(case, "drift_max_rms")] >= rows[(case, "drift_end_mean")], case
+            assert (f"rtkx.{preset}.{nhc}.causal.60:15", "drift_max_rms") not in rows
+    assert 0.45 < rows[("rtkx.icm45686.nhc.smoothed.60:15", "drift_max_rms")] < 0.55
+
+
 def test_rtkx_peer_schedule_beats_gnss_imu():
     """rtklibexplorer's own schedule (11 outages of 15 s, the first 40 s after the first fix,
     one every 45 s): GNSS_IMU causal with ZUPT + NHC 4.81 m mean drift at the end (PROVENANCE,

@@ -8,7 +8,9 @@ Cases (each skipped with its reason when its data are absent):
   ``*.clock`` rows with the IMU clock's offset and rate estimated (`estimate_time_offset`)
   with and without NHC, with the default preset and with the chip's, causal / EKF / RTS-smoothed,
   GNSS outages `60:15` and the peer's `40:45:15`: mean and max horizontal drift at the outage
-  ends against the withheld fixes; and the whole run's accepted share and antenna RMS.
+  ends against the withheld fixes (for the smoothed solution, which the next fix pins at the
+  end, also ``drift_max_rms``: the RMS over the outages of each one's largest error); and the
+  whole run's accepted share and antenna RMS.
 * ``comma2k19``: real phone-grade IMU + u-blox against the segment's fused reference pose.
 * ``kfgins_ds2``: the KF-GINS-format set in ../shared has no IMU log: the row says so.
 * ``walk.<scenario>.s<seed>``: simulated walks of the paper's experiment (every scenario,
@@ -106,6 +108,8 @@ def rtkx_rows(schedules=("60:15", "40:45:15")):
                     secs = time.perf_counter() - t0
                     yield Row(case, "drift_end_mean", s[f"drift_end_mean_m{tag}"], seconds=secs)
                     yield Row(case, "drift_end_max", s[f"drift_end_max_m{tag}"], seconds=secs)
+                    if est == "smoothed":
+                        yield Row(case, "drift_max_rms", s["drift_max_rms_m_smoothed"], seconds=secs)
         # the IMU clock's offset and rate estimated from the fixes each run has (not the default)
         clock = base.with_(estimate_time_offset=True)
         t0 = time.perf_counter()
