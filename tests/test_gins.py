@@ -343,7 +343,7 @@ def test_rtkx_outage_drift_causal_ekf_and_smoothed(tmp_path):
     NHC, givnav before 6.5 m); measured 1.89 m with the covariance once per 20 ms (1.88 at every
     sample; 2.03 before the bias wander came from the log's standstills). The plain EKF within
     2x: measured 1.96 m (2.12). With
-    the RTS smoother the error at the end of an outage <= 0.5 m: measured 0.024 m mean (0.034
+    the RTS smoother the error at the end of an outage <= 0.03 m: measured 0.024 m mean (0.034
     before the epoch just ahead of the first fix was smoothed through the transition up to that
     fix; the largest error inside an outage 0.50 m RMS)."""
     from givnav.cli import main
