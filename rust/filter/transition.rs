@@ -5,7 +5,7 @@
 //! processes that feed only velocity and attitude, so P = [Paa Pab; Pab^T Pbb] propagates by
 //! rows and A is applied through its non-zero entries only.
 
-use crate::geodesy::earth::{earth_rate_ned, meridian_radius, normal_gravity, prime_vertical_radius, transport_rate_ned, OMEGA_E};
+use crate::geodesy::earth::{LocalEarth, OMEGA_E};
 use crate::ins::state::NavState;
 use crate::rotation::skew;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
@@ -54,44 +54,50 @@ impl TransitionRows {
     /// A over `dt` about the state `s` with compensated body rate `w_ib` [rad/s] and specific
     /// force `f_b` [m/s^2] (the KF-GINS / Shin error model in NED).
     pub fn new(s: &NavState, dt: f64, w_ib: &Vector3<f64>, f_b: &Vector3<f64>, corr_time: f64) -> Self {
-        let lat = s.llh.x;
-        let h = s.llh.z;
+        // one evaluation of the place (one sine/cosine, one square root) and one reciprocal
+        // per radius: this runs once per covariance block, where the separate helpers cost
+        // eight trigonometric calls and a dozen divisions
+        let e = LocalEarth::new(s.llh.x, s.llh.z);
+        let h = e.h;
         let v = s.v_ned;
-        let rm = meridian_radius(lat);
-        let rn = prime_vertical_radius(lat);
-        let rmh = rm + h;
-        let rnh = rn + h;
-        let g = normal_gravity(lat, h);
-        let (sl, cl) = lat.sin_cos();
-        let tl = sl / cl;
-        let sec2 = 1.0 / (cl * cl);
+        let (rm, rn) = (e.rm, e.rn);
+        let irm = 1.0 / (rm + h);
+        let irn = 1.0 / (rn + h);
+        let g = e.g;
+        let (sl, cl) = (e.sin_lat, e.cos_lat);
+        let icl = 1.0 / cl;
+        let tl = sl * icl;
+        let sec2 = icl * icl;
         let we = OMEGA_E;
         let c_nb = s.c_nb();
-        let wie = earth_rate_ned(lat);
-        let wen = transport_rate_ned(lat, h, &v);
+        let wie = e.earth_rate();
+        let wen = Vector3::new(v.y * irn, -v.x * irm, -v.y * tl * irn);
         let (vn, ve, vd) = (v.x, v.y, v.z);
+        let irm2 = irm * irm;
+        let irn2 = irn * irn;
+        let irmn = irm * irn;
 
         let f_rr = Matrix3::new(
-            -vd / rmh, 0.0, vn / rmh,
-            ve * tl / rnh, -(vd + vn * tl) / rnh, ve / rnh,
+            -vd * irm, 0.0, vn * irm,
+            ve * tl * irn, -(vd + vn * tl) * irn, ve * irn,
             0.0, 0.0, 0.0,
         );
         let f_vr = Matrix3::new(
-            -2.0 * ve * we * cl / rmh - ve * ve * sec2 / (rmh * rnh), 0.0, vn * vd / (rmh * rmh) - ve * ve * tl / (rnh * rnh),
-            2.0 * we * (vn * cl - vd * sl) / rmh + vn * ve * sec2 / (rmh * rnh), 0.0, (ve * vd + vn * ve * tl) / (rnh * rnh),
-            2.0 * we * ve * sl / rmh, 0.0, -ve * ve / (rnh * rnh) - vn * vn / (rmh * rmh) + 2.0 * g / ((rm * rn).sqrt() + h),
+            -2.0 * ve * we * cl * irm - ve * ve * sec2 * irmn, 0.0, vn * vd * irm2 - ve * ve * tl * irn2,
+            2.0 * we * (vn * cl - vd * sl) * irm + vn * ve * sec2 * irmn, 0.0, (ve * vd + vn * ve * tl) * irn2,
+            2.0 * we * ve * sl * irm, 0.0, -ve * ve * irn2 - vn * vn * irm2 + 2.0 * g / ((rm * rn).sqrt() + h),
         );
         let f_vv = Matrix3::new(
-            vd / rmh, -2.0 * (we * sl + ve * tl / rnh), vn / rmh,
-            2.0 * we * sl + ve * tl / rnh, (vd + vn * tl) / rnh, 2.0 * we * cl + ve / rnh,
-            -2.0 * vn / rmh, -2.0 * (we * cl + ve / rnh), 0.0,
+            vd * irm, -2.0 * (we * sl + ve * tl * irn), vn * irm,
+            2.0 * we * sl + ve * tl * irn, (vd + vn * tl) * irn, 2.0 * we * cl + ve * irn,
+            -2.0 * vn * irm, -2.0 * (we * cl + ve * irn), 0.0,
         );
         let f_pr = Matrix3::new(
-            -we * sl / rmh, 0.0, ve / (rnh * rnh),
-            0.0, 0.0, -vn / (rmh * rmh),
-            -we * cl / rmh - ve * sec2 / (rmh * rnh), 0.0, -ve * tl / (rnh * rnh),
+            -we * sl * irm, 0.0, ve * irn2,
+            0.0, 0.0, -vn * irm2,
+            -we * cl * irm - ve * sec2 * irmn, 0.0, -ve * tl * irn2,
         );
-        let f_pv = Matrix3::new(0.0, 1.0 / rnh, 0.0, -1.0 / rmh, 0.0, 0.0, 0.0, -tl / rnh, 0.0);
+        let f_pv = Matrix3::new(0.0, irn, 0.0, -irm, 0.0, 0.0, 0.0, -tl * irn, 0.0);
         let f_vphi = skew(&(c_nb * f_b));
         let f_pp = -skew(&(wie + wen));
         TransitionRows {

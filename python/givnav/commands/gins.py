@@ -69,7 +69,7 @@ def configure(p):
     p.add_argument("--smooth", action="store_true", help="RTS smoothing after the causal filter (post-processing)")
     p.add_argument("--cov-interval", type=float, default=None, metavar="S",
                    help="propagate the covariance once per S seconds with the summed increments (mechanization at "
-                        "every sample; 0: every sample). Default 0.02, ~2.5x faster at 200 Hz than every sample with "
+                        "every sample; 0: every sample). Default 0.02, ~2.4x faster at 200 Hz than every sample with "
                         "the same accuracy; every sample with --smooth, whose outage bridging needs it")
     p.add_argument("--yaw", type=float, default=None, metavar="DEG", help="the initial heading, for a log that never moves")
     p.add_argument("--outages", metavar="SCHEDULE", help="simulate GNSS outages and report the drift of each against the "

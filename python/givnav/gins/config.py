@@ -184,7 +184,7 @@ class GinsConfig:
     #: DEFAULT_COV_INTERVAL_S for a causal run, every sample for a smoothed one. On the
     #: accuracy matrix (`givnav bench --accuracy --gins cov_interval_s=0.02`) 20 ms moves the
     #: causal rows by +1.9 % / -3.2 % at most (walks 0.4 %), as much as 10 ms and 20 ms blocks
-    #: differ from each other, bar one outage maximum (24 % better), at 2.5x the throughput;
+    #: differ from each other, bar one outage maximum (24 % better), at 2.4x the throughput;
     #: it moves the smoother's outage bridging by up to 4x, which needs every sample's
     #: transition
     cov_interval_s: float | None = None
