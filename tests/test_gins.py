@@ -110,9 +110,9 @@ def test_wrong_accel_units_are_caught():
         log.check()
 
 
-def test_static_filter_stays_put_and_estimates_stay_finite():
-    # a level, north-facing IMU at rest with 1 Hz fixes at the same point: no drift, no NaN
-    lat, lon, h = 0.6, 1.0, 10.0
+def _static_log(lat=0.6, lon=1.0, h=10.0):
+    """A level, north-facing IMU at rest for 60 s at 100 Hz with 1 Hz fixes at the same point:
+    (ImuLog, fixes, the alignment given)."""
     dt = 0.01
     t = 1e9 + np.arange(0, 60, dt)
     g = _core.normal_gravity(lat, h)
@@ -124,7 +124,14 @@ def test_static_filter_stays_put_and_estimates_stay_finite():
     imu[:, 6] = -g * dt
     fixes = GnssFixes(t[100::100], np.tile([lat, lon, h], (t[100::100].size, 1)), np.tile([1.0, 1.0, 2.0], (t[100::100].size, 1)))
     al = gins.Alignment(t[0], np.array([lat, lon, h]), np.zeros(3), np.zeros(3), "given")
-    r = gins.run(ImuLog(t, imu[:, 1:4], imu[:, 4:7]), fixes, GinsConfig(), alignment=al)
+    return ImuLog(t, imu[:, 1:4], imu[:, 4:7]), fixes, al
+
+
+def test_static_filter_stays_put_and_estimates_stay_finite():
+    # at rest with fixes at the same point: no drift, no NaN
+    lat, lon, h = 0.6, 1.0, 10.0
+    imu, fixes, al = _static_log(lat, lon, h)
+    r = gins.run(imu, fixes, GinsConfig(), alignment=al)
     d_n = (r.llh[-1, 0] - lat) * 6.37e6
     d_e = (r.llh[-1, 1] - lon) * 6.37e6 * np.cos(lat)
     assert abs(d_n) < 0.05 and abs(d_e) < 0.05 and abs(r.llh[-1, 2] - h) < 0.05
@@ -561,7 +568,9 @@ def test_rtkx_imu_clock_offset_and_rate_estimated_from_the_fixes():
     r = gins.run(imu, fixes, _rtkx_config(estimate_time_offset=True))
     o = r.time_offset
     assert o.applied == "offset, rate"
-    assert o.estimate_s == pytest.approx(0.0176, abs=0.001) and o.std_s < 0.003
+    # the std counts the fixes' correlation in time (integrated autocorrelation ~12 fixes):
+    # 1.6 ms from the curvature alone, 5.6 ms with it
+    assert o.estimate_s == pytest.approx(0.0176, abs=0.001) and 0.004 < o.std_s < 0.0065
     assert o.rate_ppm == pytest.approx(-331.0, abs=5.0) and o.rate_std_ppm < 20.0
     assert any("rate -332 +- 11 ppm" in n for n in r.notes)
     _, d = antenna_errors(r.forward, fixes, (0.0, -0.05, 0.0))
@@ -593,6 +602,25 @@ def test_clock_auto_applies_only_what_the_log_determines():
     assert abs(auto.time_offset.found[0]) < 3.0 * auto.time_offset.std_s
     assert np.array_equal(auto.forward.llh, gins.run(d.imu, d.fixes, cfg, alignment=al).forward.llh)
     assert "applied: nothing" in auto.notes[-1]
+
+
+def test_clock_auto_needs_the_cost_to_fall_not_only_a_steep_minimum():
+    """A 50 s walk at 1.2 m/s cannot see its IMU clock: the cost curve over +-0.3 s is flat to
+    0.1 of its 24.8, yet its jitter (which IMU samples fall before each fix) gives the parabola
+    at the grid's edge (-290 ms) a curvature std of 18 ms. "auto" applies an offset only where
+    the cost also falls by 9 (3 sigma, J = -2 log L) per the innovations' correlation time below
+    the time tags as given, so it applies nothing here; on a static log, whose windows give a
+    rate beyond +-10000 ppm, it neither applies nor raises."""
+    from givnav.sim.walk import WalkScenario, simulate_walk
+
+    d = simulate_walk(WalkScenario("court", 14.0, 7.5, laps=1.0), seed=3)
+    auto = gins.run(d.imu, d.fixes, GinsConfig(fading_b=0.99, estimate_time_offset="auto"))
+    o = auto.time_offset
+    assert o.found[0] == pytest.approx(-0.29, abs=0.01) and o.applied == "nothing"
+    assert np.array_equal(auto.forward.llh, gins.run(d.imu, d.fixes, GinsConfig(fading_b=0.99)).forward.llh)
+    imu, fixes, al = _static_log()
+    still = gins.run(imu, fixes, GinsConfig(estimate_time_offset="auto"), alignment=al)
+    assert still.time_offset.applied == "nothing" and still.time_offset.rate_ppm == 0.0
 
 
 def test_imu_clock_settings_are_checked_and_taken_everywhere(tmp_path):

@@ -212,10 +212,12 @@ class GinsConfig:
     #: the IMU clock against GNSS time (offset and rate) from the position innovations it
     #: minimises (`engine.estimate_time_offset`): True estimates and applies the offset (and
     #: the rate where significant); "auto" applies each only where the log determines it (a
-    #: bracketed minimum, beyond 3 sigma) and only on logs up to AUTO_CLOCK_MAX_SPAN_S (the
-    #: search runs the filter ~20 times); False (default) takes the time tags as given. Not
-    #: the default yet: on the rtkx drive it halves the outage drift, but it widens the gap
-    #: between the default and the chip's preset to 17 % (issue #24's bound: 10 %)
+    #: likelihood-ratio test at 3 sigma that counts the fixes' correlation in time) and only
+    #: on logs up to AUTO_CLOCK_MAX_SPAN_S (the search runs the filter ~20 times); False
+    #: (default) takes the time tags as given. Not the default yet: on the rtkx drive "auto"
+    #: finds +17.7 ms and -332 ppm and cuts the mean outage drift by 16-59 % (applying nothing
+    #: on the simulated walks), but it widens the gap between the default and the chip's
+    #: preset to 21 % (issue #24's bound: 10 %; the accelerometer scale and bias priors)
     estimate_time_offset: bool | str = False
     time_offset_search_s: float = 0.3
     #: RTS smoothing (batch post-processing) in addition to the causal filter

@@ -39,6 +39,11 @@ class TimeOffset:
     found: tuple = ()
     #: what was applied: "offset", "rate", both or "nothing"
     applied: str = ""
+    #: the cost (sum of position NIS, ~ -2 log L) the estimate lowers against the time tags as
+    #: given, and the innovations' integrated autocorrelation time [fixes] it is weighed by
+    #: ("auto" applies only beyond 9 of it: 3 sigma)
+    cost_drop: float = float("nan")
+    correlation_fixes: float = 1.0
 
 
 @dataclass
@@ -292,7 +297,9 @@ def run(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None = None, alignmen
         rate = (f", rate {offset.found[1]:+.0f} +- {offset.rate_std_ppm:.0f} ppm" if offset.rate_std_ppm is not None
                 else ", rate not determined")
         res.notes.append(f"IMU clock against GNSS time estimated from the position innovations: offset "
-                         f"{offset.found[0] * 1e3:+.1f} +- {offset.std_s * 1e3:.1f} ms at the first IMU sample{rate}; "
+                         f"{offset.found[0] * 1e3:+.1f} +- {offset.std_s * 1e3:.1f} ms at the first IMU sample{rate} "
+                         f"(cost {-offset.cost_drop:+.1f} against the time tags as given, fixes correlated over "
+                         f"{offset.correlation_fixes:.1f}); "
                          f"applied: {offset.applied}" + ("" if offset.applied == "nothing" else
                                                           " (IMU time tags moved; outputs are in GNSS time)"))
     elif why_not:
@@ -346,6 +353,30 @@ def _line(t: np.ndarray, y: np.ndarray):
     return float(coef[0]), float(coef[1]), float(np.sqrt(cov[1, 1]))
 
 
+def correlation_time(x: np.ndarray, max_lag: int = 100) -> float:
+    """Integrated autocorrelation time [samples] of the columns of `x` (N, k): 1 + 2 sum of the
+    autocorrelations over the initial positive sequence (Geyer), the largest over the columns;
+    1 for white noise, the factor by which correlated samples count fewer than N."""
+    x = np.asarray(x, float)
+    x = x[np.all(np.isfinite(x), axis=1)]
+    n = x.shape[0]
+    if n < 8:
+        return 1.0
+    tau = 1.0
+    for col in (x - x.mean(axis=0)).T:
+        var = float(col @ col)
+        if var <= 0.0:
+            continue
+        s = 0.0
+        for k in range(1, min(max_lag, n // 4) + 1):
+            rho = float(col[:-k] @ col[k:]) / var
+            if rho <= 0.0:
+                break
+            s += rho
+        tau = max(tau, 1.0 + 2.0 * s)
+    return tau
+
+
 def estimate_time_offset(imu: ImuLog, gnss: GnssFixes, config: GinsConfig, alignment: Alignment | None = None,
                          step_s: float = 0.02) -> TimeOffset:
     """The IMU clock against GNSS time -- an offset and a rate -- that minimises the position
@@ -364,6 +395,8 @@ def estimate_time_offset(imu: ImuLog, gnss: GnssFixes, config: GinsConfig, align
     edges = np.linspace(gnss.t[0], gnss.t[-1], CLOCK_WINDOWS + 1)
     mids = 0.5 * (edges[:-1] + edges[1:]) - t_ref
 
+    innovations = {}
+
     def costs(offsets, rate_ppm):
         jobs = [(imu, gnss, base.with_(imu_time_offset_s=float(o), imu_clock_rate_ppm=float(rate_ppm))) for o in offsets]
         results = run_many(jobs, output_stride=1000, alignment=alignment)
@@ -378,6 +411,7 @@ def estimate_time_offset(imu: ImuLog, gnss: GnssFixes, config: GinsConfig, align
             total.append(float(np.sum(nis[ok])))
             w = np.clip(np.searchsorted(edges, t[ok], side="right") - 1, 0, CLOCK_WINDOWS - 1)
             np.add.at(per[i], w, nis[ok])
+            innovations[float(offsets[i]), float(rate_ppm)] = p[ok][:, [UPD["innovation_x"], UPD["innovation_y"], UPD["innovation_z"]]]
         return np.array(total), per
 
     def parabola(x, y):
@@ -400,21 +434,47 @@ def estimate_time_offset(imu: ImuLog, gnss: GnssFixes, config: GinsConfig, align
     est, std = parabola(np.concatenate([coarse, fine]), np.concatenate([j1, j2]))
     curve = np.column_stack([np.concatenate([coarse, fine]), np.concatenate([j1, j2])])
     curve = curve[np.argsort(curve[:, 0])]
+    j_start = float(j1[int(np.argmin(np.abs(coarse - c0)))])  # the time tags as given
+    j_best = float(min(j1.min(), j2.min()))
     line = _line(mids, _window_minima(coarse, w1)) if bracketed else None
     rate, rate_std = r0, (line[2] * 1e6 if line is not None else None)
-    if line is not None and abs(line[1]) > 3.0 * line[2]:
+    j_rate = None
+    # (a rate beyond what imu_clock_rate_ppm accepts is no clock: a log that cannot see it)
+    if line is not None and abs(line[1]) > 3.0 * line[2] and abs(r0 + line[1] * 1e6) <= 1e4:
         # the offset drifts across the log: search again on that rate, about the line's start
         again = line[0] + np.arange(-2.0, 2.0 + 1e-9, 1.0) * step_s
         j3, w3 = costs(again, r0 + line[1] * 1e6)
         refit = _line(mids, _window_minima(again, w3))
         if refit is not None:
-            est, std = parabola(again, j3)
-            rate, rate_std = r0 + (line[1] + refit[1]) * 1e6, refit[2] * 1e6
+            est_r, std_r = parabola(again, j3)
+            rate_r, rate_std = r0 + (line[1] + refit[1]) * 1e6, refit[2] * 1e6
+            j_rate = float(j3.min())
+            est_c, std_c = est, std
+            est, std, rate = est_r, std_r, rate_r
     found = (est, rate)
-    if config.estimate_time_offset == "auto" and not (bracketed and abs(est - c0) > 3.0 * std):
-        est = c0
+    # the curvature and the cost differences count every fix as independent; the fixes' errors
+    # are correlated in time (multipath, atmosphere), so each carries less information: the
+    # offset's std grows by the square root of the innovations' own integrated autocorrelation
+    # time (in fixes), and the cost differences shrink by it
+    nearest = min(innovations, key=lambda k: (k[1] != rate, abs(k[0] - est)))
+    tau = float(correlation_time(innovations[nearest]))
+    std *= np.sqrt(tau)
+    if config.estimate_time_offset == "auto":
+        # a likelihood-ratio test on each, at 3 sigma (J = -2 log L): the rate only where it
+        # lowers the cost beyond the constant-rate search's best, the offset only where the
+        # best lowers it beyond the time tags as given. The curvature alone can be steep on a
+        # flat cost curve (fixes that cannot see the offset: its jitter from which IMU samples
+        # fall before each fix)
+        if j_rate is not None and not (j_best - j_rate) / tau > 9.0:
+            est, std, rate = est_c, std_c * np.sqrt(tau), r0
+        else:
+            j_best = j_rate if j_rate is not None else j_best
+        if not (bracketed and abs(est - c0) > 3.0 * std and (j_start - j_best) / tau > 9.0):
+            est = c0
     applied = ", ".join(n for n, on in (("offset", est != c0), ("rate", rate != r0)) if on) or "nothing"
-    return TimeOffset(est, std, curve, rate_ppm=rate, rate_std_ppm=rate_std, t_ref=t_ref, found=found, applied=applied)
+    j_found = j_rate if j_rate is not None and found[1] != r0 else float(min(j1.min(), j2.min()))
+    return TimeOffset(est, std, curve, rate_ppm=rate, rate_std_ppm=rate_std, t_ref=t_ref, found=found, applied=applied,
+                      cost_drop=j_start - j_found, correlation_fixes=tau)
 
 
 def run_many(jobs, output_stride: int = 1, threads: int | None = None, alignment: Alignment | None = None) -> list:

@@ -10,7 +10,7 @@ import numpy as np
 
 from givnav.errors import DataError
 from givnav.gins.alignment import Alignment
-from givnav.gins.engine import GinsResult, run
+from givnav.gins.engine import GinsResult, clock_wanted, run
 from givnav.gins.kfgins_config import KfginsConfig, read_config
 from givnav.io import kfgins
 
@@ -68,7 +68,8 @@ def run_config(config, output=None, overrides: dict | None = None, chunk_rows: i
         raise DataError(f"{cfg.gnss_path}: no GNSS fixes between starttime {cfg.start_sow} and endtime {cfg.end_sow}")
     init = np.asarray(cfg.init)
     al = Alignment(float(cfg.start_sow), init[:3], init[3:6], init[6:9], "given (KF-GINS initpos/initvel/initatt)")
-    if gcfg.smooth or gcfg.estimate_time_offset:
+    # the clock search and the smoother need the whole log in memory; otherwise it streams
+    if gcfg.smooth or clock_wanted(gcfg, gnss)[0]:
         return _run_in_memory(cfg, gcfg, gnss, al, out, notes, t0)
     return _run_streamed(cfg, gcfg, gnss, al, out, notes, t0, chunk_rows)
 
