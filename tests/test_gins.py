@@ -169,7 +169,9 @@ def test_streaming_in_chunks_matches_the_batch_run():
     std), so the std is the same to rounding at every sample only."""
     imu, ub, _ = _comma()
     fixes = GnssFixes.from_trajectory(ub, default_std_m=(2.0, 2.0, 30.0), default_vel_std_mps=0.2)
-    for cfg in (GinsConfig(), GinsConfig(cov_interval_s=0.0)):
+    # the stream takes the IMU spec's priors as given (refining them needs the whole log)
+    base = GinsConfig(sensor_priors_from_data=False)
+    for cfg in (base, base.with_(cov_interval_s=0.0)):
         batch = gins.run(imu, fixes, cfg)
         al = batch.alignment
         s = gins.GinsStream(al, cfg, nominal_dt_s=float(np.median(np.diff(imu.t))))
@@ -347,12 +349,12 @@ def test_rtkx_real_consumer_imu_takes_the_rtk_fixes_and_follows_them():
 def test_rtkx_outage_drift_causal_ekf_and_smoothed(tmp_path):
     """Issue 19/14 targets on the 8 outages of 15 s every 60 s (`--outages 60:15`) with ZUPT +
     NHC: causal mean drift at the end <= 5.5 m (GNSS_IMU on the same windows 5.55 m with ZUPT +
-    NHC, givnav before 6.5 m); measured 1.89 m with the covariance once per 20 ms (1.88 at every
-    sample; 2.03 before the bias wander came from the log's standstills). The plain EKF within
-    2x: measured 1.96 m (2.12). With
-    the RTS smoother the error at the end of an outage <= 0.03 m: measured 0.024 m mean (0.034
-    before the epoch just ahead of the first fix was smoothed through the transition up to that
-    fix; the largest error inside an outage 0.50 m RMS)."""
+    NHC, givnav before 6.5 m); measured 1.34 m with the IMU clock and the sensor priors from
+    the log (1.89 m on the time tags and priors as given). The plain EKF within 2x: measured
+    1.39 m. With the RTS smoother the error at the end of an outage <= 0.02 m: measured 0.0135 m
+    mean (0.024 on the time tags as given, 0.034 before the epoch just ahead of the first fix
+    was smoothed through the transition up to that fix; the largest error inside an outage
+    0.35 m RMS)."""
     from givnav.cli import main
 
     root = data_path("gins", "rtkx_drive0708")
@@ -375,15 +377,16 @@ def test_rtkx_outage_drift_causal_ekf_and_smoothed(tmp_path):
     _, imu, fixes = _rtkx()
     rep = run_with_outages(imu, fixes, _rtkx_config(nhc=True, smooth=True), schedule="60:15")
     s = rep.summary()
-    assert s["drift_end_mean_m_smoothed"] <= 0.03
+    assert s["drift_end_mean_m_smoothed"] <= 0.02
     assert s["drift_max_rms_m_smoothed"] < s["drift_max_rms_m"] / 3
 
 
 def test_accuracy_matrix_scores_the_smoother_inside_the_outages():
-    """The smoothed solution's error at an outage's end is pinned by the next fix (2.4 cm,
+    """The smoothed solution's error at an outage's end is pinned by the next fix (1.3 cm,
     ICM-45686 with NHC, `60:15`); the matrix's smoothed rows also carry ``drift_max_rms``, the
-    RMS over the outages of each one's largest error: measured 0.50 m there (0.54 m without
-    NHC; the causal filter's 2.45 m)."""
+    RMS over the outages of each one's largest error: measured 0.35 m there with the IMU clock
+    and the sensor priors estimated from the log (the default; 0.50 m on the time tags as
+    given with the preset's priors)."""
     from givnav.bench import accuracy as acc
 
     data_path("gins", "rtkx_drive0708")  # skips without the data
@@ -393,7 +396,7 @@ def test_accuracy_matrix_scores_the_smoother_inside_the_outages():
             case = f"rtkx.{preset}.{nhc}.smoothed.60:15"
             assert rows[(case, "drift_max_rms")] >= rows[(case, "drift_end_mean")], case
             assert (f"rtkx.{preset}.{nhc}.causal.60:15", "drift_max_rms") not in rows
-    assert 0.45 < rows[("rtkx.icm45686.nhc.smoothed.60:15", "drift_max_rms")] < 0.55
+    assert 0.31 < rows[("rtkx.icm45686.nhc.smoothed.60:15", "drift_max_rms")] < 0.39
 
 
 def test_rtkx_peer_schedule_beats_gnss_imu():
@@ -521,8 +524,12 @@ def test_rtkx_bias_wander_from_standstills_makes_the_preset_a_prior():
     """Issue 24 item 3: the datasheet's zero-rate offset (BMI260 0.5 deg/s, ICM-45686 0.1 deg/s)
     is a turn-on spread; taken as the Gauss-Markov sigma of the bias it made the result hinge on
     the preset typed (NHC, `60:15`: 3.07 m with the default BMI260, 2.03 m with the chip's).
-    The drive's three standstills bound the wander (<= 3.8 deg/h/sqrt(s), the y gyro), and with
-    that both presets give 1.92 / 1.89 m mean drift: each <= 2.5 m, within 10 % of each other."""
+    The drive's three standstills bound the wander (<= 3.8 deg/h/sqrt(s), the y gyro): with that
+    both presets gave 1.92 / 1.89 m mean drift on the time tags as given. With the IMU clock
+    estimated (the default) they part again, 1.61 against 1.33 m, on the accelerometer scale
+    and bias priors; the sensor priors refined by the log (the default: one EM step on the
+    smoothed start, the scale factors the log does not determine held) bring them to 1.40 /
+    1.34 m: each <= 2.5 m, within 10 % of each other (4 %)."""
     from givnav.gins.noise import bias_wander
     from givnav.gins.outages import run_with_outages
 
@@ -538,6 +545,11 @@ def test_rtkx_bias_wander_from_standstills_makes_the_preset_a_prior():
         drift[preset] = rep.summary()["drift_end_mean_m"]
     assert max(drift.values()) <= 2.5, drift
     assert max(drift.values()) <= 1.10 * min(drift.values()), drift
+    assert any("sensor priors from the log" in n for n in rep.result.notes)
+    # the clock estimated with the preset's priors as they are: the presets part (1.21x)
+    given = {p: run_with_outages(imu, fixes, _rtkx_config(nhc=True, sensor_priors_from_data=False).with_(imu=p),
+                                 schedule="60:15").summary()["drift_end_mean_m"] for p in ("bmi260", "icm45686")}
+    assert given["bmi260"] > 1.15 * given["icm45686"], given
     # without the estimate the presets part again (the former behaviour, kept as an option)
     off = run_with_outages(imu, fixes, _rtkx_config(nhc=True, bias_from_standstills=False).with_(imu="bmi260"), schedule="60:15")
     assert off.summary()["drift_end_mean_m"] > 1.3 * drift["bmi260"]
@@ -559,9 +571,10 @@ def test_rtkx_imu_clock_offset_and_rate_estimated_from_the_fixes():
     -145 ms (a line: -331 ppm); with the clock's offset and rate estimated from the position
     innovations (`estimate_time_offset=True`, no truth read: the fixes the run has), the antenna
     RMS falls from 2.43 to 1.59 cm and the free-inertial drift without NHC over `--outages
-    60:15` from mean 8.81 / max 32.66 m to 3.68 / 10.05 m (median 3.84), inside the issue's
-    targets (GNSS_IMU with ZUPT: 8.49 / 24.19 m; aim <= 5 m). The old no-NHC bounds on this
-    schedule (median < 10, max < 25 m) are kept, tightened to the measured figures."""
+    60:15` from mean 8.81 / max 32.66 m to 3.72 / 9.99 m (median 3.81; 3.68 / 10.05 with the
+    preset's priors), inside the issue's targets (GNSS_IMU with ZUPT: 8.49 / 24.19 m; aim <= 5
+    m). The old no-NHC bounds on this schedule (median < 10, max < 25 m) are kept, tightened to
+    the measured figures."""
     from givnav.gins.outages import antenna_errors, run_with_outages
 
     _, imu, fixes = _rtkx()
@@ -580,11 +593,12 @@ def test_rtkx_imu_clock_offset_and_rate_estimated_from_the_fixes():
     drift = np.array([x.drift_end_m for x in rep.outages])
     assert len(drift) == 8
     assert drift.mean() < 3.9 and np.median(drift) < 4.1 and drift.max() < 10.6, drift
-    # with NHC (the README's figures): chip's preset 1.33 / 3.54 m, the default BMI260 1.61 m
+    # with NHC (the README's figures): chip's preset 1.34 / 3.52 m, the default BMI260 1.40 /
+    # 3.55 m (1.33 / 3.54 and 1.61 / 4.63 with the preset's priors)
     nhc = {p: run_with_outages(imu, fixes, _rtkx_config(nhc=True, estimate_time_offset=True).with_(imu=p), schedule="60:15").summary()
            for p in ("icm45686", "bmi260")}
     assert nhc["icm45686"]["drift_end_mean_m"] < 1.45 and nhc["icm45686"]["drift_end_max_m"] < 3.75, nhc
-    assert nhc["bmi260"]["drift_end_mean_m"] < 1.70, nhc
+    assert nhc["bmi260"]["drift_end_mean_m"] < 1.50 and nhc["bmi260"]["drift_end_max_m"] < 3.75, nhc
 
 
 def test_clock_auto_applies_only_what_the_log_determines():
@@ -601,7 +615,7 @@ def test_clock_auto_applies_only_what_the_log_determines():
     assert auto.time_offset.applied == "nothing"
     assert abs(auto.time_offset.found[0]) < 3.0 * auto.time_offset.std_s
     assert np.array_equal(auto.forward.llh, gins.run(d.imu, d.fixes, cfg, alignment=al).forward.llh)
-    assert "applied: nothing" in auto.notes[-1]
+    assert any("applied: nothing" in n for n in auto.notes)
 
 
 def test_clock_auto_needs_the_cost_to_fall_not_only_a_steep_minimum():
@@ -640,17 +654,22 @@ def test_imu_clock_settings_are_checked_and_taken_everywhere(tmp_path):
         gins.GinsStream(al, GinsConfig(estimate_time_offset=True))
     with pytest.raises(givnav.ConfigError, match="smooth: a stream is the causal filter"):
         gins.GinsStream(al, GinsConfig(smooth=True))
+    with pytest.raises(givnav.ConfigError, match="a stream cannot refine the sensor priors"):
+        gins.GinsStream(al, GinsConfig(sensor_priors_from_data=True))
     from givnav.gins.kfgins_run import run_config, write_dataset
     from givnav.sim.drive import DriveScenario, simulate_drive
 
     d = simulate_drive(DriveScenario(duration_s=120.0), seed=4)
     yaml_path = write_dataset(d, tmp_path)
+    given = {"estimate_time_offset": False, "sensor_priors_from_data": False}  # what a stream can do
     clock = {"imu_time_offset_s": 0.03, "imu_clock_rate_ppm": -200.0}
-    streamed = run_config(yaml_path, output=tmp_path / "s.nav", overrides=clock)
+    streamed = run_config(yaml_path, output=tmp_path / "s.nav", overrides={**clock, **given})
     # in memory ("auto" holds the log; on this smooth drive it applies nothing, see above)
-    in_memory = run_config(yaml_path, output=tmp_path / "m.nav", overrides={**clock, "estimate_time_offset": "auto"})
+    in_memory = run_config(yaml_path, output=tmp_path / "m.nav", overrides={**clock, **given, "estimate_time_offset": "auto"})
     assert streamed.result is None and in_memory.result.time_offset.applied == "nothing"
-    run_config(yaml_path, output=tmp_path / "p.nav")
+    # a KF-GINS configuration runs as is (time tags and priors as given): streamed
+    assert run_config(yaml_path, output=tmp_path / "d.nav").result is None
+    run_config(yaml_path, output=tmp_path / "p.nav", overrides=given)
     a, b, c = (np.loadtxt(tmp_path / n)[:, 2:4] for n in ("s.nav", "m.nav", "p.nav"))
     assert np.abs(a - b).max() < 1e-8  # deg: the stream moves the time tags as the batch run does
     assert np.abs(a - c).max() > 1e-6  # and they took effect (before, a stream ignored them)

@@ -313,12 +313,12 @@ def test_accuracy_matrix_rows_and_baseline(tmp_path, capsys):
     assert "fading_b" in capsys.readouterr().err
     assert main(["bench", "--gins", "fading_b=0.9"]) == 1  # only with --accuracy
     # an SppConfig key on the walks' SPP takes effect (`doppler_sigma_from_data`: GNSS/IMU on
-    # open s3 2.835 -> 2.484 m, field-open s3 2.049 -> 1.654 m, measured) or is refused
+    # open s3 2.840 -> 2.526 m, field-open s3 2.051 -> 1.740 m, measured) or is refused
     assert main(["bench", "--accuracy", "--json", "--groups", "walks", "--seeds", "3", "--workers", "2",
                  "--spp", "doppler_sigma_from_data=true"]) == 0
     tried = {(r["case"], r["metric"]): r["value"] for r in map(json.loads, capsys.readouterr().out.splitlines())}
-    assert tried[("walk.open.s3", "gnss_imu_rmse_h")] == pytest.approx(2.4838, rel=5e-3)
-    assert tried[("walk.field-open.s3", "gnss_imu_rmse_h")] == pytest.approx(1.6429, rel=5e-3)
+    assert tried[("walk.open.s3", "gnss_imu_rmse_h")] == pytest.approx(2.5258, rel=5e-3)
+    assert tried[("walk.field-open.s3", "gnss_imu_rmse_h")] == pytest.approx(1.7405, rel=5e-3)
     assert tried[("walk.open.s3", "spp_rmse_h")] == pytest.approx(base[("walk.open.s3", "spp_rmse_h")])  # positions unchanged
     assert main(["bench", "--accuracy", "--groups", "walks", "--spp", "doppler_sigma=0.1"]) == 1
     assert "doppler_sigma_from_data" in capsys.readouterr().err

@@ -5,7 +5,9 @@ baseline (`givnav/bench/accuracy_baseline.json`, the previous release's) and the
 Cases (each skipped with its reason when its data are absent):
 
 * ``rtkx.*``: the real consumer drive (ICM-45686 MEMS + RTK, ../shared/data/gins/rtkx_drive0708);
-  ``*.clock`` rows with the IMU clock's offset and rate estimated (`estimate_time_offset`)
+  ``*.given`` rows on the time tags and with the preset's priors as given (the default estimates
+  the IMU clock and refines the sensor priors from the log: `estimate_time_offset`,
+  `sensor_priors_from_data`)
   with and without NHC, with the default preset and with the chip's, causal / EKF / RTS-smoothed,
   GNSS outages `60:15` and the peer's `40:45:15`: mean and max horizontal drift at the outage
   ends against the withheld fixes (for the smoothed solution, which the next fix pins at the
@@ -110,21 +112,21 @@ def rtkx_rows(schedules=("60:15", "40:45:15")):
                     yield Row(case, "drift_end_max", s[f"drift_end_max_m{tag}"], seconds=secs)
                     if est == "smoothed":
                         yield Row(case, "drift_max_rms", s["drift_max_rms_m_smoothed"], seconds=secs)
-        # the IMU clock's offset and rate estimated from the fixes each run has (not the default)
-        clock = base.with_(estimate_time_offset=True)
+        # the time tags and the preset's priors as given (the defaults before this release):
+        # what the log's own clock and priors estimates change
+        given = base.with_(estimate_time_offset=False, sensor_priors_from_data=False)
         t0 = time.perf_counter()
-        r = gins.run(imu, fixes, clock)
+        r = gins.run(imu, fixes, given)
         _, d = antenna_errors(r.forward, fixes, RTKX_LEVER)
         secs = time.perf_counter() - t0
-        note = f"clock {r.time_offset.estimate_s * 1e3:+.1f} ms, {r.time_offset.rate_ppm:+.0f} ppm"
-        yield Row(f"rtkx.{preset}.full.clock", "accepted", float(r.accepted_fraction), "share", note=note, seconds=secs)
-        yield Row(f"rtkx.{preset}.full.clock", "antenna_rms_h", float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2))),
-                  note=note, seconds=secs)
+        yield Row(f"rtkx.{preset}.full.given", "accepted", float(r.accepted_fraction), "share", seconds=secs)
+        yield Row(f"rtkx.{preset}.full.given", "antenna_rms_h", float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2))),
+                  seconds=secs)
         for nhc in (True, False):
             for sch in schedules:
                 t0 = time.perf_counter()
-                s = run_with_outages(imu, fixes, clock.with_(nhc=nhc), schedule=sch).summary()
-                case = f"rtkx.{preset}.{'nhc' if nhc else 'no_nhc'}.causal.{sch}.clock"
+                s = run_with_outages(imu, fixes, given.with_(nhc=nhc), schedule=sch).summary()
+                case = f"rtkx.{preset}.{'nhc' if nhc else 'no_nhc'}.causal.{sch}.given"
                 secs = time.perf_counter() - t0
                 yield Row(case, "drift_end_mean", s["drift_end_mean_m"], seconds=secs)
                 yield Row(case, "drift_end_max", s["drift_end_max_m"], seconds=secs)

@@ -57,11 +57,15 @@ def configure(p):
     clock = p.add_mutually_exclusive_group()
     clock.add_argument("--estimate-time-offset", action="store_true",
                        help="estimate the IMU clock's offset (around --imu-delay) and its rate against GNSS time from "
-                            "the position innovations, and apply them (the rate where significant); default: the time "
-                            "tags as given")
+                            "the position innovations, and apply them (the rate where significant)")
     clock.add_argument("--time-offset-auto", action="store_true",
-                       help="estimate the IMU clock as --estimate-time-offset does, but apply the offset and the rate "
-                            "only where the log determines them (beyond 3 sigma; logs up to 1 h)")
+                       help="the default: estimate the IMU clock as --estimate-time-offset does, but apply the offset "
+                            "and the rate only where the log determines them (3 sigma; logs up to 1 h)")
+    clock.add_argument("--time-tags-as-given", action="store_true",
+                       help="take the IMU time tags as given (after --imu-delay): no clock estimate")
+    p.add_argument("--preset-priors", action="store_true",
+                   help="the IMU preset's bias and scale-factor priors as they are (default: refined by the log "
+                        "itself, one EM step on the smoothed start, logs up to 1 h)")
     p.add_argument("--nhc", action="store_true", help="non-holonomic constraint of a land vehicle (needs the mounting)")
     p.add_argument("--vehicle", type=float, nargs=3, metavar=("ROLL", "PITCH", "YAW"),
                    help="rotation of the body frame into the vehicle frame for the NHC [deg] (default 0 0 0)")
@@ -106,7 +110,9 @@ def _overrides(args) -> dict:
         "cov_interval_s": args.cov_interval, "yaw_deg": args.yaw,
         "adaptive": False if args.ekf else None, "nhc": True if args.nhc else None,
         "zupt": False if args.no_zupt else None, "smooth": True if args.smooth else None,
-        "estimate_time_offset": True if args.estimate_time_offset else ("auto" if args.time_offset_auto else None),
+        "estimate_time_offset": (True if args.estimate_time_offset else "auto" if args.time_offset_auto
+                                 else False if args.time_tags_as_given else None),
+        "sensor_priors_from_data": False if args.preset_priors else None,
     }
     d.update({k: v for k, v in flags.items() if v is not None})
     return d

@@ -211,15 +211,21 @@ class GinsConfig:
     imu_clock_rate_ppm: float = 0.0
     #: the IMU clock against GNSS time (offset and rate) from the position innovations it
     #: minimises (`engine.estimate_time_offset`): True estimates and applies the offset (and
-    #: the rate where significant); "auto" applies each only where the log determines it (a
-    #: likelihood-ratio test at 3 sigma that counts the fixes' correlation in time) and only
-    #: on logs up to AUTO_CLOCK_MAX_SPAN_S (the search runs the filter ~20 times); False
-    #: (default) takes the time tags as given. Not the default yet: on the rtkx drive "auto"
-    #: finds +17.7 ms and -332 ppm and cuts the mean outage drift by 16-59 % (applying nothing
-    #: on the simulated walks), but it widens the gap between the default and the chip's
-    #: preset to 21 % (issue #24's bound: 10 %; the accelerometer scale and bias priors)
-    estimate_time_offset: bool | str = False
+    #: the rate where significant); "auto" (default) applies each only where the log
+    #: determines it (a likelihood-ratio test at 3 sigma that counts the fixes' correlation in
+    #: time) and only on logs up to AUTO_CLOCK_MAX_SPAN_S (the search runs the filter ~20
+    #: times); False takes the time tags as given. On the rtkx drive it finds +17.7 ms and
+    #: -332 ppm; on the simulated walks, whose IMU clock is exact, it applies nothing
+    estimate_time_offset: bool | str = "auto"
     time_offset_search_s: float = 0.3
+    #: the sensor-error priors refined by the log itself (`engine.estimate_sensor_priors`): one
+    #: EM step on the RTS-smoothed initial state -- the initial bias sigmas become
+    #: sqrt(smoothed correction^2 + smoothed variance), and a scale factor the log does not
+    #: determine (its smoothed sigma at the start within 10 % of the prior) is held at nominal
+    #: instead of estimated. "auto" (default): on logs up to AUTO_CLOCK_MAX_SPAN_S; True,
+    #: False (the preset's priors as they are). With the clock estimate it brings the default
+    #: BMI260 preset within 4 % of the chip's on the rtkx drive (21 % with the preset's priors)
+    sensor_priors_from_data: bool | str = "auto"
     #: RTS smoothing (batch post-processing) in addition to the causal filter
     smooth: bool = False
 
@@ -333,9 +339,9 @@ class GinsConfig:
                     raise ConfigError(f"{f.name}: expected {len(default)} numbers, got {v!r}") from None
                 if len(v) != len(default):
                     raise ConfigError(f"{f.name}: expected {len(default)} numbers, got {v!r}")
-            elif f.name == "estimate_time_offset":
+            elif f.name in ("estimate_time_offset", "sensor_priors_from_data"):
                 if v not in (True, False, "auto") or not isinstance(v, (bool, np.bool_, str)):
-                    raise ConfigError(f"estimate_time_offset: expected true, false or \"auto\", got {v!r}")
+                    raise ConfigError(f"{f.name}: expected true, false or \"auto\", got {v!r}")
                 v = v if isinstance(v, str) else bool(v)
             elif isinstance(default, bool):
                 if not isinstance(v, (bool, np.bool_)):

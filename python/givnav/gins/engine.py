@@ -3,6 +3,7 @@
 counters and the diagnostics a user needs to trust it (acceptance, mounting, time offset)."""
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -284,27 +285,42 @@ def run(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None = None, alignmen
     and rate against GNSS time (`estimate_time_offset`; by default where the log determines them)."""
     cfg = config or GinsConfig()
     smooth = cfg.smooth if smooth is None else smooth
-    offset = None
-    wanted, why_not = clock_wanted(cfg, gnss)
-    if wanted:
-        offset = estimate_time_offset(imu, gnss, cfg, alignment)
-        cfg = cfg.with_(imu_time_offset_s=offset.estimate_s, imu_clock_rate_ppm=offset.rate_ppm)
+    cfg, offset, learnt = _self_calibrated(imu, gnss, cfg, alignment, velocity_updates)
     body, pos, vel, al, run_cfg, notes = _prepare(imu, gnss, cfg, alignment, velocity_updates)
     out = _core_run(body, pos, vel, al, run_cfg, output_stride, smooth)
     res = _result(out, al, run_cfg, notes)
     res.time_offset = offset
-    if offset is not None:
+    res.notes += learnt
+    return res
+
+
+def _self_calibrated(imu: ImuLog, gnss: GnssFixes, cfg: GinsConfig, alignment: Alignment | None,
+                     velocity_updates: np.ndarray | None = None) -> tuple:
+    """(config, TimeOffset or None, notes): the configuration with what the log itself
+    determines -- the IMU clock (`estimate_time_offset`), then the sensor-error priors
+    (`sensor_priors_from_data`, with that clock) -- and what was found."""
+    offset, notes = None, []
+    wanted, why_not = clock_wanted(cfg, gnss)
+    if wanted:
+        offset = estimate_time_offset(imu, gnss, cfg, alignment)
+        cfg = cfg.with_(imu_time_offset_s=offset.estimate_s, imu_clock_rate_ppm=offset.rate_ppm)
         rate = (f", rate {offset.found[1]:+.0f} +- {offset.rate_std_ppm:.0f} ppm" if offset.rate_std_ppm is not None
                 else ", rate not determined")
-        res.notes.append(f"IMU clock against GNSS time estimated from the position innovations: offset "
-                         f"{offset.found[0] * 1e3:+.1f} +- {offset.std_s * 1e3:.1f} ms at the first IMU sample{rate} "
-                         f"(cost {-offset.cost_drop:+.1f} against the time tags as given, fixes correlated over "
-                         f"{offset.correlation_fixes:.1f}); "
-                         f"applied: {offset.applied}" + ("" if offset.applied == "nothing" else
-                                                          " (IMU time tags moved; outputs are in GNSS time)"))
+        notes.append(f"IMU clock against GNSS time estimated from the position innovations: offset "
+                     f"{offset.found[0] * 1e3:+.1f} +- {offset.std_s * 1e3:.1f} ms at the first IMU sample{rate} "
+                     f"(cost {-offset.cost_drop:+.1f} against the time tags as given, fixes correlated over "
+                     f"{offset.correlation_fixes:.1f}); "
+                     f"applied: {offset.applied}" + ("" if offset.applied == "nothing" else
+                                                      " (IMU time tags moved; outputs are in GNSS time)"))
     elif why_not:
-        res.notes.append(why_not)
-    return res
+        notes.append(why_not)
+    if _wanted(cfg.sensor_priors_from_data, gnss):
+        cfg, note = estimate_sensor_priors(imu, gnss, cfg, alignment, velocity_updates)
+        notes.append(note)
+    elif cfg.sensor_priors_from_data == "auto" and len(gnss.t):
+        notes.append(f"sensor priors not refined: the fixes span {float(gnss.t[-1] - gnss.t[0]) / 3600:.1f} h, over the "
+                     f"{AUTO_CLOCK_MAX_SPAN_S / 3600:g} h that sensor_priors_from_data = \"auto\" takes (true forces it)")
+    return cfg, offset, notes
 
 
 #: "auto" estimates the IMU clock only on logs whose fixes span at most this long [s]: the
@@ -326,6 +342,54 @@ def clock_wanted(cfg: GinsConfig, gnss: GnssFixes) -> tuple:
         return False, (f"IMU clock not estimated: the fixes span {span / 3600:.1f} h, over the {AUTO_CLOCK_MAX_SPAN_S / 3600:g} h "
                        "that estimate_time_offset = \"auto\" searches (true forces it)")
     return True, ""
+
+
+def _wanted(mode, gnss: GnssFixes) -> bool:
+    """True / False as given; "auto" on logs whose fixes span at most AUTO_CLOCK_MAX_SPAN_S."""
+    if isinstance(mode, str):
+        return bool(len(gnss.t)) and float(gnss.t[-1] - gnss.t[0]) <= AUTO_CLOCK_MAX_SPAN_S
+    return bool(mode)
+
+
+#: a scale factor whose smoothed sigma at the start stays above this fraction of its prior is
+#: not determined by the log: it is held at nominal instead of estimated
+SCALE_UNDETERMINED = 0.9
+#: [gyro bias deg/h, accel bias mg, gyro scale ppm, accel scale ppm] per error-state unit
+_PRIOR_UNITS = (np.degrees(1.0) * 3600.0, 1e3 / G0, 1e6, 1e6)
+
+
+def estimate_sensor_priors(imu: ImuLog, gnss: GnssFixes, config: GinsConfig, alignment: Alignment | None = None,
+                           velocity_updates: np.ndarray | None = None) -> tuple:
+    """The sensor-error priors refined by the log's own fixes: (config, note). One EM step on
+    the initial state of an RTS-smoothed run (Shumway & Stoffer's update of the initial
+    covariance with the prior mean held): each initial bias sigma becomes the RMS over its axes
+    of sqrt((x0|N - x0)^2 + P0|N), what the whole log says the bias was at the start; a scale
+    factor whose smoothed sigma at the start stays above SCALE_UNDETERMINED of its prior is
+    one the log cannot tell from the bias it is collinear with (an axis that always sees the
+    same specific force), and estimating it only lets the two wander together: it is held at
+    nominal (1 ppm). The preset's figures are the prior; no truth is read."""
+    from dataclasses import replace
+
+    body, pos, vel, al, run_cfg, _ = _prepare(imu, gnss, config.with_(smooth=True), alignment, velocity_updates)
+    res = _result(_core_run(body, pos, vel, al, run_cfg, 1000, True), al, run_cfg, [])
+    f, s = res.forward, res.smoothed
+    dx = s.sensors[0] - f.sensors[0]
+    em = np.sqrt(dx ** 2 + s.std[0, 9:21] ** 2)
+    ratio = s.std[0, 9:21] / np.maximum(f.std[0, 9:21], 1e-300)
+    grp = lambda a, g: float(np.sqrt(np.mean(a[3 * g:3 * g + 3] ** 2)))
+    spec = config.imu
+    bg, ba = grp(em, 0) * _PRIOR_UNITS[0], grp(em, 1) * _PRIOR_UNITS[1]
+    prior_bg = config.init_gyro_bias_std_deg_per_h if config.init_gyro_bias_std_deg_per_h is not None else spec.gyro_bias_deg_per_h
+    held = [name for g, name in ((2, "gyro"), (3, "accel")) if np.all(ratio[3 * g:3 * g + 3] > SCALE_UNDETERMINED)]
+    new = replace(spec, accel_bias_mg=ba,
+                  gyro_scale_ppm=1.0 if "gyro" in held else spec.gyro_scale_ppm,
+                  accel_scale_ppm=1.0 if "accel" in held else spec.accel_scale_ppm,
+                  source=f"{spec.source}; bias priors and scale factors refined by the log (EM on the smoothed start)")
+    note = (f"sensor priors from the log (one EM step on the RTS-smoothed start): initial gyro bias sigma "
+            f"{prior_bg:.0f} -> {bg:.0f} deg/h, accel bias {spec.accel_bias_mg:.1f} -> {ba:.1f} mg; "
+            + (f"{' and '.join(held)} scale factors not determined by the log (smoothed sigma within "
+               f"{100 * (1 - SCALE_UNDETERMINED):.0f} % of the prior): held at nominal" if held else "scale factors estimated"))
+    return config.with_(imu=new, init_gyro_bias_std_deg_per_h=bg), note
 
 
 def _window_minima(x: np.ndarray, j: np.ndarray) -> np.ndarray:
@@ -388,7 +452,8 @@ def estimate_time_offset(imu: ImuLog, gnss: GnssFixes, config: GinsConfig, align
     significant the search is repeated on that rate. `config.estimate_time_offset` "auto"
     applies each of offset and rate only where the log determines it (a bracketed minimum,
     beyond 3 sigma); True always applies the offset."""
-    base = config.with_(estimate_time_offset=False, adaptive=False, gate_chi2=0.0, nis_reset=0.0, smooth=False)
+    base = config.with_(estimate_time_offset=False, sensor_priors_from_data=False, adaptive=False, gate_chi2=0.0,
+                        nis_reset=0.0, smooth=False)
     c0, r0 = float(config.imu_time_offset_s), float(config.imu_clock_rate_ppm)
     half = float(config.time_offset_search_s)
     t_ref = float(imu.t[0])
@@ -399,7 +464,9 @@ def estimate_time_offset(imu: ImuLog, gnss: GnssFixes, config: GinsConfig, align
 
     def costs(offsets, rate_ppm):
         jobs = [(imu, gnss, base.with_(imu_time_offset_s=float(o), imu_clock_rate_ppm=float(rate_ppm))) for o in offsets]
-        results = run_many(jobs, output_stride=1000, alignment=alignment)
+        # a core's worth of runs at a time: each holds its own copy of the log
+        step = max(2, os.cpu_count() or 2)
+        results = [r for i in range(0, len(jobs), step) for r in run_many(jobs[i:i + step], output_stride=1000, alignment=alignment)]
         total, per = [], np.zeros((len(offsets), CLOCK_WINDOWS))
         for i, r in enumerate(results):
             p = r._updates("position")
@@ -480,10 +547,16 @@ def estimate_time_offset(imu: ImuLog, gnss: GnssFixes, config: GinsConfig, align
 def run_many(jobs, output_stride: int = 1, threads: int | None = None, alignment: Alignment | None = None) -> list:
     """Many independent filters in one Rust call across cores (GIL released): ``jobs`` is a
     list of (imu, gnss, config) -- one per log, or the same log under a grid of configs for a
-    parameter sweep. Returns the GinsResults in order."""
-    prepared = [_prepare(imu, gnss, cfg, alignment, None) for imu, gnss, cfg in jobs]
+    parameter sweep. Returns the GinsResults in order, each as `run` gives it: the IMU clock
+    and the sensor priors a job's config asks for are found first, one job at a time."""
+    resolved = [(imu, gnss) + _self_calibrated(imu, gnss, cfg, alignment) for imu, gnss, cfg in jobs]
+    prepared = [_prepare(imu, gnss, cfg, alignment, None) for imu, gnss, cfg, _, _ in resolved]
     outs = _core.gins_run_many([p[0].as_array() for p in prepared], [p[1] for p in prepared], [p[2][0] for p in prepared],
                                [float(p[3].t0) for p in prepared], [p[3].as_init() for p in prepared],
                                [p[4].to_core(smooth=False) for p in prepared], int(output_stride), threads,
                                [p[3].heading_reset for p in prepared])
-    return [_result(o, p[3], p[4], p[5]) for o, p in zip(outs, prepared)]
+    results = [_result(o, p[3], p[4], p[5]) for o, p in zip(outs, prepared)]
+    for r, (_, _, _, offset, learnt) in zip(results, resolved):
+        r.time_offset = offset
+        r.notes += learnt
+    return results

@@ -127,8 +127,10 @@ def read_config(path) -> KfginsConfig:
         init_accel_bias_mg=tuple(_vec(d, "initaccbias", path, [0, 0, 0]) * mgal_to_mg),
         lever_arm_m=tuple(_vec(d, "antlever", path, [0, 0, 0])),
         # as KF-GINS runs: plain EKF, every fix taken, no standstill or vehicle constraints,
-        # the configured noise as is
+        # the configured noise, priors and time tags as is
         adaptive=False,
+        estimate_time_offset=False,
+        sensor_priors_from_data=False,
         gate_chi2=0.0,
         nis_reset=0.0,
         zupt=False,

@@ -42,13 +42,17 @@ class GinsStream:
     def __init__(self, alignment: Alignment, config: GinsConfig | None = None, nominal_dt_s: float | None = None):
         """A stream takes the IMU clock as given (`imu_time_offset_s`, `imu_clock_rate_ppm`):
         estimating it needs the whole log, so `estimate_time_offset` = True is refused and
-        "auto" does nothing here; so is `smooth` = True."""
+        "auto" (the default) does nothing here; so do `sensor_priors_from_data` (the preset's
+        priors as given) and `smooth` = True (refused)."""
         self.config = config or GinsConfig()
         from givnav.errors import ConfigError
 
         if self.config.estimate_time_offset is True:
             raise ConfigError("estimate_time_offset: a stream cannot estimate the IMU clock (it needs the whole log); "
                               "give imu_time_offset_s / imu_clock_rate_ppm, or run givnav.gins.run")
+        if self.config.sensor_priors_from_data is True:
+            raise ConfigError("sensor_priors_from_data: a stream cannot refine the sensor priors (it needs the whole log); "
+                              "give the IMU spec, or run givnav.gins.run")
         if self.config.smooth:
             raise ConfigError("smooth: a stream is the causal filter (the RTS pass needs the whole log); "
                               "run givnav.gins.run with smooth = true")
