@@ -314,7 +314,7 @@ def _self_calibrated(imu: ImuLog, gnss: GnssFixes, cfg: GinsConfig, alignment: A
                                                       " (IMU time tags moved; outputs are in GNSS time)"))
     elif why_not:
         notes.append(why_not)
-    if _wanted(cfg.sensor_priors_from_data, gnss):
+    if log_wanted(cfg.sensor_priors_from_data, gnss):
         cfg, note = estimate_sensor_priors(imu, gnss, cfg, alignment, velocity_updates)
         notes.append(note)
     elif cfg.sensor_priors_from_data == "auto" and len(gnss.t):
@@ -344,7 +344,7 @@ def clock_wanted(cfg: GinsConfig, gnss: GnssFixes) -> tuple:
     return True, ""
 
 
-def _wanted(mode, gnss: GnssFixes) -> bool:
+def log_wanted(mode, gnss: GnssFixes) -> bool:
     """True / False as given; "auto" on logs whose fixes span at most AUTO_CLOCK_MAX_SPAN_S."""
     if isinstance(mode, str):
         return bool(len(gnss.t)) and float(gnss.t[-1] - gnss.t[0]) <= AUTO_CLOCK_MAX_SPAN_S
@@ -367,7 +367,9 @@ def estimate_sensor_priors(imu: ImuLog, gnss: GnssFixes, config: GinsConfig, ali
     factor whose smoothed sigma at the start stays above SCALE_UNDETERMINED of its prior is
     one the log cannot tell from the bias it is collinear with (an axis that always sees the
     same specific force), and estimating it only lets the two wander together: it is held at
-    nominal (1 ppm). The preset's figures are the prior; no truth is read."""
+    nominal (1 ppm). The accelerometer bias has no separate turn-on figure, so its refined sigma
+    is also its Gauss-Markov sigma (the gyro's wander comes from the standstills). The preset's
+    figures are the prior; no truth is read."""
     from dataclasses import replace
 
     body, pos, vel, al, run_cfg, _ = _prepare(imu, gnss, config.with_(smooth=True), alignment, velocity_updates)
@@ -449,9 +451,11 @@ def estimate_time_offset(imu: ImuLog, gnss: GnssFixes, config: GinsConfig, align
     -2 log-likelihood, so the curvature of a parabola through the minimum gives the offset's
     std. The same runs give the best offset in each of CLOCK_WINDOWS windows of the log; a
     line through them is the clock's rate (its sigma from their scatter), and where it is
-    significant the search is repeated on that rate. `config.estimate_time_offset` "auto"
-    applies each of offset and rate only where the log determines it (a bracketed minimum,
-    beyond 3 sigma); True always applies the offset."""
+    significant the search is repeated on that rate. The offset's std counts the fixes'
+    correlation in time (`correlation_time` of the innovations). `config.estimate_time_offset`
+    "auto" applies each of offset and rate only where the log determines it (a bracketed
+    minimum beyond 3 sigma, and a likelihood-ratio test at 3 sigma on the cost); True always
+    applies the offset."""
     base = config.with_(estimate_time_offset=False, sensor_priors_from_data=False, adaptive=False, gate_chi2=0.0,
                         nis_reset=0.0, smooth=False)
     c0, r0 = float(config.imu_time_offset_s), float(config.imu_clock_rate_ppm)
