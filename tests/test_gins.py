@@ -637,6 +637,16 @@ def test_clock_auto_needs_the_cost_to_fall_not_only_a_steep_minimum():
     assert still.time_offset.applied == "nothing" and still.time_offset.rate_ppm == 0.0
 
 
+def test_no_fixes_is_a_data_error_with_the_self_calibration_on():
+    """The clock search and the priors' smoothed pass (on by default) need fixes; without any,
+    neither runs and the run says there are none, instead of an IndexError from the search."""
+    imu, fixes, al = _static_log()
+    none = fixes.select(np.zeros(len(fixes.t), bool))
+    for mode in ("auto", True):
+        with pytest.raises(givnav.DataError, match="no GNSS fixes"):
+            gins.run(imu, none, GinsConfig(estimate_time_offset=mode, sensor_priors_from_data=mode), alignment=al)
+
+
 def test_imu_clock_settings_are_checked_and_taken_everywhere(tmp_path):
     """The clock (offset at the first sample, rate) moves the time tags the same way in a run,
     a stream and a streamed KF-GINS run; a bad value is refused; a stream cannot estimate it."""

@@ -56,7 +56,7 @@ impl TransitionRows {
     pub fn new(s: &NavState, dt: f64, w_ib: &Vector3<f64>, f_b: &Vector3<f64>, corr_time: f64) -> Self {
         // one evaluation of the place (one sine/cosine, one square root) and one reciprocal
         // per radius: this runs once per covariance block, where the separate helpers cost
-        // eight trigonometric calls and a dozen divisions
+        // nine trigonometric calls, five square roots and a dozen divisions
         let e = LocalEarth::new(s.llh.x, s.llh.z);
         let h = e.h;
         let v = s.v_ned;

@@ -314,12 +314,12 @@ def _self_calibrated(imu: ImuLog, gnss: GnssFixes, cfg: GinsConfig, alignment: A
                                                       " (IMU time tags moved; outputs are in GNSS time)"))
     elif why_not:
         notes.append(why_not)
-    if log_wanted(cfg.sensor_priors_from_data, gnss):
+    wanted, why_not = priors_wanted(cfg, gnss)
+    if wanted:
         cfg, note = estimate_sensor_priors(imu, gnss, cfg, alignment, velocity_updates)
         notes.append(note)
-    elif cfg.sensor_priors_from_data == "auto" and len(gnss.t):
-        notes.append(f"sensor priors not refined: the fixes span {float(gnss.t[-1] - gnss.t[0]) / 3600:.1f} h, over the "
-                     f"{AUTO_CLOCK_MAX_SPAN_S / 3600:g} h that sensor_priors_from_data = \"auto\" takes (true forces it)")
+    elif why_not:
+        notes.append(why_not)
     return cfg, offset, notes
 
 
@@ -330,25 +330,29 @@ AUTO_CLOCK_MAX_SPAN_S = 3600.0
 CLOCK_WINDOWS = 8
 
 
-def clock_wanted(cfg: GinsConfig, gnss: GnssFixes) -> tuple:
-    """(estimate the IMU clock?, why not) for `cfg.estimate_time_offset` on these fixes."""
-    mode = cfg.estimate_time_offset
+def log_wanted(mode, gnss: GnssFixes, key: str = "", skipped: str = "") -> tuple:
+    """(run the estimate?, why not) for a True / False / "auto" setting `key` on these fixes:
+    "auto" only on logs whose fixes span at most AUTO_CLOCK_MAX_SPAN_S (its note then says
+    `skipped`). Without fixes nothing is estimated (the run itself says there are none)."""
+    if not len(gnss.t) or mode is False:
+        return False, ""
     if mode is True:
         return True, ""
-    if mode is False:
-        return False, ""
-    span = float(gnss.t[-1] - gnss.t[0]) if len(gnss.t) else 0.0
+    span = float(gnss.t[-1] - gnss.t[0])
     if span > AUTO_CLOCK_MAX_SPAN_S:
-        return False, (f"IMU clock not estimated: the fixes span {span / 3600:.1f} h, over the {AUTO_CLOCK_MAX_SPAN_S / 3600:g} h "
-                       "that estimate_time_offset = \"auto\" searches (true forces it)")
+        return False, (f"{skipped}: the fixes span {span / 3600:.1f} h, over the {AUTO_CLOCK_MAX_SPAN_S / 3600:g} h "
+                       f"that {key} = \"auto\" takes (true forces it)")
     return True, ""
 
 
-def log_wanted(mode, gnss: GnssFixes) -> bool:
-    """True / False as given; "auto" on logs whose fixes span at most AUTO_CLOCK_MAX_SPAN_S."""
-    if isinstance(mode, str):
-        return bool(len(gnss.t)) and float(gnss.t[-1] - gnss.t[0]) <= AUTO_CLOCK_MAX_SPAN_S
-    return bool(mode)
+def clock_wanted(cfg: GinsConfig, gnss: GnssFixes) -> tuple:
+    """(estimate the IMU clock?, why not) for `cfg.estimate_time_offset` on these fixes."""
+    return log_wanted(cfg.estimate_time_offset, gnss, "estimate_time_offset", "IMU clock not estimated")
+
+
+def priors_wanted(cfg: GinsConfig, gnss: GnssFixes) -> tuple:
+    """(refine the sensor priors?, why not) for `cfg.sensor_priors_from_data` on these fixes."""
+    return log_wanted(cfg.sensor_priors_from_data, gnss, "sensor_priors_from_data", "sensor priors not refined")
 
 
 #: a scale factor whose smoothed sigma at the start stays above this fraction of its prior is

@@ -10,7 +10,7 @@ import numpy as np
 
 from givnav.errors import DataError
 from givnav.gins.alignment import Alignment
-from givnav.gins.engine import GinsResult, clock_wanted, log_wanted, run
+from givnav.gins.engine import GinsResult, clock_wanted, priors_wanted, run
 from givnav.gins.kfgins_config import KfginsConfig, read_config
 from givnav.io import kfgins
 
@@ -69,7 +69,7 @@ def run_config(config, output=None, overrides: dict | None = None, chunk_rows: i
     init = np.asarray(cfg.init)
     al = Alignment(float(cfg.start_sow), init[:3], init[3:6], init[6:9], "given (KF-GINS initpos/initvel/initatt)")
     # the clock search and the smoother need the whole log in memory; otherwise it streams
-    if gcfg.smooth or clock_wanted(gcfg, gnss)[0] or log_wanted(gcfg.sensor_priors_from_data, gnss):
+    if gcfg.smooth or clock_wanted(gcfg, gnss)[0] or priors_wanted(gcfg, gnss)[0]:
         return _run_in_memory(cfg, gcfg, gnss, al, out, notes, t0)
     return _run_streamed(cfg, gcfg, gnss, al, out, notes, t0, chunk_rows)
 
