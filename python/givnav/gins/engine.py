@@ -510,7 +510,7 @@ def estimate_time_offset(imu: ImuLog, gnss: GnssFixes, config: GinsConfig, align
     curve = np.column_stack([np.concatenate([coarse, fine]), np.concatenate([j1, j2])])
     curve = curve[np.argsort(curve[:, 0])]
     j_start = float(j1[int(np.argmin(np.abs(coarse - c0)))])  # the time tags as given
-    j_best = float(min(j1.min(), j2.min()))
+    j_const = float(min(j1.min(), j2.min()))  # the constant-rate search's best
     line = _line(mids, _window_minima(coarse, w1)) if bracketed else None
     rate, rate_std = r0, (line[2] * 1e6 if line is not None else None)
     j_rate = None
@@ -540,14 +540,14 @@ def estimate_time_offset(imu: ImuLog, gnss: GnssFixes, config: GinsConfig, align
         # best lowers it beyond the time tags as given. The curvature alone can be steep on a
         # flat cost curve (fixes that cannot see the offset: its jitter from which IMU samples
         # fall before each fix)
-        if j_rate is not None and not (j_best - j_rate) / tau > 9.0:
+        rate_kept = j_rate is not None and (j_const - j_rate) / tau > 9.0
+        if j_rate is not None and not rate_kept:
             est, std, rate = est_c, std_c * np.sqrt(tau), r0
-        else:
-            j_best = j_rate if j_rate is not None else j_best
+        j_best = j_rate if rate_kept else j_const
         if not (bracketed and abs(est - c0) > 3.0 * std and (j_start - j_best) / tau > 9.0):
             est = c0
     applied = ", ".join(n for n, on in (("offset", est != c0), ("rate", rate != r0)) if on) or "nothing"
-    j_found = j_rate if j_rate is not None and found[1] != r0 else float(min(j1.min(), j2.min()))
+    j_found = j_rate if j_rate is not None else j_const
     return TimeOffset(est, std, curve, rate_ppm=rate, rate_std_ppm=rate_std, t_ref=t_ref, found=found, applied=applied,
                       cost_drop=j_start - j_found, correlation_fixes=tau)
 
