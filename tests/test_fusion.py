@@ -140,9 +140,10 @@ def test_visual_akf_on_simulated_walks_and_bad_input():
 
 def test_heading_states_and_mean_pinning_take_effect_or_are_refused():
     """The VO's heading and scale errors as states of the visual AKF (`align_heading`, off by
-    default) and the start prior about the segment mean (`align_pins_mean`): each changes the
-    result when asked for, the heading states help a VO whose heading drifts, and their
-    parameters are refused where they would be ignored."""
+    default) and the alignment pinning the VO error in mid-segment (`align_pins_mean`, on by
+    default; off, it pins the segment start): each changes the result when asked for, the
+    heading states help a VO whose heading drifts, and their parameters are refused where they
+    would be ignored."""
     from givnav import gins
     from givnav.evaluation import evaluate
     from givnav.gins import GinsConfig
@@ -157,7 +158,7 @@ def test_heading_states_and_mean_pinning_take_effect_or_are_refused():
     vo = simulate_vo(d.truth.to_enu(tuple(d.truth.pos[0])), VoErrorModel.xtion_open(), seed=3)
     out, notes = {}, {}
     for name, cfg in (("default", VisualFusionConfig()), ("heading", VisualFusionConfig(align_heading=True)),
-                      ("pins_mean", VisualFusionConfig(align_pins_mean=True))):
+                      ("pins_start", VisualFusionConfig(align_pins_mean=False))):
         res: dict = {}
         note: list = []
         stages.run_fusion(FusionSection(filter=cfg, smoothed=True), gi, d.spp, vo, note, res)
@@ -168,10 +169,11 @@ def test_heading_states_and_mean_pinning_take_effect_or_are_refused():
     # the alignment says where it pins the VO and how well it knows the yaw
     assert {"align_pin_e", "align_pin_n", "align_yaw_std"} <= set(extra)
     assert 0.0 < float(extra["align_yaw_std"][0]) < np.radians(10.0)
-    # measured: smoothed 3.22 m with the heading states against 3.79 m without (causal 3.85 / 3.80)
+    # measured: smoothed 2.77 m with the heading states against 4.10 m without (causal 3.14 /
+    # 3.90); pinned at the segment start 3.22 / 3.79 m (causal 3.85 / 3.80)
     assert out["heading"]["fused_smoothed"] < 0.9 * out["default"]["fused_smoothed"], out
     assert out["heading"]["fused"] < 1.05 * out["default"]["fused"], out
-    assert out["pins_mean"]["fused"] != out["default"]["fused"], out
+    assert out["pins_start"]["fused"] != out["default"]["fused"], out
     assert any("heading walk 0 mrad" in n for n in notes["heading"]), notes["heading"]
     # the report gives the heading and scale corrections estimated per segment, with their stds
     assert any(re.search(r"segment 0: heading [+-]\d+\.\d+ \+- \d+\.\d+ deg, scale", n) for n in notes["heading"]), notes

@@ -191,9 +191,10 @@ def test_a_poor_camera_does_not_pull_the_fusion_below_gnss_imu(tmp_path):
 def test_fused_beats_gnss_imu_on_full_walks_through_the_pipeline(tmp_path):
     """The paper's claim (Table 3), through the demo's own pipeline on two of its full-length
     runs (First: open court, seed 1; Fourth: obstructed court, seed 4), both at once on two
-    processes. Measured: fused 1.53 vs GNSS/IMU 2.02 m, and 3.26 vs 3.44 m (1.52 and 3.31
-    before the alignment's rotation from the integrated navigation and the constant
-    navigation error in the filter)."""
+    processes. Measured: fused 1.44 vs GNSS/IMU 2.02 m, and 2.88 vs 3.46 m (1.53 and 3.26
+    before the alignment pinned the VO in mid-segment, issue #26; 1.52 and 3.31 before the
+    alignment's rotation from the integrated navigation and the constant navigation error in
+    the filter). Asserted 10 % below GNSS/IMU (measured 29 % and 17 %)."""
     from concurrent.futures import ProcessPoolExecutor
 
     from givnav.pipeline.demo import simulate_and_process
@@ -203,7 +204,7 @@ def test_fused_beats_gnss_imu_on_full_walks_through_the_pipeline(tmp_path):
         recs = list(pool.map(simulate_and_process, jobs))
     for r in recs:
         h = {k: r[k]["rmse_m"]["h"] for k in ("fused", "gnss_imu", "spp")}
-        assert h["fused"] < h["gnss_imu"] < h["spp"], (r["name"], h)
+        assert h["fused"] < 0.9 * h["gnss_imu"] and h["gnss_imu"] < h["spp"], (r["name"], h)
 
 
 def test_a_simulated_phone_log_runs_the_chain_like_its_rinex_twin(tmp_path):

@@ -335,9 +335,10 @@ def test_accuracy_matrix_fusion_rows(capsys):
 
     base = acc.load_baseline()
     assert ("fusion.field-obstructed.s12", "smoothed_over_best") in base
-    # the README's statement: the causal fused result worse than GNSS/IMU in 32 of the 60 walks
+    # the README's statement: the causal fused result worse than GNSS/IMU in 17 of the 60 walks
+    # (32 before the alignment pinned the VO in mid-segment)
     ratios = [v for (case, m), v in base.items() if m == "fused_over_gnss_imu"]
-    assert len(ratios) == 60 and sum(v >= 1.0 for v in ratios) == 32
+    assert len(ratios) == 60 and sum(v >= 1.0 for v in ratios) == 17
     assert main(["bench", "--accuracy", "--json", "--groups", "fusion,walks", "--seeds", "3", "--workers", "2"]) == 0
     rows = [json.loads(l) for l in capsys.readouterr().out.splitlines()]
     by = {(r["case"], r["metric"]): r for r in rows}

@@ -69,7 +69,8 @@ pub struct VisualOutput {
 /// rows (K, VISUAL_IN_COLS): t, segment, has_vis, r_vis ENU, r_nav ENU, nav std ENU [m], VO
 /// variance increment ENU [m^2], initial VO error variance at a segment start ENU [m^2], prior
 /// variance of the navigation's constant error over the segment ENU [m^2], the VO heading
-/// error's variance at a segment start [rad^2], the start's offset from the alignment's pin E, N [m].
+/// error's variance at a segment start [rad^2], the start's offset from the alignment's pin E, N [m],
+/// the VO walk's variance still to come before the epoch the alignment pins ENU [m^2].
 #[pyfunction]
 fn visual_run<'py>(py: Python<'py>, rows: PyReadonlyArray2<'py, f64>, config: &PyVisualConfig) -> PyResult<VisualOutput> {
     let r = flat("rows", &rows, visual::IN_COLS)?;
@@ -116,7 +117,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("VISUAL_IN_COLS", visual::IN_COLS)?;
     // the state's names in column order (`VisualOutput.state` / `std`)
     let names = ["dr_vis_e", "dr_vis_n", "dr_vis_u", "dv_vis_e", "dv_vis_n", "dv_vis_u", "dr_nav_e", "dr_nav_n", "dr_nav_u",
-                 "b_nav_e", "b_nav_n", "b_nav_u", "dpsi_vis", "ds_vis"];
+                 "b_nav_e", "b_nav_n", "b_nav_u", "dpsi_vis", "ds_vis", "dr_pin_e", "dr_pin_n", "dr_pin_u"];
     debug_assert!(names.len() == visual::NX && names[visual::YAW] == "dpsi_vis" && names[visual::SCALE] == "ds_vis");
     m.add("VISUAL_STATE", pyo3::types::PyTuple::new(m.py(), names)?)?;
     m.add("VISUAL_FLAGS", pyo3::types::PyTuple::new(m.py(), ["no_vis", "accepted", "rejected"])?)?;

@@ -3,7 +3,8 @@
 //!
 //! State (eq. 12): the VO position error dr_vis and its rate dv_vis, augmented with the
 //! navigation's own slowly varying error dr_nav and its constant error b_nav over the VO
-//! segment. Observation (eq. 13):
+//! segment, the VO's heading and scale errors and its error dr_pin where the alignment pins it.
+//! Observation (eq. 13):
 //! z = r_vis - r_nav = dr_vis - dr_nav - b_nav + v, v white with R (adapted as in eq. 10-11).
 //!
 //! * dr_vis starts at the alignment's uncertainty and walks with the VO's own covariance: the
@@ -18,6 +19,11 @@
 //!   distance walked). Both start at the alignment's uncertainty -- its yaw std, and the scale
 //!   std given -- correlated with dr_vis through the segment start's offset from the point the
 //!   alignment pins (its centroid); dpsi_vis walks per metre travelled (the VO's heading drift).
+//! * dr_pin is the aligned VO's error where its alignment pins it. The alignment fits the whole
+//!   segment, so it knows the VO's error about the segment's mean, not at its start: given the
+//!   VO walk's variance still to come before the epoch where it is half done (an input column,
+//!   0 where the caller pins the start), dr_vis - dr_pin runs as a Brownian bridge towards 0
+//!   up to that epoch, shrinking by the ratio of what remains, and walks on after it.
 //! * b_nav is a random constant per VO segment. Over a segment the offset between the aligned
 //!   VO and the navigation is either the alignment's error or a bias of the navigation, and no
 //!   innovation can tell which; a filter without b_nav gives all of it to the VO (a
@@ -32,11 +38,14 @@ use super::config::AdaptiveMode;
 use crate::error::{config_err, data_err, ensure_finite, ensure_increasing, CoreError, CoreResult};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-/// state size: dr_vis, dv_vis, dr_nav, b_nav (3 each), dpsi_vis, ds_vis
-pub const NX: usize = 14;
+/// state size: dr_vis, dv_vis, dr_nav, b_nav (3 each), dpsi_vis, ds_vis, dr_pin (3)
+pub const NX: usize = 17;
 /// index of the VO's heading error dpsi_vis [rad] and scale error ds_vis in the state
 pub const YAW: usize = 12;
 pub const SCALE: usize = 13;
+/// first index of dr_pin: the aligned VO's error at the point of the segment its alignment
+/// pins (where the VO walk's remaining variance to the pin reaches zero)
+pub const PIN: usize = 14;
 type MX = SMatrix<f64, NX, NX>;
 type VX = SVector<f64, NX>;
 
@@ -96,8 +105,10 @@ impl VisualConfig {
 /// VO variance increment since the previous row ENU (3) [m^2], initial VO error variance at a
 /// segment start ENU (3) [m^2], prior variance of the navigation's constant error over the
 /// segment ENU (3) [m^2], variance of the VO's heading error at a segment start [rad^2], the
-/// segment start's offset from the point its alignment pins (E, N) [m].
-pub const IN_COLS: usize = 24;
+/// segment start's offset from the point its alignment pins (E, N) [m], the VO walk's variance
+/// still to accumulate before the epoch its alignment pins ENU (3) [m^2; 0 from that epoch on,
+/// and everywhere when the alignment is taken to pin the segment start].
+pub const IN_COLS: usize = 27;
 
 pub const NO_VIS: u8 = 0;
 pub const ACCEPTED: u8 = 1;
@@ -130,7 +141,7 @@ fn check(rows: &[f64]) -> CoreResult<()> {
     let t: Vec<f64> = rows.chunks_exact(IN_COLS).map(|r| r[0]).collect();
     ensure_increasing("visual fusion input", &t)?;
     for (i, r) in rows.chunks_exact(IN_COLS).enumerate() {
-        if r[12..22].iter().any(|v| *v < 0.0) {
+        if r[12..22].iter().chain(&r[24..27]).any(|v| *v < 0.0) {
             return data_err(format!("visual fusion input: negative variance in row {i}"));
         }
     }
@@ -139,7 +150,8 @@ fn check(rows: &[f64]) -> CoreResult<()> {
 
 /// `step`: the VO's own ENU displacement since the row before [m]; `heading`: dpsi_vis and
 /// ds_vis are modelled (otherwise they stay zero and apart, and the filter is the 12-state one).
-fn transition(dt: f64, cfg: &VisualConfig, vo_inc: &Vector3<f64>, step: &Vector3<f64>, heading: bool) -> (MX, MX) {
+fn transition(dt: f64, cfg: &VisualConfig, vo_inc: &Vector3<f64>, step: &Vector3<f64>, heading: bool,
+              to_pin: (&Vector3<f64>, &Vector3<f64>)) -> (MX, MX) {
     let mut f = MX::identity();
     let mut q = MX::zeros();
     if heading {
@@ -158,7 +170,18 @@ fn transition(dt: f64, cfg: &VisualConfig, vo_inc: &Vector3<f64>, step: &Vector3
         f[(i, i + 3)] = dt;
         f[(i + 6, i + 6)] = a;
         // constant-velocity error driven by white acceleration, plus the VO's own random walk
-        q[(i, i)] = qv * dt.powi(3) / 3.0 + cfg.vo_var_scale * vo_inc[i];
+        let (before, now) = (to_pin.0[i], to_pin.1[i]);
+        let walk = if before > 0.0 {
+            // before the pinned epoch the walk runs backwards from the pin: dr_vis - dr_pin is a
+            // Brownian bridge in the walk's variance, shrinking by now/before towards the pin
+            let rho = (now / before).clamp(0.0, 1.0);
+            f[(i, i)] = rho;
+            f[(i, PIN + i)] = 1.0 - rho;
+            cfg.vo_var_scale * now * (before - now).max(0.0) / before
+        } else {
+            cfg.vo_var_scale * vo_inc[i]
+        };
+        q[(i, i)] = qv * dt.powi(3) / 3.0 + walk;
         q[(i, i + 3)] = qv * dt * dt / 2.0;
         q[(i + 3, i)] = qv * dt * dt / 2.0;
         q[(i + 3, i + 3)] = qv * dt;
@@ -170,11 +193,21 @@ fn transition(dt: f64, cfg: &VisualConfig, vo_inc: &Vector3<f64>, step: &Vector3
 /// The state's covariance at a segment start: the alignment pins the VO at `offset` (E, N)
 /// from the start, so a heading or scale error of the alignment is an error of the start too
 /// (dr_vis = dt + J [dpsi, ds], J = [-off_n, off_e; off_e, off_n] with off = start - pin).
-fn start_cov(cfg: &VisualConfig, init_var: &Vector3<f64>, bias_var: &Vector3<f64>, yaw_var: f64, offset: (f64, f64)) -> MX {
+fn start_cov(cfg: &VisualConfig, init_var: &Vector3<f64>, bias_var: &Vector3<f64>, yaw_var: f64, offset: (f64, f64),
+             to_pin: &Vector3<f64>) -> MX {
     let mut p = MX::zeros();
     let sig = [cfg.nav_sigma_h, cfg.nav_sigma_h, cfg.nav_sigma_v];
     for i in 0..3 {
         p[(i, i)] = init_var[i].max(1e-8);
+        if to_pin[i] > 0.0 {
+            // the alignment's variance is the pinned epoch's; the start is the walk back from it
+            p[(PIN + i, PIN + i)] = init_var[i].max(1e-8);
+            p[(i, PIN + i)] = init_var[i].max(1e-8);
+            p[(PIN + i, i)] = init_var[i].max(1e-8);
+            p[(i, i)] += cfg.vo_var_scale * to_pin[i];
+        } else {
+            p[(PIN + i, PIN + i)] = 1e-8;
+        }
         p[(i + 3, i + 3)] = cfg.init_vel_std.powi(2).max(1e-12);
         p[(i + 6, i + 6)] = (sig[i] * sig[i]).max(1e-8);
         p[(i + 9, i + 9)] = bias_var[i].max(1e-8);
@@ -229,6 +262,7 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
     let mut ar = AdaptiveR::<3>::new(mode, cfg.fading_b, cfg.r_floor).with_relative_floor(0.1);
     let mut last_t = f64::NAN;
     let mut last_vis = Vector3::zeros();
+    let mut last_pin = Vector3::zeros();
     let heading = cfg.yaw_walk > 0.0 || cfg.scale_std > 0.0 || rows.chunks_exact(IN_COLS).any(|r| r[21] > 0.0);
     let mut segment = f64::NAN;
     let mut started = false;
@@ -248,6 +282,7 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
         let init_var = Vector3::new(r[15], r[16], r[17]);
         let bias_var = Vector3::new(r[18], r[19], r[20]);
         let (yaw_var, offset) = (r[21], (r[22], r[23]));
+        let to_pin = Vector3::new(r[24], r[25], r[26]);
         let mut start = false;
         if has_vis && (!started || seg != segment) {
             // a new VO segment (first, or re-aligned after loss): its error starts afresh at the
@@ -259,7 +294,7 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
             let nav_err = x.fixed_rows::<3>(6).into_owned();
             let p_nav = p.fixed_view::<3, 3>(6, 6).into_owned();
             x = VX::zeros();
-            p = start_cov(cfg, &init_var, &bias_var, yaw_var, offset);
+            p = start_cov(cfg, &init_var, &bias_var, yaw_var, offset, &to_pin);
             if started {
                 x.fixed_rows_mut::<3>(6).copy_from(&nav_err);
                 p.fixed_view_mut::<3, 3>(6, 6).copy_from(&p_nav);
@@ -268,6 +303,7 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
             started = true;
             last_t = ti;
             last_vis = vis;
+            last_pin = to_pin;
             start = true;
         } else if started {
             let dt = ti - last_t;
@@ -276,7 +312,10 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
             if has_vis {
                 last_vis = vis;
             }
-            let (f, q) = transition(dt, cfg, &vo_inc, &step, heading);
+            // rows without VO do not move along the walk towards the pin
+            let pin_now = if has_vis { to_pin } else { last_pin };
+            let (f, q) = transition(dt, cfg, &vo_inc, &step, heading, (&last_pin, &pin_now));
+            last_pin = pin_now;
             x = f * x;
             p = f * p * f.transpose() + q;
             last_t = ti;
@@ -533,7 +572,7 @@ mod tests {
             let vis = tr + rw;
             let nav = tr + gm + Vector3::new(gauss(&mut s), gauss(&mut s), gauss(&mut s)) * 0.3;
             let inc = if i == 0 { 0.0 } else { 1e-4 };
-            rows.extend_from_slice(&[t, 0.0, 1.0, vis.x, vis.y, vis.z, nav.x, nav.y, nav.z, 3.0, 3.0, 3.0, inc, inc, inc, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+            rows.extend_from_slice(&[t, 0.0, 1.0, vis.x, vis.y, vis.z, nav.x, nav.y, nav.z, 3.0, 3.0, 3.0, inc, inc, inc, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
             truth.push(tr);
         }
         (rows, truth)
@@ -580,6 +619,50 @@ mod tests {
         assert!((2.0..=5.0).contains(&r.nav_sigma_h), "{r:?}");
         assert!((10.0..=100.0).contains(&r.nav_tau), "{r:?}");
         assert_eq!(r.table.len(), 6 * 5 * 3);
+    }
+
+    #[test]
+    fn a_vo_aligned_on_its_mean_is_pinned_in_mid_segment_not_at_its_start() {
+        // the VO walks 5 cm/sqrt(s) and is aligned as `fusion::align` does it: its mean over the
+        // segment is right within the alignment's 0.3 m, so at the start it is off by the walk's
+        // distance from that mean. Pinned at the start, the filter reads that offset as the
+        // navigation's error; pinned where the walk is half done, the start is the walk back
+        let (mut bridge, mut start) = ((0.0, 0.0), (0.0, 0.0));
+        for seed in 1..=6 {
+            let (mut rows, truth) = scene(600, seed);
+            let mut s = seed + 100;
+            let mut w = Vector3::zeros();
+            let mut walk = Vec::new();
+            for _ in 0..600 {
+                w += Vector3::new(gauss(&mut s), gauss(&mut s), gauss(&mut s)) * 0.05;
+                walk.push(w);
+            }
+            let mean = walk.iter().sum::<Vector3<f64>>() / 600.0;
+            for (i, r) in rows.chunks_exact_mut(IN_COLS).enumerate() {
+                let e = walk[i] - mean + Vector3::new(0.3, -0.2, 0.1);
+                for k in 0..3 {
+                    r[3 + k] = truth[i][k] + e[k];
+                    r[12 + k] = if i == 0 { 0.0 } else { 0.0025 };
+                    r[15 + k] = 0.09;
+                    r[24 + k] = (0.0025 * (300.0 - i as f64)).max(0.0);
+                }
+            }
+            let mut c = cfg();
+            for (acc, smooth) in [(&mut bridge.0, false), (&mut bridge.1, true)] {
+                c.smooth = smooth;
+                *acc += rms(&run(&c, &rows).unwrap(), &rows, &truth, false);
+            }
+            for r in rows.chunks_exact_mut(IN_COLS) {
+                r[24..27].fill(0.0);
+            }
+            for (acc, smooth) in [(&mut start.0, false), (&mut start.1, true)] {
+                c.smooth = smooth;
+                *acc += rms(&run(&c, &rows).unwrap(), &rows, &truth, false);
+            }
+        }
+        // measured, summed over the six seeds: causal 4.57 against 5.90 m, smoothed 4.44 against 5.87 m
+        assert!(bridge.0 < 0.8 * start.0, "causal: pinned mid-segment {}, at the start {}", bridge.0, start.0);
+        assert!(bridge.1 < 0.8 * start.1, "smoothed: pinned mid-segment {}, at the start {}", bridge.1, start.1);
     }
 
     #[test]
@@ -640,7 +723,7 @@ mod tests {
                 let nav = tr + gm;
                 let inc = if i == 0 { 0.0 } else { 1e-4 };
                 rows.extend_from_slice(&[i as f64, 0.0, 1.0, vis.x, vis.y, vis.z, nav.x, nav.y, nav.z, 1.5, 1.5, 1.5, inc, inc, inc,
-                                         1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.035f64.powi(2), -20.0, -20.0]);
+                                         1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.035f64.powi(2), -20.0, -20.0, 0.0, 0.0, 0.0]);
                 truth.push(tr);
             }
             let mut c = cfg();
@@ -665,7 +748,7 @@ mod tests {
         for i in 0..20 {
             let has = if (8..12).contains(&i) { 0.0 } else { 1.0 };
             let seg = if i < 12 { 0.0 } else { 1.0 };
-            rows.extend_from_slice(&[i as f64, seg, has, 5.0, 5.0, 0.0, 1.0, 1.0, 0.0, 2.0, 2.0, 2.0, 1e-4, 1e-4, 1e-4, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+            rows.extend_from_slice(&[i as f64, seg, has, 5.0, 5.0, 0.0, 1.0, 1.0, 0.0, 2.0, 2.0, 2.0, 1e-4, 1e-4, 1e-4, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
         }
         let out = run(&cfg(), &rows).unwrap();
         assert_eq!(out.flag[9], NO_VIS);

@@ -55,11 +55,19 @@ class VisualFusionConfig:
     #: 2012, Kinect: ~1 % of range)
     scale_std: float = 0.01
     #: the alignment fits the whole segment, so it pins the VO error's mean over it, not its
-    #: value at the start: the start's prior variance gains the VO walk's variance about its
-    #: own mean (a third of its total over the segment). False (default): the start carries
-    #: only the alignment's std. On the demo's walks (seeds 1-18) it takes the worst causal
-    #: fused / GNSS/IMU from 1.30 to 1.085 but moves single walks both ways by up to 29 %
-    align_pins_mean: bool = False
+    #: value at the start. True (default): the filter pins the VO's error (state dr_pin, prior
+    #: the alignment's std) where the VO walk has run half its variance over the segment, and
+    #: before that epoch the error runs back from it as a Brownian bridge (the start's prior
+    #: is the alignment's variance plus the half walk). So a large first innovation -- a
+    #: GNSS/IMU still converging, a VO whose drift the alignment centred -- is read as the walk
+    #: it is and is not locked into the navigation's constant error b_nav, which the offset over
+    #: the whole segment then determines. False: the start carries only the alignment's std
+    #: (the model before issue #26's fix). Measured, causal fused / GNSS/IMU worst and runs
+    #: >= 1: demo walks (VO with its covariance, seeds 1-18) 1.30, 2 -> 0.93, 0; the accuracy
+    #: matrix's fusion rows (no covariance) seeds 1-12 2.39, 32 -> 1.40, 17, held-out seeds
+    #: 13-24 1.89, 26 -> 1.31, 21. The smoothed result gains less (smoothed / the better
+    #: input, mean: demo walks 1.008 -> 1.056, matrix 1.333 -> 1.198 and 1.157 -> 1.179)
+    align_pins_mean: bool = True
     #: the navigation error model; None: maximum likelihood over `fit_*` grids
     nav_sigma_h_m: float | None = None
     nav_tau_s: float | None = None
@@ -177,8 +185,10 @@ def _vo_variance(vo_enu: Trajectory, t: np.ndarray, cfg: VisualFusionConfig) -> 
 
 def fusion_rows(nav: Trajectory, vo_enu: Trajectory, cfg: VisualFusionConfig, ref) -> tuple:
     """(rows for the Rust filter, nav in ENU): navigation epochs with the VO interpolated to
-    them, the VO's variance increments, each segment's initial uncertainty and the prior
-    variance of the navigation's constant error over it (`VisualFusionConfig.nav_bias`)."""
+    them, the VO's variance increments, each segment's initial uncertainty, the prior
+    variance of the navigation's constant error over it (`VisualFusionConfig.nav_bias`) and
+    the VO walk's variance still to come before the epoch the alignment pins
+    (`VisualFusionConfig.align_pins_mean`)."""
     n_enu = nav.to_enu(ref)
     vis, _, ok = interpolate(vo_enu, n_enu.t, cfg.max_gap_s)
     seg = np.zeros(len(n_enu))
@@ -206,19 +216,24 @@ def fusion_rows(nav: Trajectory, vo_enu: Trajectory, cfg: VisualFusionConfig, re
     if pinned:
         pin = np.column_stack([np.asarray(extra[f"align_pin_{ax}"], float)[i] for ax in "en"])
     bias = np.zeros((len(n_enu), 3))
+    to_pin = np.zeros((len(n_enu), 3))
     for s in np.unique(seg[ok]):
         m = ok & (seg == s)
         if cfg.nav_bias:
             bias[seg == s] = np.mean(vis[m] - n_enu.pos[m], axis=0) ** 2
         if cfg.align_pins_mean:
-            # a random walk's variance about its mean over [0, T] is a third of its variance at T
-            init_var[seg == s] += inc[seg == s].sum(axis=0) / 3.0
+            # the walk's variance still to come before the epoch where it reaches half its
+            # total over the segment: the alignment pins the VO there, the walk runs out from it
+            # both ways (a Brownian bridge before it); about the segment's mean, which is what the
+            # fit pins, a walk's variance at either end is a third of its total, here a half
+            v = np.cumsum(inc[seg == s], axis=0)
+            to_pin[seg == s] = np.clip(0.5 * v[-1] - v, 0.0, None)
         if pinned:
             first = np.flatnonzero(m)[0]
             offset[seg == s] = vis[first, :2] - pin[first]
     yaw_var = np.where(np.isfinite(yaw_var), yaw_var, 0.0)
     rows = np.column_stack([n_enu.t, seg, ok.astype(float), np.where(ok[:, None], vis, 0.0), n_enu.pos, std, inc, init_var,
-                            bias, yaw_var, offset])
+                            bias, yaw_var, offset, to_pin])
     return np.ascontiguousarray(rows), n_enu
 
 
