@@ -48,10 +48,9 @@ impl PyVisualConfig {
     }
 }
 
-/// The visual filter's results per row: fused ENU position, state [dr_vis, dv_vis, dr_nav, b_nav,
-/// dpsi_vis, ds_vis]
-/// and its std, flag (index into `VISUAL_FLAGS`), NIS, R diagonal; fallbacks, segment resets
-/// and the -2 log-likelihood of the horizontal innovations.
+/// The visual filter's results per row: fused ENU position, state (`VISUAL_STATE`: dr_vis, dv_vis,
+/// dr_nav, b_nav, dpsi_vis, ds_vis, dr_pin) and its std, flag (index into `VISUAL_FLAGS`), NIS,
+/// R diagonal; fallbacks, segment resets and the -2 log-likelihood of the horizontal innovations.
 #[pyclass(module = "givnav._core", frozen, get_all)]
 pub struct VisualOutput {
     fused: Py<PyArray2<f64>>,

@@ -118,7 +118,7 @@ pub const REJECTED: u8 = 2;
 pub struct VisualOutput {
     /// fused ENU position per row (the navigation position where there is no VO)
     pub fused: Vec<f64>,
-    /// posterior state [dr_vis, dv_vis, dr_nav, b_nav] per row
+    /// posterior state per row (NX entries: dr_vis, dv_vis, dr_nav, b_nav, dpsi_vis, ds_vis, dr_pin)
     pub state: Vec<f64>,
     /// posterior std of the state per row
     pub std: Vec<f64>,
