@@ -118,14 +118,24 @@ def test_visual_akf_on_simulated_walks_and_bad_input():
     vo_enu = out["vo"]
     res = fuse(gi, vo_enu, VisualFusionConfig())
     # measured over three walks (VO-level simulator, Table 1 SPP errors): SPP 6.99 / 8.21 /
-    # 6.40 m, GNSS/IMU 5.37 / 4.49 / 4.43 m, fused 3.80 / 4.39 / 3.13 m (3.91 / 4.37 / 3.12
-    # before the alignment's rotation came from the integrated navigation and the filter had
-    # the navigation's constant error; before the VO variance scale was fitted: 4.01 / 5.36 /
-    # 3.12, the second worse than GNSS/IMU)
+    # 6.40 m, GNSS/IMU 5.32 / 4.63 / 4.44 m, fused 3.90 / 4.61 / 3.50 m with the VO pinned in
+    # mid-segment (3.75 / 4.52 / 3.14 pinned at the start, `align_pins_mean = false`: these
+    # three walks are among those it does worse on); 3.91 / 4.37 / 3.12 before the alignment's
+    # rotation came from the integrated navigation and the filter had the navigation's
+    # constant error; before the VO variance scale was fitted: 4.01 / 5.36 / 3.12, the second
+    # worse than GNSS/IMU)
     assert np.mean(h_f) < 0.85 * np.mean(h_spp), (h_f, h_spp)
     assert np.mean(h_f) < 0.9 * np.mean(h_gi), (h_f, h_gi)
     assert all(f < g for f, g in zip(h_f, h_gi)), (h_f, h_gi)
     assert (res.flag == 1).sum() > 0.9 * len(res.flag)
+    # eq. (13)'s adaptive R says what it did: with the fitted white noise (0.1 m) the prediction's
+    # variance exceeds the nominal R at every update, so the innovations cannot measure R and it
+    # stands (measured: adapted 0); a nominal R above H P H^T is adapted; off says so
+    assert res.adaptive["adapted"] == 0 and res.adaptive["not_identifiable"] > 0.9 * len(res.flag), res.adaptive
+    assert "adapted at 0 update(s)" in res.summary() and "not identifiable" in res.summary()
+    wide = fuse(gi, vo_enu, VisualFusionConfig(white_std_m=5.0))
+    assert wide.adaptive["adapted"] > 0.5 * len(wide.flag), wide.adaptive
+    assert "adaptive R off" in fuse(gi, vo_enu, VisualFusionConfig(adaptive=False)).summary()
     # streams that do not overlap: an error naming both spans
     late = Trajectory(vo_enu.t + 1e5, vo_enu.pos, vo_enu.frame, name="vo")
     with pytest.raises(DataError, match=r"do not overlap in time.*\.\..*\.\."):

@@ -50,7 +50,8 @@ impl PyVisualConfig {
 
 /// The visual filter's results per row: fused ENU position, state (`VISUAL_STATE`: dr_vis, dv_vis,
 /// dr_nav, b_nav, dpsi_vis, ds_vis, dr_pin) and its std, flag (index into `VISUAL_FLAGS`), NIS,
-/// R diagonal; fallbacks, segment resets and the -2 log-likelihood of the horizontal innovations.
+/// R diagonal; adaptive-R fallbacks, adapted updates and updates whose R was not identifiable,
+/// segment resets and the -2 log-likelihood of the horizontal innovations.
 #[pyclass(module = "givnav._core", frozen, get_all)]
 pub struct VisualOutput {
     fused: Py<PyArray2<f64>>,
@@ -60,6 +61,8 @@ pub struct VisualOutput {
     nis: Py<PyArray1<f64>>,
     r_diag: Py<PyArray2<f64>>,
     fallbacks: usize,
+    adapted: usize,
+    not_identifiable: usize,
     resets: usize,
     neg2_log_likelihood: f64,
 }
@@ -83,6 +86,8 @@ fn visual_run<'py>(py: Python<'py>, rows: PyReadonlyArray2<'py, f64>, config: &P
         nis: PyArray1::from_vec(py, out.nis).unbind(),
         r_diag: to_2d(py, out.r_diag, 3).unbind(),
         fallbacks: out.fallbacks,
+        adapted: out.adapted,
+        not_identifiable: out.not_identifiable,
         resets: out.resets,
         neg2_log_likelihood: out.neg2_log_likelihood,
     })

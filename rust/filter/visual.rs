@@ -128,6 +128,11 @@ pub struct VisualOutput {
     /// diagonal of the R used per row [m^2]
     pub r_diag: Vec<f64>,
     pub fallbacks: usize,
+    /// updates whose R was adapted (eq. 10-11), and updates where the prediction's variance
+    /// H P H^T exceeded the nominal R, so that the innovations could not measure R and the
+    /// nominal one was kept
+    pub adapted: usize,
+    pub not_identifiable: usize,
     pub resets: usize,
     /// -2 log-likelihood of the innovations (horizontal), for `fit`
     pub neg2_log_likelihood: f64,
@@ -369,6 +374,8 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
         }
         push(&mut out, &x, &p, vis, nav, true, ACCEPTED, nis, &r_use.diagonal());
     }
+    out.adapted = ar.adapted;
+    out.not_identifiable = ar.not_identifiable;
     if cfg.smooth {
         smooth_backward(&hist, rows, &mut out);
     }

@@ -152,6 +152,10 @@ class FusionResult:
     #: estimated for the aligned VO at the segment's last epoch, with their stds:
     #: {segment: (dpsi [deg], its std [deg], ds, its std)}
     heading: dict = field(default_factory=dict)
+    #: the adaptive R of eq. (13): {"on": bool, "adapted": updates whose R the innovations set,
+    #: "not_identifiable": updates where the prediction's variance H P H^T exceeded the nominal
+    #: R, so that the innovations could not measure R and the nominal one stood}
+    adaptive: dict = field(default_factory=dict)
 
     def summary(self) -> str:
         n = len(self.flag)
@@ -159,12 +163,19 @@ class FusionResult:
         m = self.nav_model
         how = "fitted" if m.get("fitted") else "given"
         return (f"{n} epochs: {a} fused, {r} gated out, {v} without VO (navigation kept); "
-                f"{self.resets} VO segment reset(s), {self.fallbacks} adaptive-R fallback(s); navigation error ({how}) "
+                f"{self.resets} VO segment reset(s), {self._adaptive_note()}; navigation error ({how}) "
                 f"{m.get('sigma_h_m', float('nan')):.2f} m over {m.get('tau_s', float('nan')):.0f} s + white {m.get('white_m', float('nan')):.2f} m"
                 f", VO variance x{m.get('vo_cov_scale', float('nan')):g}"
                 f", VO heading walk {1e3 * m.get('yaw_walk_rad_per_sqrt_m', float('nan')):g} mrad/sqrt(m)"
                 + "".join(f"; segment {k}: heading {a:+.2f} +- {sa:.2f} deg, scale {100 * b:+.2f} +- {100 * sb:.2f} %"
                           for k, (a, sa, b, sb) in self.heading.items()))
+
+    def _adaptive_note(self) -> str:
+        a = self.adaptive
+        if not a.get("on", True):
+            return "adaptive R off (nominal R)"
+        return (f"adaptive R (eq. 13) adapted at {a.get('adapted', 0)} update(s), nominal at {a.get('not_identifiable', 0)} "
+                f"where H P H^T exceeded it (not identifiable), {self.fallbacks} fallback(s)")
 
 
 def _vo_variance(vo_enu: Trajectory, t: np.ndarray, cfg: VisualFusionConfig) -> np.ndarray:
@@ -275,8 +286,9 @@ def fuse(nav: Trajectory, vo_enu: Trajectory, config: VisualFusionConfig | None 
             last = np.flatnonzero(has & (seg == sg))[-1]
             heading[int(sg)] = (float(np.degrees(out.state[last, yaw])), float(np.degrees(out.std[last, yaw])),
                                 float(out.state[last, scale]), float(out.std[last, scale]))
+    adaptive = {"on": bool(cfg.adaptive), "adapted": int(out.adapted), "not_identifiable": int(out.not_identifiable)}
     return FusionResult(fused, out.flag, out.state[:, :3], out.nis, out.r_diag, out.fallbacks, out.resets, model, std,
-                        heading)
+                        heading, adaptive)
 
 
 def vo_velocity_updates(vo_enu: Trajectory, pos_std_m: float = 0.05, keyframes_only: bool = True,
