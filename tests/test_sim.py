@@ -194,17 +194,26 @@ def test_fused_beats_gnss_imu_on_full_walks_through_the_pipeline(tmp_path):
     processes. Measured: fused 1.44 vs GNSS/IMU 2.02 m, and 2.88 vs 3.46 m (1.53 and 3.26
     before the alignment pinned the VO in mid-segment, issue #26; 1.52 and 3.31 before the
     alignment's rotation from the integrated navigation and the constant navigation error in
-    the filter). Asserted 10 % below GNSS/IMU (measured 29 % and 17 %)."""
+    the filter). Asserted 10 % below GNSS/IMU (measured 29 % and 17 %).
+
+    The smoothed fusion (issue #26 item 3) runs against the RTS-smoothed GNSS/IMU: measured
+    1.52 m against the better input's 1.78 (aligned VO), and 3.00 against 3.01 (aligned VO);
+    against the causal GNSS/IMU it gave 1.46 and 2.95 m, but lost on average over the demo's
+    18 walks and the accuracy matrix's 120 (see `stages.run_fusion`)."""
     from concurrent.futures import ProcessPoolExecutor
 
     from givnav.pipeline.demo import simulate_and_process
 
-    jobs = [("First", "open", 1, str(tmp_path), 0.97, False, None), ("Fourth", "obstructed", 4, str(tmp_path), 0.97, False, None)]
+    jobs = [("First", "open", 1, str(tmp_path), 0.97, False, None, True),
+            ("Fourth", "obstructed", 4, str(tmp_path), 0.97, False, None, True)]
     with ProcessPoolExecutor(max_workers=2) as pool:
         recs = list(pool.map(simulate_and_process, jobs))
     for r in recs:
-        h = {k: r[k]["rmse_m"]["h"] for k in ("fused", "gnss_imu", "spp")}
+        h = {k: r[k]["rmse_m"]["h"] for k in ("fused", "gnss_imu", "spp", "vo", "fused_smoothed")}
         assert h["fused"] < 0.9 * h["gnss_imu"] and h["gnss_imu"] < h["spp"], (r["name"], h)
+        assert h["fused_smoothed"] <= min(h["vo"], h["gnss_imu"]), (r["name"], h)
+    first = {k: recs[0][k]["rmse_m"]["h"] for k in ("vo", "gnss_imu", "fused_smoothed")}
+    assert first["fused_smoothed"] < 0.9 * min(first["vo"], first["gnss_imu"]), first
 
 
 def test_a_simulated_phone_log_runs_the_chain_like_its_rinex_twin(tmp_path):

@@ -339,6 +339,9 @@ def test_accuracy_matrix_fusion_rows(capsys):
     # (32 before the alignment pinned the VO in mid-segment)
     ratios = [v for (case, m), v in base.items() if m == "fused_over_gnss_imu"]
     assert len(ratios) == 60 and sum(v >= 1.0 for v in ratios) == 17
+    # and the smoothed fusion above the better input in 32 (42 against the causal GNSS/IMU)
+    best = [v for (case, m), v in base.items() if m == "smoothed_over_best"]
+    assert len(best) == 60 and sum(v > 1.0 for v in best) == 32 and max(best) == pytest.approx(1.67, abs=5e-3)
     assert main(["bench", "--accuracy", "--json", "--groups", "fusion,walks", "--seeds", "3", "--workers", "2"]) == 0
     rows = [json.loads(l) for l in capsys.readouterr().out.splitlines()]
     by = {(r["case"], r["metric"]): r for r in rows}

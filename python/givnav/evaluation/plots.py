@@ -11,7 +11,8 @@ from givnav.evaluation.metrics import enu_errors
 from givnav.trajectory import Trajectory
 
 STYLE = {"truth": ("k", 1.8), "spp": ("tab:red", 0.8), "gnss_imu": ("tab:blue", 1.0), "vo": ("tab:olive", 0.8),
-         "fused": ("tab:green", 1.4), "fused_vo_velocity": ("tab:orange", 1.0), "fused_smoothed": ("tab:purple", 1.0)}
+         "fused": ("tab:green", 1.4), "fused_vo_velocity": ("tab:orange", 1.0), "fused_smoothed": ("tab:purple", 1.0),
+         "gnss_imu_smoothed": ("tab:cyan", 0.8)}
 
 
 def _plt():

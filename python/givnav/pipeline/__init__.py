@@ -118,7 +118,7 @@ def run_chain(cfg, base=None, out_dir=None, progress=silent, plots: bool | None 
 
     t0 = clock()
     stage("GNSS/IMU filter")
-    imu = gi = None
+    imu = gi = gi_smoothed = None
     if rc.imu is None:
         res.skipped["gnss_imu"] = "no [imu] section"
     elif (why := stages.input_missing(rc.imu, "imu")) is not None:
@@ -131,6 +131,15 @@ def run_chain(cfg, base=None, out_dir=None, progress=silent, plots: bool | None 
         keys["gnss_imu"] = stages.gins_key(keys["spp"], keys["imu"], rc.gins, rc.gnss.default_std_m)
         gi = cached("gnss_imu", keys["gnss_imu"], lambda n: stages.run_gins(imu, spp, rc.gins, rc.gnss.default_std_m, n))
         res.trajectories["gnss_imu"] = gi
+        if rc.fusion.smoothed and rc.vo is not None and rc.fusion.mode in ("akf", "both"):
+            if rc.gins.smooth:
+                gi_smoothed = gi
+            else:
+                keys["gnss_imu_smoothed"] = stages.gins_key(keys["spp"], keys["imu"], rc.gins.with_(smooth=True),
+                                                            rc.gnss.default_std_m)
+                gi_smoothed = cached("gnss_imu_smoothed", keys["gnss_imu_smoothed"],
+                                     lambda n: stages.run_gins(imu, spp, rc.gins, rc.gnss.default_std_m, n, smoothed=True))
+                res.trajectories["gnss_imu_smoothed"] = gi_smoothed
     res.seconds["gnss_imu"] = clock() - t0
 
     t0 = clock()
@@ -161,7 +170,7 @@ def run_chain(cfg, base=None, out_dir=None, progress=silent, plots: bool | None 
         res.skipped["fused"] = "no navigation solution to align VO to"
     elif vo is not None:
         if f.mode in ("akf", "both"):
-            res.alignment = stages.run_fusion(f, nav, spp, vo, res.notes, res.trajectories)
+            res.alignment = stages.run_fusion(f, nav, spp, vo, res.notes, res.trajectories, nav_smoothed=gi_smoothed)
         if f.mode in ("vo_velocity", "both"):
             if imu is None or spp is None:
                 res.skipped["fused_vo_velocity"] = "needs the IMU and GNSS streams"

@@ -69,14 +69,21 @@ def gins_key(spp_key: str, imu_key_: str, cfg, default_std) -> str:
     return stage_key("gins", spp=spp_key, imu=imu_key_, gins=cfg, default_std=default_std)
 
 
-def run_gins(imu, spp: Trajectory, cfg, default_std, notes: list):
-    """(the GNSS/IMU trajectory at the GNSS epochs, the fixes, the result's summary)."""
+def run_gins(imu, spp: Trajectory, cfg, default_std, notes: list, smoothed: bool = False):
+    """The GNSS/IMU trajectory at the GNSS epochs; ``smoothed``: its RTS-smoothed twin (a run
+    of its own, so that the causal solution is the same with or without it)."""
     from givnav import gins
     from givnav.fixes import GnssFixes
     from givnav.fusion import check_overlap
 
     check_overlap(Trajectory(imu.t, np.zeros((len(imu.t), 3)), spp.frame, name="imu"), spp, "IMU log and GNSS fixes")
     fixes = GnssFixes.from_trajectory(spp, default_std_m=tuple(default_std))
+    if smoothed:
+        res = gins.run(imu, fixes, cfg.with_(smooth=True))
+        notes.append(f"GNSS/IMU, RTS-smoothed for the smoothed fusion: {res.summary()}")
+        tr = res.trajectory(at=spp.t, smoothed=True)
+        tr.name = "gnss_imu_smoothed"
+        return tr
     res = gins.run(imu, fixes, cfg)
     notes.append(f"GNSS/IMU: {res.summary()}")
     notes.extend(f"GNSS/IMU: {n}" for n in res.notes)
@@ -210,9 +217,11 @@ def align_vo(f, nav: Trajectory, spp: Trajectory | None, vo: Trajectory, notes: 
     return vo_enu, (next(iter(fits.values())) if fits else None)
 
 
-def run_fusion(f, nav: Trajectory, spp: Trajectory | None, vo: Trajectory, notes: list, results: dict):
+def run_fusion(f, nav: Trajectory, spp: Trajectory | None, vo: Trajectory, notes: list, results: dict,
+               nav_smoothed: Trajectory | None = None):
     """The VO aligned to ENU (`align_vo`), then the visual AKF (eq. 12-13) against the
-    integrated navigation; the smoothed twin on request. Returns the alignment of the first
+    integrated navigation; the smoothed twin on request, against ``nav_smoothed`` (the
+    RTS-smoothed integrated navigation; None: ``nav``). Returns the alignment of the first
     segment (for the Figure 2 plot)."""
     from dataclasses import replace
 
@@ -229,15 +238,23 @@ def run_fusion(f, nav: Trajectory, spp: Trajectory | None, vo: Trajectory, notes
         fused.name = "fused"
         results["fused"] = fused
         if f.smoothed:
-            results["fused_smoothed"] = Trajectory(fused.t, fused.pos.copy(), fused.frame, cov=fused.cov, name="fused_smoothed")
+            src = (nav_smoothed if nav_smoothed is not None else nav).to_enu(ref)
+            results["fused_smoothed"] = Trajectory(src.t, src.pos.copy(), src.frame, cov=src.cov, name="fused_smoothed")
         return None
     results["vo"] = vo_enu
     fr = fuse(nav, vo_enu, f.filter, ref_llh=ref)
     notes.append(f"visual AKF: {fr.summary()}")
     results["fused"] = fr.fused
     if f.smoothed and not f.filter.smooth:
+        # the batch answer from batch inputs: the smoothed navigation, whose error no longer
+        # lags its fixes, with the navigation model the causal run fitted. Smoothed fused mean
+        # against the causal navigation -> this: demo walks (seeds 1-18) 3.02 -> 2.91 m, the
+        # accuracy matrix's fusion rows 3.66 -> 3.22 (seeds 1-12) and 3.45 -> 2.99 m (13-24);
+        # it follows the smoothed navigation's level, which on a short walk can be the worse
+        # (demo --quick: 3.35 -> 3.62 and 3.30 -> 4.31 m)
         m = fr.nav_model
-        fs = fuse(nav, vo_enu, replace(f.filter, smooth=True, nav_sigma_h_m=m["sigma_h_m"], nav_tau_s=m["tau_s"],
+        nav_batch = nav_smoothed if nav_smoothed is not None else nav
+        fs = fuse(nav_batch, vo_enu, replace(f.filter, smooth=True, nav_sigma_h_m=m["sigma_h_m"], nav_tau_s=m["tau_s"],
                                        white_std_m=m["white_m"], vo_cov_scale=m["vo_cov_scale"],
                                        yaw_walk_rad_per_sqrt_m=m["yaw_walk_rad_per_sqrt_m"]), ref_llh=ref)
         fs.fused.name = "fused_smoothed"
