@@ -201,6 +201,56 @@ def test_heading_states_and_mean_pinning_take_effect_or_are_refused():
         VisualFusionConfig(align_heading=True, yaw_walk_rad_per_sqrt_m=-1.0).to_core()
 
 
+def test_smoothed_fusion_runs_against_the_smoothed_navigation_in_run_and_fuse(tmp_path, capsys):
+    """Issue #26 item 3: `[fusion] smoothed = true` runs a GNSS/IMU pass of its own with RTS
+    (written as gnss_imu_smoothed, the causal GNSS/IMU unchanged) and fuses the VO against it;
+    `givnav fuse --smooth --nav-smoothed FILE` does the same from files and gives the run's
+    figure; --nav-smoothed without --smooth is refused."""
+    from pathlib import Path
+
+    import givnav.pipeline as gp
+    from givnav.cli import main
+    from givnav.evaluation import evaluate
+    from givnav.io import load, save
+    from givnav.pipeline import load_config, parse, stages
+
+    d = tmp_path / "walk"
+    assert main(["simulate", "--scenario", "open", "--seed", "3", "--laps", "0.4", "-o", str(d), "--quiet", "--no-frames"]) == 0
+    toml = (d / "run.toml").read_text()
+    toml = (toml[: toml.index("[vo]")] + '[vo]\nsimulate = "open"\nseed = 3\n\n[fusion]\nmode = "akf"\nsmoothed = true\n\n'
+            + toml[toml.index("[truth]"):])
+    (d / "run.toml").write_text(toml)
+    runs = {}
+    for key in ("smoothed", "causal"):
+        if key == "causal":
+            (d / "run.toml").write_text(toml.replace("smoothed = true", "smoothed = false"))
+        assert main(["run", str(d / "run.toml"), "-o", str(d / key)]) == 0
+        runs[key] = json.loads((d / key / "metrics.json").read_text())["metrics"]
+    out = d / "smoothed"
+    # the causal solutions do not depend on whether the smoothed pass ran
+    for k in ("gnss_imu", "fused"):
+        assert runs["smoothed"][k]["rmse_m"]["h"] == runs["causal"][k]["rmse_m"]["h"], k
+    assert "gnss_imu_smoothed" in runs["smoothed"] and "gnss_imu_smoothed" not in runs["causal"]
+    assert "RTS-smoothed for the smoothed fusion" in (out / "report.md").read_text()
+    cfg, base = load_config(d / "run.toml")
+    rc = parse(cfg, Path(base))
+    save(stages.run_vo(rc.vo, gp._truth(rc.truth), {}, [], lambda *a, **k: None), tmp_path / "vo.tum")
+    common = ["fuse", str(out / "gnss_imu.csv"), str(tmp_path / "vo.tum"), "--fixes", str(out / "spp.csv"), "--smooth"]
+    assert main([*common, "-o", str(tmp_path / "against_causal.csv")]) == 0
+    assert main([*common, "--nav-smoothed", str(out / "gnss_imu_smoothed.csv"), "-o", str(tmp_path / "against_rts.csv")]) == 0
+    truth = load(d / "truth.csv")
+    h = {k: evaluate(load(tmp_path / f"{k}.csv"), truth)["rmse_m"]["h"] for k in ("against_causal", "against_rts")}
+    # measured: the same figure as the run's to 1e-10 (4.8369 m); against the causal
+    # navigation 4.6289 (this 24 s walk is one where the smoothed GNSS/IMU, 5.08 m, is worse
+    # than the causal one, 5.01: the accuracy is checked on full walks in test_sim)
+    assert h["against_rts"] == pytest.approx(runs["smoothed"]["fused_smoothed"]["rmse_m"]["h"], rel=1e-6)
+    assert abs(h["against_rts"] - h["against_causal"]) > 0.05, h
+    capsys.readouterr()
+    assert main(["fuse", str(out / "gnss_imu.csv"), str(tmp_path / "vo.tum"), "--nav-smoothed", str(out / "gnss_imu_smoothed.csv"),
+                 "-o", str(tmp_path / "x.csv")]) == 1
+    assert "goes with --smooth" in capsys.readouterr().err
+
+
 def test_rtklib_pos_and_kfgins_nav_readers():
     from givnav.io import load
 

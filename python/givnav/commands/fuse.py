@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import sys
 
-from givnav.fusion import VisualFusionConfig, align_segments, fuse
+from givnav.errors import ConfigError
+from givnav.fusion import VisualFusionConfig, align_segments, fuse, fuse_smoothed
 from givnav.io import load, read_orbslam, save
 
 
@@ -25,9 +26,15 @@ def configure(p):
                         "ORB-SLAM2 write them); auto: Unix where only that overlaps NAV (default)")
     p.add_argument("--fading-b", type=float, default=0.97, help="fading factor b of eq. (11)")
     p.add_argument("--smooth", action="store_true", help="RTS backward pass after the filter (batch reprocessing)")
+    p.add_argument("--nav-smoothed", default=None, metavar="FILE",
+                   help="with --smooth: the RTS-smoothed integrated navigation (`givnav gins --smooth`, or a run's "
+                        "gnss_imu_smoothed.csv); the backward pass runs against it with the model the causal fusion "
+                        "against NAV fitted (the batch answer: a causal navigation lags its fixes)")
 
 
 def run(args) -> int:
+    if args.nav_smoothed and not args.smooth:
+        raise ConfigError("fuse: --nav-smoothed is the smoothed pass's navigation and goes with --smooth")
     nav = load(args.nav)
     vo = read_orbslam(args.vo)
     vo = _on_gps_clock(vo, nav, args.vo_clock)
@@ -41,7 +48,12 @@ def run(args) -> int:
         print(f"fuse: {al.summary()}", file=sys.stderr)
     for s, why in skipped.items():
         print(f"fuse: VO segment {s} skipped: {why}", file=sys.stderr)
-    res = fuse(nav, vo_enu, VisualFusionConfig(fading_b=args.fading_b, smooth=args.smooth))
+    cfg = VisualFusionConfig(fading_b=args.fading_b, smooth=args.smooth and not args.nav_smoothed)
+    res = fuse(nav, vo_enu, cfg)
+    if args.nav_smoothed:
+        print(f"fuse: causal pass against {args.nav}: {res.summary()}", file=sys.stderr)
+        res = fuse_smoothed(load(args.nav_smoothed), vo_enu, cfg, res)
+        print(f"fuse: smoothed pass against {args.nav_smoothed}", file=sys.stderr)
     print(f"fuse: {res.summary()}", file=sys.stderr)
     save(res.fused, args.output)
     print(f"wrote {args.output}", file=sys.stderr)

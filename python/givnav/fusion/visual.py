@@ -291,6 +291,20 @@ def fuse(nav: Trajectory, vo_enu: Trajectory, config: VisualFusionConfig | None 
                         heading, adaptive)
 
 
+def fuse_smoothed(nav_smoothed: Trajectory, vo_enu: Trajectory, config: VisualFusionConfig, causal: FusionResult,
+                  ref_llh=None) -> FusionResult:
+    """The batch answer (RTS pass) against the RTS-smoothed navigation ``nav_smoothed``, with the
+    navigation error model and VO variance scale the causal run ``causal`` fitted: the smoothed
+    navigation's error no longer lags its fixes, so the fused level no longer follows a lag
+    (issue #26 item 3). ``ref_llh`` defaults to the causal result's ENU origin."""
+    from dataclasses import replace
+
+    m = causal.nav_model
+    cfg = replace(config, smooth=True, nav_sigma_h_m=m["sigma_h_m"], nav_tau_s=m["tau_s"], white_std_m=m["white_m"],
+                  vo_cov_scale=m["vo_cov_scale"], yaw_walk_rad_per_sqrt_m=m["yaw_walk_rad_per_sqrt_m"])
+    return fuse(nav_smoothed, vo_enu, cfg, ref_llh=ref_llh if ref_llh is not None else causal.fused.frame.ref_llh)
+
+
 def vo_velocity_updates(vo_enu: Trajectory, pos_std_m: float = 0.05, keyframes_only: bool = True,
                         min_dt_s: float = 0.2) -> np.ndarray:
     """The second mode: VO displacement between consecutive (key)frames as an average-velocity

@@ -223,9 +223,7 @@ def run_fusion(f, nav: Trajectory, spp: Trajectory | None, vo: Trajectory, notes
     integrated navigation; the smoothed twin on request, against ``nav_smoothed`` (the
     RTS-smoothed integrated navigation; None: ``nav``). Returns the alignment of the first
     segment (for the Figure 2 plot)."""
-    from dataclasses import replace
-
-    from givnav.fusion import fuse
+    from givnav.fusion import fuse, fuse_smoothed
 
     ref = tuple(nav.to_llh().pos[0])
     try:
@@ -252,11 +250,7 @@ def run_fusion(f, nav: Trajectory, spp: Trajectory | None, vo: Trajectory, notes
         # accuracy matrix's fusion rows 3.66 -> 3.22 (seeds 1-12) and 3.45 -> 2.99 m (13-24);
         # it follows the smoothed navigation's level, which on a short walk can be the worse
         # (demo --quick: 3.35 -> 3.62 and 3.30 -> 4.31 m)
-        m = fr.nav_model
-        nav_batch = nav_smoothed if nav_smoothed is not None else nav
-        fs = fuse(nav_batch, vo_enu, replace(f.filter, smooth=True, nav_sigma_h_m=m["sigma_h_m"], nav_tau_s=m["tau_s"],
-                                       white_std_m=m["white_m"], vo_cov_scale=m["vo_cov_scale"],
-                                       yaw_walk_rad_per_sqrt_m=m["yaw_walk_rad_per_sqrt_m"]), ref_llh=ref)
+        fs = fuse_smoothed(nav_smoothed if nav_smoothed is not None else nav, vo_enu, f.filter, fr, ref_llh=ref)
         fs.fused.name = "fused_smoothed"
         results["fused_smoothed"] = fs.fused
     return first
