@@ -342,13 +342,16 @@ def test_accuracy_matrix_fusion_rows(capsys):
     # and the smoothed fusion above the better input in 32 (42 against the causal GNSS/IMU)
     best = [v for (case, m), v in base.items() if m == "smoothed_over_best"]
     assert len(best) == 60 and sum(v > 1.0 for v in best) == 32 and max(best) == pytest.approx(1.67, abs=5e-3)
+    # which runs against the RTS-smoothed GNSS/IMU: mean 3.178 m against the causal 3.885 (0.818)
+    gis = {case: v for (case, m), v in base.items() if m == "gnss_imu_smoothed_rmse_h"}
+    assert len(gis) == 60 and sum(gis.values()) < 0.85 * sum(base[(c, "gnss_imu_rmse_h")] for c in gis)
     assert main(["bench", "--accuracy", "--json", "--groups", "fusion,walks", "--seeds", "3", "--workers", "2"]) == 0
     rows = [json.loads(l) for l in capsys.readouterr().out.splitlines()]
     by = {(r["case"], r["metric"]): r for r in rows}
     for sc in acc.WALK_SCENARIOS:
         case = f"fusion.{sc}.s3"
         got = {m: by[(case, m)]["value"] for m in ("fused_rmse_h", "fused_smoothed_rmse_h", "vo_rmse_h", "gnss_imu_rmse_h",
-                                                    "fused_over_gnss_imu", "smoothed_over_best")}
+                                                    "gnss_imu_smoothed_rmse_h", "fused_over_gnss_imu", "smoothed_over_best")}
         assert got["fused_over_gnss_imu"] == pytest.approx(got["fused_rmse_h"] / got["gnss_imu_rmse_h"])
         assert got["smoothed_over_best"] == pytest.approx(got["fused_smoothed_rmse_h"] / min(got["vo_rmse_h"], got["gnss_imu_rmse_h"]))
         assert all(abs(by[(case, m)]["change_pct"]) < 0.5 for m in got), [by[(case, m)] for m in got]

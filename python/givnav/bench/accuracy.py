@@ -224,8 +224,9 @@ def _fusion_job(job) -> list:
     m = _simulated_run(key, seed, overrides, fusion, spp)
     secs = time.perf_counter() - t0
     case = f"fusion.{key}.s{seed}"
-    rows = [Row(case, f"{sol}_rmse_h", m[sol], seconds=secs) for sol in ("fused", "fused_smoothed", "vo", "gnss_imu")
-            if sol in m]
+    # gnss_imu_smoothed: the RTS-smoothed GNSS/IMU the smoothed fusion runs against
+    rows = [Row(case, f"{sol}_rmse_h", m[sol], seconds=secs)
+            for sol in ("fused", "fused_smoothed", "vo", "gnss_imu", "gnss_imu_smoothed") if sol in m]
     if {"fused", "fused_smoothed", "vo", "gnss_imu"} <= set(m):
         rows.append(Row(case, "fused_over_gnss_imu", m["fused"] / m["gnss_imu"], unit="ratio"))
         rows.append(Row(case, "smoothed_over_best", m["fused_smoothed"] / min(m["vo"], m["gnss_imu"]), unit="ratio"))
