@@ -219,6 +219,13 @@ def test_bundle_adjust_rejects_bad_input():
         _core.bundle_adjust(poses, np.array([True, False]), pts, idx, obs, np.ones(2), [500.0, 500.0, 320.0, 240.0])
     with pytest.raises(DataError, match="fixed"):
         _core.bundle_adjust(poses, np.array([True]), pts, idx[:1], obs[:1], np.ones(1), [500.0, 500.0, 320.0, 240.0])
+    ok = np.array([[0, 0], [1, 0]], dtype=np.int64)
+    with pytest.raises(DataError, match="disparity weight"):
+        _core.bundle_adjust(poses, np.array([True, False]), pts, ok, obs, np.ones(2), [500.0, 500.0, 320.0, 240.0],
+                            inv_sigma2_d=np.array([1.0, -2.0]))
+    with pytest.raises(DataError, match="disparity weights"):
+        _core.bundle_adjust(poses, np.array([True, False]), pts, ok, obs, np.ones(2), [500.0, 500.0, 320.0, 240.0],
+                            inv_sigma2_d=np.ones(3))
 
 
 def test_vo_with_local_ba_keeps_tracking_and_reports_its_covariance():
@@ -245,17 +252,39 @@ def test_vo_with_local_ba_keeps_tracking_and_reports_its_covariance():
 
 
 def test_local_ba_on_a_calibrated_camera_beats_tracking_alone_where_its_keyframes_are_sharp():
-    """Issue #25, TUM fr1_rpy (calibrated, registered): with the depth as a disparity row of its
-    own (`rust/vision/ba.rs`), `--local-ba` gives ATE 1.37 cm on frames 0-99 and 1.39 cm on
-    50-149, below tracking alone (1.45, 1.50; u_r as its own row gave 1.54, 1.75). Not yet on
-    100-199 (2.38 against 1.10): a motion-blurred keyframe (frame 114, 41 tracked points)
-    whose depth rows pull its weakly held pose 35 mm."""
+    """Issue #25, TUM fr1_rpy (calibrated, registered): each keyframe's disparity rows weigh by
+    the keyframe's own disparity sigma, measured from the depth it read at its tracked points
+    (`local_ba.disparity_sigma_px`: 0.2-0.3 px at rest, up to 1 px in a fast turn, against the
+    1 px of the ORB octave they had). `--local-ba` gives ATE 1.24 cm on frames 0-99 and 1.36 cm
+    on 50-149, below tracking alone (1.45, 1.50; with the octave's sigma 1.37, 1.39). On
+    100-199 1.58 (2.38 with the octave's sigma), still above tracking alone (1.10): the
+    BA-refined map tracks the motion-blurred frame 114 (41 points, a 64 mrad rolling-shutter
+    turn) 67 mm off where tracking alone has it 10 mm off, and every later keyframe inherits it."""
     from givnav.vo import load_camera
     from givnav.vo.tracker import VoConfig
 
     d = data_path("vo", "tum_fr1_rpy_000_199")
     seq, cam = open_sequence(d), load_camera(d / "TUM1.yaml")
-    for (a, b), measured in (((0, 100), 0.0137), ((50, 150), 0.0139)):
+    for (a, b), measured in (((0, 100), 0.01238), ((50, 150), 0.01359), ((100, 200), 0.01585)):
         res = run_vo(seq, cam, VoConfig(local_ba=True), start=a, stop=b)
         assert ate(res.trajectory(), seq.truth()).rmse_m == pytest.approx(measured, abs=3e-4), (a, b)
+
+
+def test_a_keyframes_disparity_sigma_comes_from_its_own_depth_residuals():
+    """The robust spread of bf (1/z_read - 1/z_map) over the tracked points: a Kinect-like
+    depth with a 0.4 px disparity noise at every range (sigma_z growing with z^2) gives
+    0.4 px back (2000 points: within 5 %); a tenth of the points 20 cm off moves it < 15 %;
+    too few points give NaN (the pixel's sigma)."""
+    from givnav.vo.local_ba import disparity_sigma_px
+
+    rng = np.random.default_rng(4)
+    bf = 41.4
+    z = rng.uniform(0.6, 3.5, 2000)
+    z_read = bf / (bf / z + rng.normal(0.0, 0.4, z.size))
+    assert disparity_sigma_px(z_read, z, bf) == pytest.approx(0.4, rel=0.05)
+    spoiled = z_read.copy()
+    spoiled[::10] += 0.2
+    assert disparity_sigma_px(spoiled, z, bf) == pytest.approx(0.4, rel=0.15)
+    z_read[5] = np.nan
+    assert np.isnan(disparity_sigma_px(z_read[:20], z[:20], bf))
 

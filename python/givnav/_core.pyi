@@ -363,10 +363,12 @@ def bundle_adjust(
     chi2_mono: float = 5.991,
     chi2_stereo: float = 7.815,
     dense: bool = False,
+    inv_sigma2_d: Optional[_F64] = None,
 ) -> BaOutput:
     """Windowed bundle adjustment: poses (K,4,4) T_cw, fixed (K,), points (P,3) [m],
     obs_index (M,2) [keyframe, point], obs (M,3) [u, v, u_r] px (u_r NaN = monocular),
-    inv_sigma2 (M,). LM with the points eliminated by the Schur complement (faer Cholesky)."""
+    inv_sigma2 (M,) of the pixel, inv_sigma2_d (M,) of the disparity row (NaN or None: the
+    pixel's). LM with the points eliminated by the Schur complement (faer Cholesky)."""
     ...
 
 def match_projected(

@@ -204,10 +204,11 @@ pub struct BaOutput {
 /// Windowed bundle adjustment (Levenberg-Marquardt, points eliminated by the Schur complement,
 /// the reduced camera system solved with faer's Cholesky). poses (K,4,4) T_cw with `fixed`
 /// (K,) flags; points (P,3) world [m]; obs_index (M,2) int64 [keyframe, point]; obs (M,3)
-/// [u, v, u_r] px (u_r NaN: no depth); inv_sigma2 (M,). `dense` solves the full normal
-/// equations instead (the benchmark's peer). GIL released.
+/// [u, v, u_r] px (u_r NaN: no depth); inv_sigma2 (M,) of the pixel; inv_sigma2_d (M,) of
+/// the disparity row (NaN or omitted: the pixel's). `dense` solves the full normal equations
+/// instead (the benchmark's peer). GIL released.
 #[pyfunction]
-#[pyo3(signature = (poses, fixed, points, obs_index, obs, inv_sigma2, k, bf=40.0, iterations=5, rounds=2, chi2_mono=5.991, chi2_stereo=7.815, dense=false))]
+#[pyo3(signature = (poses, fixed, points, obs_index, obs, inv_sigma2, k, bf=40.0, iterations=5, rounds=2, chi2_mono=5.991, chi2_stereo=7.815, dense=false, inv_sigma2_d=None))]
 #[allow(clippy::too_many_arguments)]
 fn bundle_adjust<'py>(
     py: Python<'py>,
@@ -224,6 +225,7 @@ fn bundle_adjust<'py>(
     chi2_mono: f64,
     chi2_stereo: f64,
     dense: bool,
+    inv_sigma2_d: Option<PyReadonlyArray1<'py, f64>>,
 ) -> PyResult<BaOutput> {
     let kk = Intrinsics::from_slice(&k).map_err(to_py)?;
     let shape = poses.shape();
@@ -248,8 +250,25 @@ fn bundle_adjust<'py>(
     if oi.iter().any(|&i| i < 0) {
         return Err(DataError::new_err("obs_index: negative index"));
     }
+    let wd: Option<&[f64]> = match &inv_sigma2_d {
+        Some(a) => Some(a.as_slice().map_err(|_| DataError::new_err("inv_sigma2_d: array must be contiguous"))?),
+        None => None,
+    };
+    if let Some(d) = wd {
+        if d.len() != m {
+            return Err(DataError::new_err(format!("bundle_adjust: {m} observations but {} disparity weights", d.len())));
+        }
+    }
     let observations: Vec<Observation> = (0..m)
-        .map(|i| Observation { kf: oi[2 * i] as usize, point: oi[2 * i + 1] as usize, u: ov[3 * i], v: ov[3 * i + 1], ur: ov[3 * i + 2], inv_sigma2: w[i] })
+        .map(|i| Observation {
+            kf: oi[2 * i] as usize,
+            point: oi[2 * i + 1] as usize,
+            u: ov[3 * i],
+            v: ov[3 * i + 1],
+            ur: ov[3 * i + 2],
+            inv_sigma2: w[i],
+            inv_sigma2_d: wd.map_or(f64::NAN, |d| d[i]),
+        })
         .collect();
     let cfg = BaConfig::checked(bf, iterations, rounds, chi2_mono, chi2_stereo, dense).map_err(to_py)?;
     let r = guarded(py, "bundle_adjust", || ba::solve(&kk, &init, &fx, &pts, &observations, &cfg))?;

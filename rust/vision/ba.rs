@@ -8,7 +8,9 @@
 //! depth's, and ORB-SLAM2's independent rows (u, v, u_r) count u's error twice and tie the
 //! depth to it. (u, v, d) at one sigma each is that model with u_r's covariance
 //! [[s2, s2], [s2, 2 s2]] against u made explicit (`tests`: the GTSAM peer solves exactly it).
-//! Cost: sum of Huber rho(chi^2), chi^2 = w |e|^2, w = 1/sigma^2 of the ORB octave.
+//! Cost: sum of Huber rho(chi^2), chi^2 = w |e|^2, w = 1/sigma^2 of the ORB octave for u, v
+//! and of the keyframe's own disparity sigma for d (the tracker measures it from the depth it
+//! read at its tracked points; `local_ba.disparity_sigma_px`).
 //!
 //! Levenberg-Marquardt on the normal equations. The camera block H_cc is block-diagonal and the
 //! point block H_pp is 3x3-block-diagonal, so the points are eliminated by the Schur complement
@@ -34,7 +36,9 @@ type StepVectors = (Vec<f64>, Vec<Option<Vector3<f64>>>);
 const POINT_CONDITION: f64 = 1e-6;
 
 /// One observation of point `point` by keyframe `kf`: pixel (u, v) [px], u_r [px] or NaN when
-/// the keyframe had no depth there (a monocular observation), weight 1/sigma^2 [px^-2].
+/// the keyframe had no depth there (a monocular observation), weight 1/sigma^2 [px^-2] of the
+/// pixel and `inv_sigma2_d` [px^-2] of the disparity row (the depth's own error: for a Kinect
+/// a constant disparity sigma, sigma_z growing with z^2); `inv_sigma2_d` NaN: the pixel's.
 #[derive(Clone, Copy, Debug)]
 pub struct Observation {
     pub kf: usize,
@@ -43,6 +47,19 @@ pub struct Observation {
     pub v: f64,
     pub ur: f64,
     pub inv_sigma2: f64,
+    pub inv_sigma2_d: f64,
+}
+
+impl Observation {
+    /// sqrt of the disparity row's weight relative to the pixel rows' (whitening factor)
+    #[inline]
+    fn disparity_scale(&self) -> f64 {
+        if self.inv_sigma2_d.is_finite() {
+            (self.inv_sigma2_d / self.inv_sigma2).sqrt()
+        } else {
+            1.0
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -116,7 +133,8 @@ struct Linearized {
 }
 
 /// Residual z - h(x) of one observation at camera-frame point `pc`, its rows (2 or 3: u, v and
-/// the disparity u - u_r = bf / z), and dh/dpc.
+/// the disparity u - u_r = bf / z, scaled by the observation's `disparity_scale` so that one
+/// weight, the pixel's, whitens all rows), and dh/dpc.
 #[inline]
 fn residual(k: &Intrinsics, bf: f64, o: &Observation, pc: &Vector3<f64>) -> ([f64; 3], [[f64; 3]; 3], usize) {
     let iz = 1.0 / pc.z;
@@ -126,8 +144,9 @@ fn residual(k: &Intrinsics, bf: f64, o: &Observation, pc: &Vector3<f64>) -> ([f6
     let du = [k.fx * iz, 0.0, -k.fx * pc.x * iz2];
     let dv = [0.0, k.fy * iz, -k.fy * pc.y * iz2];
     if o.ur.is_finite() {
-        let dd = [0.0, 0.0, -bf * iz2];
-        ([o.u - u, o.v - v, (o.u - o.ur) - bf * iz], [du, dv, dd], 3)
+        let s = o.disparity_scale();
+        let dd = [0.0, 0.0, -s * bf * iz2];
+        ([o.u - u, o.v - v, s * ((o.u - o.ur) - bf * iz)], [du, dv, dd], 3)
     } else {
         ([o.u - u, o.v - v, 0.0], [du, dv, [0.0; 3]], 2)
     }
@@ -407,6 +426,9 @@ pub fn solve(k: &Intrinsics, poses: &[Pose], fixed: &[bool], points: &[Vector3<f
         if !(o.u.is_finite() && o.v.is_finite() && o.inv_sigma2.is_finite() && o.inv_sigma2 > 0.0) {
             return data_err(format!("bundle adjustment: observation {i} is not finite or has weight <= 0"));
         }
+        if !(o.inv_sigma2_d.is_nan() || (o.inv_sigma2_d.is_finite() && o.inv_sigma2_d > 0.0)) {
+            return data_err(format!("bundle adjustment: observation {i} has a disparity weight that is not > 0 (NaN: the pixel's)"));
+        }
     }
     if points.iter().any(|p| !p.iter().all(|v| v.is_finite())) {
         return data_err("bundle adjustment: points must be finite");
@@ -551,7 +573,7 @@ mod tests {
                 let u = k.fx * pc.x / pc.z + k.cx + noise * rnd();
                 let v = k.fy * pc.y / pc.z + k.cy + noise * rnd();
                 let ur = if j % 3 == 0 { f64::NAN } else { u - 40.0 / pc.z + noise * rnd() };
-                obs.push(Observation { kf: i, point: j, u, v, ur, inv_sigma2: 1.0 });
+                obs.push(Observation { kf: i, point: j, u, v, ur, inv_sigma2: 1.0, inv_sigma2_d: f64::NAN });
             }
         }
         (k, poses, points, obs)
@@ -687,12 +709,37 @@ mod tests {
             let du = if i == 1 { 3.0 } else { 0.0 };
             let u = k.fx * pc.x / pc.z + k.cx + du;
             let ur = if i == 1 { u - 40.0 / pc.z } else { f64::NAN };
-            obs.push(Observation { kf: i, point: 0, u, v: k.fy * pc.y / pc.z + k.cy, ur, inv_sigma2: 1.0 });
+            obs.push(Observation { kf: i, point: 0, u, v: k.fy * pc.y / pc.z + k.cy, ur, inv_sigma2: 1.0, inv_sigma2_d: f64::NAN });
         }
         let cfg = BaConfig { iterations: 30, rounds: 1, ..Default::default() };
         let r = solve(&k, &poses, &[true, true], &[x], &obs, &cfg).unwrap();
         let e: Vec<f64> = obs.iter().map(|o| residual(&k, 40.0, o, &poses[o.kf].transform(&r.points[0])).0[0]).collect();
         assert!((e[0].abs() - e[1].abs()).abs() < 0.05 * e[1].abs(), "u residuals {e:?}");
+    }
+
+    #[test]
+    fn a_disparity_row_weighs_by_its_own_sigma() {
+        // one point seen by two held cameras, exact pixels, camera 1's depth read 10 % long:
+        // at the pixel's sigma the depth pulls the point off the rays' intersection (measured
+        // 0.16 m off); at a 100 px disparity sigma the rays place it (0.04 mm)
+        let (k, poses, _, _) = window(2, 0.0, 7);
+        let x = Vector3::new(0.3, -0.2, 3.0);
+        let mut obs = vec![];
+        for (i, p) in poses.iter().enumerate() {
+            let pc = p.transform(&x);
+            let u = k.fx * pc.x / pc.z + k.cx;
+            let ur = if i == 1 { u - 40.0 / (1.1 * pc.z) } else { f64::NAN };
+            obs.push(Observation { kf: i, point: 0, u, v: k.fy * pc.y / pc.z + k.cy, ur, inv_sigma2: 1.0, inv_sigma2_d: f64::NAN });
+        }
+        let start = [x + Vector3::new(0.0, 0.0, 0.3)];
+        let cfg = BaConfig { iterations: 50, rounds: 1, ..Default::default() };
+        let tight = solve(&k, &poses, &[true, true], &start, &obs, &cfg).unwrap();
+        obs[1].inv_sigma2_d = 1e-4;
+        let loose = solve(&k, &poses, &[true, true], &start, &obs, &cfg).unwrap();
+        let (et, el) = ((tight.points[0] - x).norm(), (loose.points[0] - x).norm());
+        assert!(et > 0.05 && el < 1e-3, "pixel sigma {et} m, 100 px {el} m");
+        obs[1].inv_sigma2_d = -1.0;
+        assert!(solve(&k, &poses, &[true, true], &start, &obs, &cfg).is_err());
     }
 
     #[test]

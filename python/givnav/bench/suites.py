@@ -403,7 +403,7 @@ def ba_window(frames: int = 120):
 
 def cut_window(win, points: int):
     """The same window keeping `points` of its points (evenly spread) and their observations."""
-    from givnav.vo.local_ba import Window
+    from dataclasses import replace
 
     if points >= len(win.point_ids):
         return win
@@ -413,8 +413,8 @@ def cut_window(win, points: int):
     m = keep[win.obs_index[:, 1]]
     idx = win.obs_index[m].copy()
     idx[:, 1] = remap[idx[:, 1]]
-    return Window(win.keyframes, win.fixed, win.point_ids[keep], win.poses_cw, win.points_w[keep], idx,
-                  win.obs[m], win.inv_sigma2[m], [])
+    return replace(win, point_ids=win.point_ids[keep], points_w=win.points_w[keep], obs_index=idx, obs=win.obs[m],
+                   inv_sigma2=win.inv_sigma2[m], inv_sigma2_d=win.inv_sigma2_d[m], spans=[])
 
 
 def _gtsam_graph(win, k, bf):
@@ -434,12 +434,13 @@ def _gtsam_graph(win, k, bf):
             graph.add(gtsam.NonlinearEqualityPose3(X(i), pose))
     for j, p in enumerate(win.points_w):
         values.insert(L(j), gtsam.Point3(*p))
-    for (i, j), (u, v, ur), w in zip(win.obs_index, win.obs, win.inv_sigma2):
+    for (i, j), (u, v, ur), w, wd in zip(win.obs_index, win.obs, win.inv_sigma2, win.inv_sigma2_d):
         sigma = 1.0 / np.sqrt(w)
         if np.isfinite(ur):
-            # givnav's rows are (u, v, disparity u - u_r) at sigma each: in GTSAM's (u_L, u_R, v)
-            # that is u_R's error u's plus the disparity's (`rust/vision/ba.rs`)
-            cov = sigma**2 * np.array([[1.0, 1.0, 0.0], [1.0, 2.0, 0.0], [0.0, 0.0, 1.0]])
+            # givnav's rows are (u, v, disparity u - u_r) at sigma, sigma, sigma_d: in GTSAM's
+            # (u_L, u_R, v) that is u_R's error u's plus the disparity's (`rust/vision/ba.rs`)
+            s2, sd2 = sigma**2, (1.0 / wd if np.isfinite(wd) else sigma**2)
+            cov = np.array([[s2, s2, 0.0], [s2, s2 + sd2, 0.0], [0.0, 0.0, s2]])
             noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(np.sqrt(7.815)),
                                                    gtsam.noiseModel.Gaussian.Covariance(cov))
             graph.add(gtsam.GenericStereoFactor3D(gtsam.StereoPoint2(u, ur, v), noise, X(int(i)), L(int(j)), stereo_k))

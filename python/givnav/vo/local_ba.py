@@ -27,7 +27,8 @@ class Window:
     points_w: np.ndarray  # (P,3)
     obs_index: np.ndarray  # (M,2) int64 [window keyframe, window point]
     obs: np.ndarray  # (M,3) [u, v, u_r]
-    inv_sigma2: np.ndarray  # (M,)
+    inv_sigma2: np.ndarray  # (M,) of the pixel
+    inv_sigma2_d: np.ndarray  # (M,) of the disparity row, NaN: the pixel's
     #: per keyframe: its slice of the observations and the mask over its point_ids
     spans: list[tuple[int, int, np.ndarray]]
 
@@ -53,7 +54,7 @@ def build_window(keyframes: list[Keyframe], pmap: PointMap, window: int, max_fix
     fixed = np.array([True] * len(fixed_kfs) + [False] * len(win))
     if not fixed_kfs:
         fixed[0] = True
-    idx, uvr, w, spans = [], [], [], []
+    idx, uvr, w, wd, spans = [], [], [], [], []
     start = 0
     for a, kf in enumerate(kfs):
         mask = np.isin(kf.point_ids, pids)
@@ -61,16 +62,36 @@ def build_window(keyframes: list[Keyframe], pmap: PointMap, window: int, max_fix
         idx.append(np.column_stack([np.full(len(j), a), j]))
         uvr.append(np.column_stack([kf.obs_uv[mask], kf.obs_ur[mask]]))
         w.append(kf.obs_w[mask])
+        wd.append(np.full(len(j), 1.0 / kf.disparity_sigma_px ** 2))
         spans.append((start, start + len(j), mask))
         start += len(j)
     return Window(kfs, fixed, pids, np.stack([kf.pose_cw for kf in kfs]), pmap.pos[pids].copy(),
                   np.concatenate(idx).astype(np.int64), np.ascontiguousarray(np.concatenate(uvr)),
-                  np.concatenate(w), spans)
+                  np.concatenate(w), np.concatenate(wd), spans)
 
 
 def solve(win: Window, k: list, bf: float, iterations: int = 5, rounds: int = 2, dense: bool = False) -> "_core.BaOutput":
     return _core.bundle_adjust(win.poses_cw, win.fixed, win.points_w, win.obs_index, win.obs, win.inv_sigma2,
-                               list(k), bf=bf, iterations=iterations, rounds=rounds, dense=dense)
+                               list(k), bf=bf, iterations=iterations, rounds=rounds, dense=dense,
+                               inv_sigma2_d=win.inv_sigma2_d)
+
+
+def disparity_sigma_px(z_measured_m: np.ndarray, z_predicted_m: np.ndarray, bf: float, min_points: int = 20) -> float:
+    """A keyframe's disparity sigma [px]: the robust spread (1.4826 MAD about zero) of
+    bf (1/z_measured - 1/z_predicted) over its tracked points, the depth it read at each
+    against the depth its pose puts the known map point at; NaN with fewer than `min_points`.
+
+    A structured-light sensor measures disparity, so its noise is one sigma in disparity at
+    every range (sigma_z grows with z^2); what moves it from frame to frame is motion: under a
+    fast turn the depth image, exposed at another time than the colour image, is read a few
+    pixels off each feature's own surface (TUM fr1_rpy: 0.2 px at rest, 1.9 px in a blurred
+    turn). The map points' own errors are in the spread too, so it bounds the depth's from above."""
+    zm, zp = np.asarray(z_measured_m, float), np.asarray(z_predicted_m, float)
+    ok = np.isfinite(zm) & np.isfinite(zp) & (zm > 0) & (zp > 0)
+    if ok.sum() < min_points:
+        return float("nan")
+    r = bf * (1.0 / zm[ok] - 1.0 / zp[ok])
+    return float(1.4826 * np.median(np.abs(r)))
 
 
 def apply(win: Window, out: "_core.BaOutput", pmap: PointMap) -> int:

@@ -24,6 +24,9 @@ class Keyframe:
     obs_w: np.ndarray = field(repr=False, default=None)
     #: 6x6 covariance of the keyframe pose in the VO world frame ([rho, phi] of T_wc)
     cov: np.ndarray = field(repr=False, default=None)
+    #: sigma [px] of this keyframe's disparities bf/z (`local_ba.disparity_sigma_px`, from its
+    #: tracked points' depth residuals); NaN: not measured, the pixel's sigma is used
+    disparity_sigma_px: float = float("nan")
 
     def drop_observations(self, keep: np.ndarray) -> None:
         """Keeps the observations where `keep` (flags over point_ids) is true."""

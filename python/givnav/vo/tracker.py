@@ -549,8 +549,12 @@ class Tracker:
         stereo = np.isfinite(zf) & (zf <= self.cfg.ba_stereo_max_depth_m) & self.camera.depth_registered
         ur = np.where(stereo, uv[:, 0] - bf / np.where(stereo, zf, 1.0), np.nan)
         w = self._octave_weights(feats.octave[fids])
+        sigma_d = float("nan")
+        if len(tr.point_ids) and self.camera.depth_registered:
+            pc_z = (self.map.pos[tr.point_ids] @ tr.pose_cw[2, :3]) + tr.pose_cw[2, 3]
+            sigma_d = local_ba.disparity_sigma_px(z[tr.feat_ids], pc_z, bf)
         self.keyframes.append(Keyframe(kf_id, frame.index, frame.t, tr.pose_cw.copy(), ids, feats.desc[fids], ids,
-                                       obs_uv=uv, obs_ur=ur, obs_w=w))
+                                       obs_uv=uv, obs_ur=ur, obs_w=w, disparity_sigma_px=sigma_d))
         self.frames_since_kf = 0
         self.ref_tracked = None
         self.map.cull(kf_id)
