@@ -695,22 +695,31 @@ mod tests {
         }
     }
 
+    /// One point seen by two cameras of `window`: camera 0 monocular and exact, camera 1 with
+    /// its pixel `du` px off in u and the depth there read as `depth_factor` times the true one.
+    fn two_views(seed: u64, du: f64, depth_factor: f64) -> (Intrinsics, Vec<Pose>, Vector3<f64>, Vec<Observation>) {
+        let (k, poses, _, _) = window(2, 0.0, seed);
+        let x = Vector3::new(0.3, -0.2, 3.0);
+        let obs = poses
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let pc = p.transform(&x);
+                let u = k.fx * pc.x / pc.z + k.cx + if i == 1 { du } else { 0.0 };
+                let ur = if i == 1 { u - 40.0 / (depth_factor * pc.z) } else { f64::NAN };
+                Observation { kf: i, point: 0, u, v: k.fy * pc.y / pc.z + k.cy, ur, inv_sigma2: 1.0, inv_sigma2_d: f64::NAN }
+            })
+            .collect();
+        (k, poses, x, obs)
+    }
+
     #[test]
     fn a_stereo_observation_counts_its_pixel_once() {
         // one point seen by two held cameras: camera 0 monocular and exact, camera 1 with its
         // pixel 3 px off in u and the depth read there exact (u_r carries the same 3 px). The
         // two u rows weigh alike, so their residuals are equal (measured 0.84 / 0.84 px); with
         // u_r as its own row beside u, camera 1's pixel counted twice (0.39 / 0.88 px)
-        let (k, poses, _, _) = window(2, 0.0, 6);
-        let x = Vector3::new(0.3, -0.2, 3.0);
-        let mut obs = vec![];
-        for (i, p) in poses.iter().enumerate() {
-            let pc = p.transform(&x);
-            let du = if i == 1 { 3.0 } else { 0.0 };
-            let u = k.fx * pc.x / pc.z + k.cx + du;
-            let ur = if i == 1 { u - 40.0 / pc.z } else { f64::NAN };
-            obs.push(Observation { kf: i, point: 0, u, v: k.fy * pc.y / pc.z + k.cy, ur, inv_sigma2: 1.0, inv_sigma2_d: f64::NAN });
-        }
+        let (k, poses, x, obs) = two_views(6, 3.0, 1.0);
         let cfg = BaConfig { iterations: 30, rounds: 1, ..Default::default() };
         let r = solve(&k, &poses, &[true, true], &[x], &obs, &cfg).unwrap();
         let e: Vec<f64> = obs.iter().map(|o| residual(&k, 40.0, o, &poses[o.kf].transform(&r.points[0])).0[0]).collect();
@@ -722,15 +731,7 @@ mod tests {
         // one point seen by two held cameras, exact pixels, camera 1's depth read 10 % long:
         // at the pixel's sigma the depth pulls the point off the rays' intersection (measured
         // 0.16 m off); at a 100 px disparity sigma the rays place it (0.04 mm)
-        let (k, poses, _, _) = window(2, 0.0, 7);
-        let x = Vector3::new(0.3, -0.2, 3.0);
-        let mut obs = vec![];
-        for (i, p) in poses.iter().enumerate() {
-            let pc = p.transform(&x);
-            let u = k.fx * pc.x / pc.z + k.cx;
-            let ur = if i == 1 { u - 40.0 / (1.1 * pc.z) } else { f64::NAN };
-            obs.push(Observation { kf: i, point: 0, u, v: k.fy * pc.y / pc.z + k.cy, ur, inv_sigma2: 1.0, inv_sigma2_d: f64::NAN });
-        }
+        let (k, poses, x, mut obs) = two_views(7, 0.0, 1.1);
         let start = [x + Vector3::new(0.0, 0.0, 0.3)];
         let cfg = BaConfig { iterations: 50, rounds: 1, ..Default::default() };
         let tight = solve(&k, &poses, &[true, true], &start, &obs, &cfg).unwrap();
