@@ -550,7 +550,7 @@ class Tracker:
         ur = np.where(stereo, uv[:, 0] - bf / np.where(stereo, zf, 1.0), np.nan)
         w = self._octave_weights(feats.octave[fids])
         sigma_d = float("nan")
-        if self.cfg.local_ba and len(tr.point_ids) and self.camera.depth_registered:
+        if self.cfg.local_ba and self.camera.depth_registered:
             pc_z = (self.map.pos[tr.point_ids] @ tr.pose_cw[2, :3]) + tr.pose_cw[2, 3]
             sigma_d = local_ba.disparity_sigma_px(z[tr.feat_ids], pc_z, bf)
         self.keyframes.append(Keyframe(kf_id, frame.index, frame.t, tr.pose_cw.copy(), ids, feats.desc[fids], ids,
