@@ -2,15 +2,25 @@
 (issue #25, item 2): ATE (evo's SE(3) alignment) with and without `--local-ba` on each
 window of LENGTH frames starting every STEP frames, default settings otherwise.
 
-    python benches/vo_ba_segments.py [SEQUENCE [LENGTH,... [STEP]]]
-    (default: ../shared/data/vo/tum_fr1_rpy_000_199 with its TUM1.yaml, 100,50 frames, every 25
-    frames for 50, every 10 for 100; about 80 s on 2 cores)
+    python benches/vo_ba_segments.py [SEQUENCE] [--lengths 100,50] [--step N]
+        [--set KEY=VALUE ...] [--ensemble] [--workers 2]
+    (default: ../shared/data/vo/tum_fr1_rpy_000_199 with its TUM1.yaml, 100 and 50 frames,
+    every 10 frames for 100, every 25 for 50; about 70 s on 2 cores)
 
-Prints one line per segment and a summary: mean ATE each way, the segments where BA is
-below tracking alone, and the worst ratio."""
+`--set` puts a VoConfig key on every run (e.g. point_uncertainty=true). `--ensemble` runs
+every segment also under settings no one would tell apart -- 1 % more or fewer ORB features,
+the outlier gate at chi2 6.0 instead of 5.991 -- because one setting's figure on one segment
+is one draw: on fr1_rpy 0-199 tracking alone gives 1.53, 1.60, 1.57 and 1.81 cm under them.
+It then reports the distribution (mean, 90th percentile, max) over segments x settings, about
+4x the time.
+
+Prints one line per segment (the default setting) and a summary: mean ATE each way, the
+segments where BA is below tracking alone, and the worst ratio."""
 from __future__ import annotations
 
+import argparse
 import sys
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +28,9 @@ import numpy as np
 from givnav.evaluation.ate import ate
 from givnav.vo import load_camera, open_sequence, run_vo
 from givnav.vo.tracker import VoConfig
+
+#: settings whose differences are below anything a user would choose between
+ENSEMBLE = ({}, {"n_features": 990}, {"n_features": 1010}, {"chi2_outlier": 6.0})
 
 
 def segments(n_frames: int, lengths: list[int], step: int | None) -> list[tuple[int, int]]:
@@ -28,26 +41,68 @@ def segments(n_frames: int, lengths: list[int], step: int | None) -> list[tuple[
     return out
 
 
+def _value(text: str):
+    low = text.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return text
+
+
+def _ate_cm(job) -> float:
+    seq_dir, yaml, a, b, kw = job
+    seq = open_sequence(seq_dir)
+    res = run_vo(seq, load_camera(yaml), VoConfig(**kw), start=a, stop=b)
+    return ate(res.trajectory(), seq.truth()).rmse_m * 100
+
+
 def main(argv: list[str]) -> int:
     here = Path(__file__).resolve().parents[1]
-    seq_dir = Path(argv[0]) if argv else here.parent / "shared" / "data" / "vo" / "tum_fr1_rpy_000_199"
-    lengths = [int(x) for x in argv[1].split(",")] if len(argv) > 1 else [100, 50]
-    step = int(argv[2]) if len(argv) > 2 else None
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("sequence", nargs="?", default=str(here.parent / "shared" / "data" / "vo" / "tum_fr1_rpy_000_199"))
+    ap.add_argument("--lengths", default="100,50")
+    ap.add_argument("--step", type=int, default=None)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--ensemble", action="store_true")
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args(argv)
+    seq_dir = Path(args.sequence)
     yaml = next(iter(sorted(seq_dir.glob("*.yaml"))), None)
     if yaml is None:
         print(f"{seq_dir}: no camera .yaml beside the sequence", file=sys.stderr)
         return 2
-    seq, cam = open_sequence(seq_dir), load_camera(yaml)
-    truth = seq.truth()
-    rows = []
-    print(f"{'frames':>10} {'tracking [cm]':>14} {'local BA [cm]':>14} {'ratio':>6}")
-    for a, b in segments(len(seq), lengths, step):
-        e = [ate(run_vo(seq, cam, VoConfig(local_ba=ba), start=a, stop=b).trajectory(), truth).rmse_m * 100 for ba in (False, True)]
-        rows.append(e)
-        print(f"{a:4d}-{b - 1:<5d} {e[0]:14.3f} {e[1]:14.3f} {e[1] / e[0]:6.2f}", flush=True)
-    r = np.array(rows)
-    print(f"mean ATE: tracking {r[:, 0].mean():.3f} cm, local BA {r[:, 1].mean():.3f} cm; "
-          f"BA below tracking in {int((r[:, 1] < r[:, 0]).sum())} of {len(r)}; worst ratio {(r[:, 1] / r[:, 0]).max():.2f}")
+    base = {}
+    for kv in args.set:
+        key, sep, val = kv.partition("=")
+        if not sep or key not in VoConfig.__dataclass_fields__:
+            print(f"--set {kv}: expected KEY=VALUE with a VoConfig key", file=sys.stderr)
+            return 2
+        base[key] = _value(val)
+    segs = segments(len(open_sequence(seq_dir)), [int(x) for x in args.lengths.split(",")], args.step)
+    members = ENSEMBLE if args.ensemble else ({},)
+    jobs = [(seq_dir, yaml, a, b, {**base, **m, "local_ba": ba}) for m in members for a, b in segs for ba in (False, True)]
+    with ProcessPoolExecutor(max(1, args.workers)) as ex:
+        r = np.array(list(ex.map(_ate_cm, jobs, chunksize=2))).reshape(len(members), len(segs), 2)
+    print(f"{'frames':>10} {'tracking [cm]':>14} {'local BA [cm]':>14} {'ratio':>6}"
+          + ("   under the other settings: tracking | local BA" if len(members) > 1 else ""))
+    for j, ((a, b), (t, ba)) in enumerate(zip(segs, r[0])):
+        others = ""
+        if len(members) > 1:
+            others = "   " + " ".join(f"{x:.3f}" for x in r[1:, j, 0]) + " | " + " ".join(f"{x:.3f}" for x in r[1:, j, 1])
+        print(f"{a:4d}-{b - 1:<5d} {t:14.3f} {ba:14.3f} {ba / t:6.2f}{others}")
+    d = r[0]
+    print(f"mean ATE: tracking {d[:, 0].mean():.3f} cm, local BA {d[:, 1].mean():.3f} cm; "
+          f"BA below tracking in {int((d[:, 1] < d[:, 0]).sum())} of {len(d)}; worst ratio {(d[:, 1] / d[:, 0]).max():.2f}")
+    if args.ensemble:
+        t, ba = r[..., 0], r[..., 1]
+        for name, x in (("tracking", t), ("local BA", ba)):
+            print(f"ensemble ({len(members)} settings x {len(segs)} segments), {name}: mean {x.mean():.3f} cm, "
+                  f"90th percentile {np.percentile(x, 90):.3f}, max {x.max():.3f}, spread over settings {x.std(axis=0).mean():.3f}")
+        print(f"ensemble: BA below tracking in {100 * (ba < t).mean():.0f} % of the runs; worst ratio {(ba / t).max():.2f}")
     return 0
 
 

@@ -270,6 +270,55 @@ def test_local_ba_on_a_calibrated_camera_beats_tracking_alone_where_its_keyframe
         assert ate(res.trajectory(), seq.truth()).rmse_m == pytest.approx(measured, abs=3e-4), (a, b)
 
 
+def test_point_uncertainty_weighs_a_weak_keyframes_points_less_and_keeps_the_pixel_covariance():
+    """Issue #25, `VoConfig.point_uncertainty` (opt-in): each map point carries the pose error
+    of the keyframe that placed it, and tracking adds it to the match's pixel variance. On TUM
+    fr1_rpy 0-199 ATE 1.476 cm against 1.527 without (1.41-1.49 against 1.53-1.81 under the
+    four settings of `benches/vo_ba_segments.py --ensemble`). The reported covariance stays the
+    map's plus the frame's pixel-only PnP covariance: the map's share is in map_cov already."""
+    from givnav.vo import load_camera
+    from givnav.vo.tracker import VoConfig, point_pose_variance_m2
+
+    d = data_path("vo", "tum_fr1_rpy_000_199")
+    seq, cam = open_sequence(d), load_camera(d / "TUM1.yaml")
+    res = run_vo(seq, cam, VoConfig(point_uncertainty=True))
+    assert ate(res.trajectory(), seq.truth()).rmse_m == pytest.approx(0.01476, abs=3e-4)
+    # the position std stays the default run's (measured 4.68 against 4.71 mm over frames
+    # 10-59); with the inflated solve's information it would be 5.48 mm, the map counted twice
+    base = run_vo(seq, cam, VoConfig(), stop=60)
+    mine = run_vo(seq, cam, VoConfig(point_uncertainty=True), stop=60)
+    s_base = np.sqrt(np.nanmedian(np.diagonal(base.cov, axis1=1, axis2=2)[10:, :3]))
+    s_mine = np.sqrt(np.nanmedian(np.diagonal(mine.cov, axis1=1, axis2=2)[10:, :3]))
+    assert s_mine == pytest.approx(s_base, rel=0.05), (s_mine, s_base)
+    # a camera's pose error places its points by rho, and by phi with the depth as lever arm
+    c = np.diag([1e-6, 4e-6, 1e-6, 1e-6, 1e-6, 1e-6])
+    v = point_pose_variance_m2(c, np.array([[0.0, 0.0, 1.0], [0.3, -0.2, 3.0]]))
+    assert v == pytest.approx([(6e-6 + 3e-6) / 3, (6e-6 + 3e-6 * 9) / 3])
+
+
+def test_pnp_information_is_the_solvers_and_refuses_bad_input():
+    """`pnp.information` at a refined pose equals the information the refinement ended on
+    (a plain last round), scales with the weights, and bad input is a DataError."""
+    from givnav.errors import DataError
+    from givnav.vo import pnp
+
+    rng = np.random.default_rng(3)
+    k = [525.0, 525.0, 320.0, 240.0]
+    pc = np.column_stack([rng.uniform(-1, 1, 150), rng.uniform(-0.7, 0.7, 150), rng.uniform(1, 4, 150)])
+    uv = np.column_stack([k[0] * pc[:, 0] / pc[:, 2] + k[2], k[1] * pc[:, 1] / pc[:, 2] + k[3]]) + rng.normal(0, 0.5, (150, 2))
+    w = rng.uniform(0.3, 1.0, 150)
+    sol = pnp.refine(pc, uv, k, np.eye(4), weights=w, rounds=1)
+    info = pnp.information(pc, k, sol.pose_cw, w)
+    assert np.abs(info - sol.information).max() <= 1e-4 * np.abs(info).max()
+    assert np.allclose(pnp.information(pc, k, sol.pose_cw, 2 * w), 2 * info)
+    with pytest.raises(DataError, match="weights"):
+        pnp.information(pc, k, sol.pose_cw, np.zeros(150))
+    with pytest.raises(DataError):
+        pnp.information(pc, k, sol.pose_cw, w[:10])
+    with pytest.raises(DataError):
+        pnp.information(pc[:, :2], k, sol.pose_cw)
+
+
 def test_a_keyframes_disparity_sigma_comes_from_its_own_depth_residuals():
     """The robust spread of bf (1/z_read - 1/z_map) over the tracked points: a Kinect-like
     depth with a 0.4 px disparity noise at every range (sigma_z growing with z^2) gives

@@ -46,6 +46,7 @@ __all__ = [
     'BaOutput',
     'bundle_adjust',
     'match_projected',
+    'pnp_information',
     'pnp_refine',
     'pnp_refine_batch',
     'rs_frame_rotation',
@@ -383,6 +384,10 @@ def match_projected(
     """Guided ORB matching: each projected map point (N, 2) px against the features within
     radius_px; Hamming distance on 32-byte descriptors with the ratio test, one-to-one.
     Returns (map index, feature index, distance)."""
+    ...
+def pnp_information(points: _F64, k: list[float], pose: _F64, weights: Optional[_F64] = None) -> _F64:
+    """The 6x6 information J^T W J (rotation last) of pose (4,4) T_cw from world points (N,3)
+    [m] with weights (N,) 1/sigma^2 [px^-2] (None: all 1); DataError on bad input."""
     ...
 def pnp_refine(
     points: _F64,

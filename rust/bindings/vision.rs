@@ -88,6 +88,29 @@ fn pnp_refine<'py>(
     })
 }
 
+/// The 6x6 information J^T W J (rotation last) of pose (4,4) T_cw from world points (N,3) [m]
+/// with weights (N,) 1/sigma^2 [px^-2] (None: all 1): the PnP's normal equations at that pose
+/// under other weights than it solved with.
+#[pyfunction]
+#[pyo3(signature = (points, k, pose, weights=None))]
+fn pnp_information<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'py, f64>,
+    k: Vec<f64>,
+    pose: PyReadonlyArray2<'py, f64>,
+    weights: Option<PyReadonlyArray1<'py, f64>>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let pts = rows("points", &points, 3)?;
+    let w: &[f64] = match &weights {
+        Some(w) => w.as_slice().map_err(|_| DataError::new_err("weights: array must be contiguous"))?,
+        None => &[],
+    };
+    let kk = Intrinsics::from_slice(&k).map_err(to_py)?;
+    let p = pose_from_4x4("pose", pose.as_slice().map_err(|_| DataError::new_err("pose: array must be C-contiguous"))?)?;
+    let a = guarded(py, "pnp_information", || pnp::information(&kk, pts, w, &p))?;
+    Ok(to_2d(py, a.transpose().as_slice().to_vec(), 6))
+}
+
 /// Many frames' refined poses: poses (F,4,4), inlier flags of all points, per frame counts,
 /// status, rms and iterations.
 #[pyclass(module = "givnav._core", frozen, get_all)]
@@ -337,6 +360,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PnpOutput>()?;
     m.add_class::<PnpBatchOutput>()?;
     m.add_function(wrap_pyfunction!(pnp_refine, m)?)?;
+    m.add_function(wrap_pyfunction!(pnp_information, m)?)?;
     m.add_function(wrap_pyfunction!(pnp_refine_batch, m)?)?;
     let names: Vec<&str> = [PnpStatus::Converged, PnpStatus::MaxIterations, PnpStatus::TooFewInliers, PnpStatus::Degenerate]
         .iter()

@@ -271,6 +271,31 @@ impl Intrinsics {
 
 /// Checks one frame's correspondences: points (N,3) and pixels (N,2) of equal length, and
 /// weights empty or one positive finite value per point.
+/// The information J^T W J (eq. 4-6, rotation last) of the pose `pose` (T_cw) from world
+/// points `pts` (N*3) weighted by `inv_sigma2` (N; empty: all 1): the normal-equation matrix
+/// the solver ends on, evaluated with other weights than it solved with (the pixels' own, where
+/// the solve inflated them by the map's uncertainty). Points behind the camera add nothing.
+pub fn information(k: &Intrinsics, pts: &[f64], inv_sigma2: &[f64], pose: &Pose) -> CoreResult<Matrix6<f64>> {
+    if pts.len() % 3 != 0 || (!inv_sigma2.is_empty() && inv_sigma2.len() != pts.len() / 3) {
+        return data_err(format!("points has {} values, weights {}: expected N*3 and N", pts.len(), inv_sigma2.len()));
+    }
+    if inv_sigma2.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+        return data_err("weights: expected one positive finite weight per point");
+    }
+    let mut a = Matrix6::zeros();
+    for (i, p) in pts.chunks_exact(3).enumerate() {
+        let pc = pose.transform(&Vector3::new(p[0], p[1], p[2]));
+        if !(pc.z > 1e-6) {
+            continue;
+        }
+        let w = inv_sigma2.get(i).copied().unwrap_or(1.0);
+        let (_, ju, jv) = residual_jacobian_rows(k, &pc, &Vector2::zeros());
+        let (ju, jv) = (Vector6::from_column_slice(&ju), Vector6::from_column_slice(&jv));
+        a += w * (ju * ju.transpose() + jv * jv.transpose());
+    }
+    Ok(a)
+}
+
 pub fn check_inputs(pts: &[f64], uv: &[f64], w: &[f64]) -> CoreResult<()> {
     if pts.len() % 3 != 0 || uv.len() % 2 != 0 || pts.len() / 3 != uv.len() / 2 {
         return data_err(format!("points has {} rows but pixels has {}", pts.len() / 3, uv.len() / 2));
@@ -366,6 +391,20 @@ mod tests {
             let fd = (reprojection(&k, &pp, &uv) - e) / 1e-6;
             assert!((fd.x - ju[c]).abs() < 1e-3 && (fd.y - jv[c]).abs() < 1e-3, "col {c}: {fd:?}");
         }
+    }
+
+    #[test]
+    fn information_at_the_solution_is_the_solvers_own() {
+        let (k, truth, pts, uv) = scene(200, 0.5, 0.0);
+        let w: Vec<f64> = (0..200).map(|i| 1.0 / (1.0 + (i % 3) as f64)).collect();
+        let r = refine(&k, &pts, &uv, &w, &truth, &PnpConfig { rounds: 1, ..PnpConfig::default() }).unwrap();
+        let a = information(&k, &pts, &w, &r.pose).unwrap();
+        assert!((a - r.information).norm() < 1e-4 * a.norm(), "{}", (a - r.information).norm() / a.norm());
+        // the weights scale it, and bad input is an error, not a panic
+        let half: Vec<f64> = w.iter().map(|v| 0.5 * v).collect();
+        assert!((information(&k, &pts, &half, &r.pose).unwrap() - 0.5 * a).norm() < 1e-9 * a.norm());
+        assert!(information(&k, &pts[..5], &[], &r.pose).is_err());
+        assert!(information(&k, &pts, &[0.0; 200], &r.pose).is_err());
     }
 
     #[test]

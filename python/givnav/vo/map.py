@@ -46,13 +46,16 @@ class PointMap:
         self.found = np.zeros(capacity, np.int64)
         self.created_kf = np.zeros(capacity, np.int64)
         self.alive = np.zeros(capacity, bool)
+        #: per-axis position variance [m^2] each point carries from the pose of the keyframe that
+        #: created it (`VoConfig.point_uncertainty`; 0: the first keyframe's, or not modelled)
+        self.sigma2_m2 = np.zeros(capacity)
 
     def _grow(self, need: int) -> None:
         cap = len(self.pos)
         if need <= cap:
             return
         new = max(need, 2 * cap)
-        for name in ("pos", "desc", "visible", "found", "created_kf", "alive"):
+        for name in ("pos", "desc", "visible", "found", "created_kf", "alive", "sigma2_m2"):
             a = getattr(self, name)
             b = np.zeros((new,) + a.shape[1:], a.dtype)
             b[: self.n] = a[: self.n]
@@ -68,6 +71,7 @@ class PointMap:
         self.found[ids] = 1
         self.created_kf[ids] = kf_id
         self.alive[ids] = True
+        self.sigma2_m2[ids] = 0.0
         self.n += k
         return ids
 

@@ -45,6 +45,15 @@ def refine(points_w, pixels, k, pose_cw, weights=None, **opts) -> PnpSolution:
     return PnpSolution(d.pose, d.inliers, d.n_inliers, d.rms_px, d.status, d.iterations, d.information)
 
 
+def information(points_w, k, pose_cw, weights=None) -> np.ndarray:
+    """6x6 information J^T W J of the left perturbation [rho, phi] of ``pose_cw`` from world
+    points (N,3) [m] with ``weights`` (N,) 1/sigma^2 [px^-2]: the normal equations `refine`
+    ends on, under other weights than it solved with."""
+    return _core.pnp_information(np.ascontiguousarray(points_w, dtype=np.float64), [float(v) for v in k],
+                                 np.ascontiguousarray(pose_cw, dtype=np.float64),
+                                 None if weights is None else np.ascontiguousarray(weights, dtype=np.float64))
+
+
 def refine_batch(points_w, pixels, offsets, k, poses_cw, weights=None, **opts) -> "_core.PnpBatchOutput":
     """Refines many frames in one call across cores; frame f owns rows offsets[f]:offsets[f+1]."""
     return _core.pnp_refine_batch(

@@ -65,6 +65,17 @@ class VoConfig:
     #: keyframe's depth pulls its weakly held pose, and on 7-Scenes 0-99 (0.81 against 0.73
     #: cm; better on 0-299, 2.00 against 2.38) (#25)
     local_ba: bool = False
+    #: each map point carries the pose error of the keyframe that created it (that keyframe's
+    #: own PnP covariance, eq. 5-6, as a lateral position variance, `point_pose_variance_m2`),
+    #: and tracking adds it to each match's pixel variance ((fx / z)^2 of it): the points of a
+    #: blurred, weakly tracked keyframe -- whose error every later frame would otherwise
+    #: inherit in full -- count for less. Off by default. On TUM fr1_rpy (18 segments x 4
+    #: settings, `benches/vo_ba_segments.py --ensemble`) it lowers tracking's mean ATE 1.366 ->
+    #: 1.297 cm and its 90th percentile 1.784 -> 1.595 (with `local_ba` 1.262 -> 1.270: no
+    #: better); on the demo's rendered walks the aligned VO is better in 6 of 6 runs; but on
+    #: 7-Scenes 0-99 it is 0.730 -> 0.738 cm, and the demo's fused result is worse in 4 of 6
+    #: (obstructed gain 29.2 -> 28.3 %) (#25)
+    point_uncertainty: bool = False
     #: keyframes refined by it (older ones that see their points are held fixed)
     ba_window: int = 10
     #: at most this many fixed keyframes
@@ -148,6 +159,33 @@ class _Track:
     rms_px: float = 1.0
     #: the features as finally used (re-unrolled at this frame's own rotation rate)
     feats: Features | None = None
+    #: where the solve's weights carried the map points' uncertainty
+    #: (`VoConfig.point_uncertainty`), the information under the pixels' own weights
+    pixel_information: np.ndarray | None = None
+
+
+def pnp_covariance(tr: _Track, pixels_only: bool = False) -> np.ndarray | None:
+    """Covariance of the left perturbation xi = [rho, phi] of a tracked T_cw from its own
+    Gauss-Newton normal equations (eq. 5-6), scaled by the per-coordinate residual variance
+    rms^2 / 2 (`pixels_only`: under the pixels' weights alone, where the solve's also carried
+    the map points' uncertainty); None without them."""
+    info = tr.pixel_information if pixels_only and tr.pixel_information is not None else tr.information
+    if info is None:
+        return None
+    try:
+        return np.linalg.inv(info) * max(tr.rms_px, 0.3) ** 2 / 2.0
+    except np.linalg.LinAlgError:
+        return None
+
+
+def point_pose_variance_m2(c_xi: np.ndarray, points_c_m: np.ndarray) -> np.ndarray:
+    """(N,) per-axis variance [m^2] a camera's pose error (covariance `c_xi` of [rho, phi], 6x6)
+    gives the points it places at camera-frame positions `points_c_m` (N,3): rho's and phi's
+    own variances, the rotation's growing with the depth (its lever arm), averaged over the
+    three axes. Their cross-covariance is left out: with it (the full [I, -[p]x] propagation,
+    which cancels the error near the points' centroid as seen from that camera) tracking on
+    TUM fr1_rpy was worse, 43 segments' mean ATE 1.396 against 1.321 cm (one setting)."""
+    return (np.trace(c_xi[:3, :3]) + np.trace(c_xi[3:, 3:]) * points_c_m[:, 2] ** 2) / 3.0
 
 
 def pose_covariance(tr: _Track, map_cov: np.ndarray) -> np.ndarray | None:
@@ -156,11 +194,8 @@ def pose_covariance(tr: _Track, map_cov: np.ndarray) -> np.ndarray | None:
     (eq. 5-6 normal equations, scaled by the per-coordinate residual variance rms^2 / 2).
     T_cw' = exp(xi) T_cw means
     T_wc' = T_wc exp(-xi): in the world frame the perturbation is -Ad(T_wc) xi."""
-    if tr.information is None:
-        return None
-    try:
-        c_xi = np.linalg.inv(tr.information) * max(tr.rms_px, 0.3) ** 2 / 2.0
-    except np.linalg.LinAlgError:
+    c_xi = pnp_covariance(tr, pixels_only=True)
+    if c_xi is None:
         return None
     ad = se3_adjoint(inv_pose(tr.pose_cw))
     c = map_cov + ad @ c_xi @ ad.T
@@ -432,6 +467,9 @@ class Tracker:
 
     def _refine(self, pose_cw, point_ids, feats: Features, feat_ids):
         w = self._octave_weights(feats.octave[feat_ids])
+        if self.cfg.point_uncertainty:
+            z = self.map.pos[point_ids] @ pose_cw[2, :3] + pose_cw[2, 3]
+            w = 1.0 / (1.0 / w + self.map.sigma2_m2[point_ids] * (self.camera.fx / np.maximum(z, 0.1)) ** 2)
         sol = pnp.refine(self.map.pos[point_ids], feats.uv[feat_ids], self.camera.k, pose_cw, weights=w,
                          chi2_outlier=self.cfg.chi2_outlier, min_inliers=self.cfg.min_inliers)
         if not sol.ok or sol.n_inliers < self.cfg.min_inliers:
@@ -468,7 +506,12 @@ class Tracker:
         self.map.visible[vis] += 1
         inl = sol.inliers
         self.map.found[vis[mi][inl]] += 1
-        return _Track(sol.pose_cw, vis[mi][inl], fi[inl], len(mi), sol.information, sol.rms_px, feats)
+        pixel_info = None
+        if self.cfg.point_uncertainty and sol.information is not None:
+            # the map's share of the error is in map_cov already: the frame's own is the pixels'
+            pixel_info = pnp.information(self.map.pos[vis[mi][inl]], self.camera.k, sol.pose_cw,
+                                         self._octave_weights(feats.octave[fi[inl]]))
+        return _Track(sol.pose_cw, vis[mi][inl], fi[inl], len(mi), sol.information, sol.rms_px, feats, pixel_info)
 
     def _match_and_refine(self, feats: Features, pose_cw: np.ndarray, ids: np.ndarray):
         vis, uv = self._project(pose_cw, ids)
@@ -539,6 +582,9 @@ class Tracker:
         pw = pc @ twc[:3, :3].T + twc[:3, 3]
         kf_id = len(self.keyframes)
         new_ids = self.map.add(pw, feats.desc[new], kf_id)
+        c_xi = pnp_covariance(tr) if self.cfg.point_uncertainty else None
+        if c_xi is not None:
+            self.map.sigma2_m2[new_ids] = point_pose_variance_m2(c_xi, pc)
         ids = np.concatenate([tr.point_ids, new_ids])
         fids = np.concatenate([tr.feat_ids, new])
         uv = feats.uv[fids]
