@@ -66,8 +66,10 @@ class VoConfig:
     #: cm; better on 0-299, 2.00 against 2.38) (#25)
     local_ba: bool = False
     #: each map point carries the pose error of the keyframe that created it (that keyframe's
-    #: own PnP covariance, eq. 5-6, as a lateral position variance, `point_pose_variance_m2`),
-    #: and tracking adds it to each match's pixel variance ((fx / z)^2 of it): the points of a
+    #: PnP covariance, eq. 5-6, under the weights it was tracked with -- so a keyframe placed
+    #: from uncertain points passes their uncertainty on -- as a per-axis position variance,
+    #: `point_pose_variance_m2`), and tracking adds (fx / z)^2 of it to each match's pixel
+    #: variance, which also widens that match's outlier gate: the points of a
     #: blurred, weakly tracked keyframe -- whose error every later frame would otherwise
     #: inherit in full -- count for less. Off by default. On TUM fr1_rpy (18 segments x 4
     #: settings, `benches/vo_ba_segments.py --ensemble`) it lowers tracking's mean ATE 1.366 ->
