@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from givnav.batch import parse_value
+from givnav.errors import GivnavError
 from givnav.evaluation.ate import ate
 from givnav.vo import load_camera, open_sequence, run_vo
 from givnav.vo.tracker import VoConfig
@@ -39,18 +41,6 @@ def segments(n_frames: int, lengths: list[int], step: int | None) -> list[tuple[
         s = step or (10 if length >= 100 else 25)
         out += [(a, a + length) for a in range(0, n_frames - length + 1, s)]
     return out
-
-
-def _value(text: str):
-    low = text.lower()
-    if low in ("true", "false"):
-        return low == "true"
-    for cast in (int, float):
-        try:
-            return cast(text)
-        except ValueError:
-            pass
-    return text
 
 
 def _ate_cm(job) -> float:
@@ -78,10 +68,15 @@ def main(argv: list[str]) -> int:
     base = {}
     for kv in args.set:
         key, sep, val = kv.partition("=")
-        if not sep or key not in VoConfig.__dataclass_fields__:
-            print(f"--set {kv}: expected KEY=VALUE with a VoConfig key", file=sys.stderr)
+        if not sep:
+            print(f"--set {kv}: expected KEY=VALUE", file=sys.stderr)
             return 2
-        base[key] = _value(val)
+        base[key.strip()] = parse_value(val)
+    try:
+        VoConfig.from_dict(base)  # a bad key or value is refused before any work
+    except GivnavError as e:
+        print(f"--set: {e}", file=sys.stderr)
+        return 2
     segs = segments(len(open_sequence(seq_dir)), [int(x) for x in args.lengths.split(",")], args.step)
     members = ENSEMBLE if args.ensemble else ({},)
     jobs = [(seq_dir, yaml, a, b, {**base, **m, "local_ba": ba}) for m in members for a, b in segs for ba in (False, True)]

@@ -31,12 +31,17 @@ type PnpInputs<'a> = (&'a [f64], &'a [f64], &'a [f64], Intrinsics);
 fn inputs<'a>(points: &'a PyReadonlyArray2<'a, f64>, pixels: &'a PyReadonlyArray2<'a, f64>, weights: &'a Option<PyReadonlyArray1<'a, f64>>, k: &[f64]) -> PyResult<PnpInputs<'a>> {
     let pts = rows("points", points, 3)?;
     let uv = rows("pixels", pixels, 2)?;
-    let w: &[f64] = match weights {
-        Some(w) => w.as_slice().map_err(|_| DataError::new_err("weights: array must be contiguous"))?,
-        None => &[],
-    };
+    let w = weight_slice(weights)?;
     pnp::check_inputs(pts, uv, w).map_err(to_py)?;
     Ok((pts, uv, w, Intrinsics::from_slice(k).map_err(to_py)?))
+}
+
+/// The per-point weights as a slice (empty: none given, all 1).
+fn weight_slice<'a>(weights: &'a Option<PyReadonlyArray1<'a, f64>>) -> PyResult<&'a [f64]> {
+    match weights {
+        Some(w) => w.as_slice().map_err(|_| DataError::new_err("weights: array must be contiguous")),
+        None => Ok(&[]),
+    }
 }
 
 /// One frame's refined pose: pose (4,4) T_cw, inlier flags, counts, rms [px], status (index
@@ -101,10 +106,7 @@ fn pnp_information<'py>(
     weights: Option<PyReadonlyArray1<'py, f64>>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let pts = rows("points", &points, 3)?;
-    let w: &[f64] = match &weights {
-        Some(w) => w.as_slice().map_err(|_| DataError::new_err("weights: array must be contiguous"))?,
-        None => &[],
-    };
+    let w = weight_slice(&weights)?;
     let kk = Intrinsics::from_slice(&k).map_err(to_py)?;
     let p = pose_from_4x4("pose", pose.as_slice().map_err(|_| DataError::new_err("pose: array must be C-contiguous"))?)?;
     let a = guarded(py, "pnp_information", || pnp::information(&kk, pts, w, &p))?;

@@ -276,12 +276,10 @@ impl Intrinsics {
 /// the solver ends on, evaluated with other weights than it solved with (the pixels' own, where
 /// the solve inflated them by the map's uncertainty). Points behind the camera add nothing.
 pub fn information(k: &Intrinsics, pts: &[f64], inv_sigma2: &[f64], pose: &Pose) -> CoreResult<Matrix6<f64>> {
-    if pts.len() % 3 != 0 || (!inv_sigma2.is_empty() && inv_sigma2.len() != pts.len() / 3) {
-        return data_err(format!("points has {} values, weights {}: expected N*3 and N", pts.len(), inv_sigma2.len()));
+    if pts.len() % 3 != 0 {
+        return data_err(format!("points: {} values, expected N*3", pts.len()));
     }
-    if inv_sigma2.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
-        return data_err("weights: expected one positive finite weight per point");
-    }
+    check_weights(pts.len() / 3, inv_sigma2)?;
     let mut a = Matrix6::zeros();
     for (i, p) in pts.chunks_exact(3).enumerate() {
         let pc = pose.transform(&Vector3::new(p[0], p[1], p[2]));
@@ -300,7 +298,12 @@ pub fn check_inputs(pts: &[f64], uv: &[f64], w: &[f64]) -> CoreResult<()> {
     if pts.len() % 3 != 0 || uv.len() % 2 != 0 || pts.len() / 3 != uv.len() / 2 {
         return data_err(format!("points has {} rows but pixels has {}", pts.len() / 3, uv.len() / 2));
     }
-    if !w.is_empty() && (w.len() != pts.len() / 3 || w.iter().any(|v| !(v.is_finite() && *v > 0.0))) {
+    check_weights(pts.len() / 3, w)
+}
+
+/// `w` is empty (all 1) or one positive finite weight for each of `n` points.
+fn check_weights(n: usize, w: &[f64]) -> CoreResult<()> {
+    if !w.is_empty() && (w.len() != n || w.iter().any(|v| !(v.is_finite() && *v > 0.0))) {
         return data_err("weights: expected one positive finite weight per point");
     }
     Ok(())
