@@ -378,3 +378,77 @@ def test_parallel_core_calls_survive_a_fork():
         p.kill()
     assert not alive, "the forked child hung in a parallel Rust call"
     assert q.get(timeout=5) == parent
+
+
+def _body_x_against_course_deg(tr: Trajectory, min_speed_mps: float) -> np.ndarray:
+    """Angle [deg] between the body x axis in ENU (from the quaternion) and the horizontal
+    velocity, where the speed is above ``min_speed_mps``."""
+    x = quat_to_dcm(tr.quat)[:, :, 0]
+    v = tr.vel
+    m = np.hypot(v[:, 0], v[:, 1]) > min_speed_mps
+    d = np.arctan2(x[m, 0], x[m, 1]) - np.arctan2(v[m, 0], v[m, 1])  # azimuths from north
+    return np.degrees(np.abs(np.angle(np.exp(1j * d))))
+
+
+def test_attitude_is_body_to_enu_in_every_global_trajectory(tmp_path):
+    """A global trajectory's quaternion is body-to-ENU (`Trajectory`'s convention), whoever made
+    it: the KF-GINS truth of dataset 2 (a real vehicle at ~1.5 m/s, roll/pitch/yaw to NED in the
+    file) points its body x axis along its velocity (median 1.28 deg off), as do `givnav
+    simulate`'s truth and the filter's output. The reader and the simulator stored C_nb as if
+    it were body-to-ENU before: the vehicle's x axis was then a median 93 deg off its course."""
+    from givnav.io import kfgins, load, save
+    from givnav.navsolution import NavSolution
+    from givnav.rotations import ned_euler_from_enu_quat, quat_enu_from_ned_euler
+    from givnav.sim import scenario as sc
+
+    nav = kfgins.read_nav(data_path("gins", "kfgins_matlab_ds2", "truth.nav"))
+    off = _body_x_against_course_deg(nav, 1.0)
+    assert len(off) > 3000 and np.median(off) < 2.0  # it drives forward (sideslip, a mounting of a degree)
+    sim = sc.build(sc.SCENARIOS["open"](), seed=3)
+    assert np.percentile(_body_x_against_course_deg(sim.truth, 0.5), 95) < 5.0  # the walker faces its way
+    save(sim.truth.select(slice(None, None, 50)), tmp_path / "truth.csv")
+    back = load(tmp_path / "truth.csv")
+    np.testing.assert_allclose(np.abs(np.sum(back.quat * sim.truth.quat[::50], axis=1)), 1.0, atol=1e-9)
+    rpy = np.radians([[1.0, -2.0, 90.0], [0.0, 0.0, 180.0]])
+    np.testing.assert_allclose(ned_euler_from_enu_quat(quat_enu_from_ned_euler(rpy)), np.angle(np.exp(1j * rpy)), atol=1e-12)
+    sol = NavSolution(np.arange(2.0), np.tile(REF, (2, 1)), np.zeros((2, 3)), rpy, np.zeros((2, 21)), np.zeros((2, 12)))
+    x = quat_to_dcm(sol.trajectory().quat)[:, :, 0]
+    np.testing.assert_allclose(x[0], [1.0, 0.0, 0.0], atol=0.05)  # yaw 90 deg: facing east
+    np.testing.assert_allclose(x[1], [0.0, -1.0, 0.0], atol=1e-9)  # yaw 180 deg: facing south
+
+
+def test_attitude_errors_of_an_estimate_against_its_truth(tmp_path, capsys):
+    """`evaluate(..., attitude=True)` and `givnav eval --attitude`: roll, pitch and yaw errors of
+    the same body, the yaw wrapped across +-180 deg; refused where either side has no attitude or
+    a local frame."""
+    from givnav.cli import main
+    from givnav.evaluation import evaluate
+    from givnav.io import save
+    from givnav.rotations import quat_enu_from_ned_euler
+
+    n = 200
+    t = 1.3e9 + np.arange(n) * 0.5
+    llh = np.column_stack([np.full(n, REF[0]), REF[1] + np.arange(n) * 1e-7, np.full(n, REF[2])])
+    rpy = np.column_stack([np.zeros(n), np.zeros(n), np.radians(np.linspace(170.0, 190.0, n))])
+    truth = Trajectory(t, llh, Frame.llh(), quat=quat_enu_from_ned_euler(rpy), name="truth")
+    err = np.column_stack([np.radians(np.where(np.arange(n) % 2, 1.0, -1.0)), np.full(n, np.radians(0.5)),
+                           np.radians(np.r_[np.full(n // 2, 2.0), np.full(n - n // 2, -2.0)])])
+    est = Trajectory(t[::2], llh[::2], Frame.llh(), quat=quat_enu_from_ned_euler((rpy + err)[::2]), name="est")
+    a = evaluate(est, truth, attitude=True)["attitude"]
+    assert a["n"] == n // 2
+    assert a["rmse_deg"]["roll"] == pytest.approx(1.0, abs=1e-6) and a["rmse_deg"]["pitch"] == pytest.approx(0.5, abs=1e-6)
+    assert a["rmse_deg"]["yaw"] == pytest.approx(2.0, abs=1e-6) and a["max_deg"]["yaw"] == pytest.approx(2.0, abs=1e-6)
+    assert "attitude" not in evaluate(est, truth)
+    with pytest.raises(DataError, match="attitude"):
+        evaluate(Trajectory(t, llh, Frame.llh(), name="spp"), truth, attitude=True)
+    save(truth, tmp_path / "truth.csv")
+    save(est, tmp_path / "est.csv")
+    assert main(["eval", "--truth", str(tmp_path / "truth.csv"), str(tmp_path / "est.csv"), "--attitude", "-o", str(tmp_path / "ev")]) == 0
+    assert "attitude [deg]" in capsys.readouterr().out
+    m = json.loads((tmp_path / "ev" / "metrics.json").read_text())["estimates"]["est.csv"]
+    assert m["attitude"]["rmse_deg"]["yaw"] == pytest.approx(2.0, abs=1e-6)
+    save(Trajectory(t, llh, Frame.llh(), name="spp"), tmp_path / "spp.csv")
+    assert main(["eval", "--truth", str(tmp_path / "truth.csv"), str(tmp_path / "spp.csv"), "--attitude"]) == 1
+    assert "carries no attitude" in capsys.readouterr().err
+    assert main(["eval", "--truth-llh", "34.75", "113.65", "110", str(tmp_path / "est.csv"), "--attitude"]) == 1
+    assert "truth carries no attitude" in capsys.readouterr().err

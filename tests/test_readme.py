@@ -99,6 +99,9 @@ def test_tour_vo_gins_and_chain(tour):
     walk = metrics(work, "walk/eval")
     assert walk["fused.csv"]["rmse_m"]["h"] < walk["gnss_imu.csv"]["rmse_m"]["h"]
     assert (work / "out" / "walk" / "eval" / "error_cdf.png").exists()
+    att = metrics(work, "walk/eval_attitude")["gnss_imu.csv"]["attitude"]  # the README's 3.90 and 12.6 deg
+    assert round(att["rmse_deg"]["yaw"], 2) == 3.90 and round(att["max_deg"]["yaw"], 1) == 12.6
+    assert max(att["rmse_deg"]["roll"], att["rmse_deg"]["pitch"]) < 1.0
     assert "time offset" in log  # --kfgins --estimate-time-offset took effect
     assert json.loads((work / "out" / "sweep" / "batch.json").read_text())
     assert "0 findings" in log

@@ -307,6 +307,11 @@ def test_accuracy_matrix_rows_and_baseline(tmp_path, capsys):
     assert drive["change_pct"] is not None and abs(drive["change_pct"]) < 0.5
     walks = [r for r in rows if r["case"].startswith("walk.") and r["metric"] == "gnss_imu_rmse_h"]
     assert len(walks) == len(acc.WALK_SCENARIOS) and all(abs(r["change_pct"]) < 0.5 for r in walks)
+    # the heading against the simulator's attitude: each walk's yaw RMSE and largest error, and
+    # the car drive's yaw, reproduce the baseline (walks of seed 3: RMSE 3.3-8.5 deg; car 0.022 deg)
+    yaw = [r for r in rows if r["metric"] in ("gnss_imu_yaw_rmse_deg", "gnss_imu_yaw_max_deg", "yaw_rmse_deg")]
+    assert len(yaw) == 2 * len(acc.WALK_SCENARIOS) + 1 and all(abs(r["change_pct"]) < 0.5 for r in yaw)
+    assert next(r["value"] for r in yaw if r["case"] == "drive.sim") < 0.05
     assert json.loads((tmp_path / "b.json").read_text())["rows"]
     assert main(["bench", "--accuracy", "--groups", "nope"]) == 1
     assert main(["bench", "--accuracy", "--groups", "drive", "--gins", "fading_bb=0.9"]) == 1

@@ -52,6 +52,5 @@ class NavSolution:
         s = self.interpolated(at) if at is not None else self
         cov = np.zeros((len(s), 3, 3))
         cov[:, 0, 0], cov[:, 1, 1], cov[:, 2, 2] = s.std[:, 1] ** 2, s.std[:, 0] ** 2, s.std[:, 2] ** 2
-        c_enu_b = np.einsum("ij,njk->nik", rotations.R_ENU_NED, rotations.euler_to_dcm(s.rpy)) if len(s) else np.zeros((0, 3, 3))
-        quat = rotations.dcm_to_quat(c_enu_b) if len(s) else np.zeros((0, 4))
+        quat = rotations.quat_enu_from_ned_euler(s.rpy)
         return Trajectory(s.t, s.llh, Frame.llh(), vel=rotations.ned_to_enu(s.v_ned), quat=quat, cov=cov, name=s.name)

@@ -53,6 +53,24 @@ def dcm_to_euler(c) -> np.ndarray:
     return _each(_core.dcm_to_euler, c, (3, 3))
 
 
+def quat_enu_from_ned_euler(rpy) -> np.ndarray:
+    """(N,3) roll, pitch, yaw [rad] of body (FRD) to NED -> (N,4) body-to-ENU quaternions
+    [w,x,y,z]: the attitude convention of a `Trajectory` in a global frame."""
+    rpy = np.asarray(rpy, dtype=np.float64).reshape(-1, 3)
+    if not len(rpy):
+        return np.zeros((0, 4))
+    return dcm_to_quat(np.einsum("ij,njk->nik", R_ENU_NED, euler_to_dcm(rpy)))
+
+
+def ned_euler_from_enu_quat(q) -> np.ndarray:
+    """(N,4) body-to-ENU quaternions [w,x,y,z] -> (N,3) roll, pitch, yaw [rad] of body (FRD)
+    to NED (the inverse of `quat_enu_from_ned_euler`)."""
+    q = np.asarray(q, dtype=np.float64).reshape(-1, 4)
+    if not len(q):
+        return np.zeros((0, 3))
+    return dcm_to_euler(np.einsum("ij,njk->nik", R_ENU_NED, quat_to_dcm(q)))
+
+
 def so3_exp(phi) -> np.ndarray:
     """Rotation vectors [rad] (3,) or (N,3) -> DCMs."""
     return _each(_core.so3_exp, phi, (3,))

@@ -185,11 +185,17 @@ def _walk_job(job) -> list:
     m = _simulated_run(key, seed, overrides, None, spp)
     secs = time.perf_counter() - t0
     case = f"walk.{key}.s{seed}"
-    return [Row(case, f"{sol}_rmse_h", m[sol], seconds=secs) for sol in ("gnss_imu", "spp") if sol in m]
+    rows = [Row(case, f"{sol}_rmse_h", m[sol], seconds=secs) for sol in ("gnss_imu", "spp") if sol in m]
+    # the heading against the simulator's attitude: a filter whose position holds can still
+    # have lost its heading (weakly observable on a walk at constant speed)
+    rows += [Row(case, f"gnss_imu_yaw_{k}_deg", m[f"gnss_imu_yaw_{k}_deg"], unit="deg") for k in ("rmse", "max")
+             if f"gnss_imu_yaw_{k}_deg" in m]
+    return rows
 
 
 def _simulated_run(key: str, seed: int, gins_overrides: dict, fusion: dict | None, spp_overrides: dict) -> dict:
-    """{solution: horizontal RMSE [m]} of a simulated walk through `givnav run`: without the
+    """{solution: horizontal RMSE [m]} (and the GNSS/IMU's yaw RMSE and largest error [deg],
+    ``gnss_imu_yaw_rmse_deg`` / ``_max_deg``) of a simulated walk through `givnav run`: without the
     camera when `fusion` is None, else with the VO-level simulator's VO and these [fusion] keys;
     `gins_overrides` are set on its [gins] section, `spp_overrides` (SppConfig keys) on [gnss]."""
     from givnav.pipeline import load_config, run_chain
@@ -209,7 +215,11 @@ def _simulated_run(key: str, seed: int, gins_overrides: dict, fusion: dict | Non
         cfg["gnss"].update(spp_overrides)  # the SPP's keys sit in [gnss]
         cfg.setdefault("run", {})["cache"] = ""
         res = run_chain(cfg, base, Path(tmp) / "out", plots=False)
-    return {k: v["rmse_m"]["h"] for k, v in res.metrics.items()}
+    out = {k: v["rmse_m"]["h"] for k, v in res.metrics.items()}
+    att = res.metrics.get("gnss_imu", {}).get("attitude")
+    if att:
+        out["gnss_imu_yaw_rmse_deg"], out["gnss_imu_yaw_max_deg"] = att["rmse_deg"]["yaw"], att["max_deg"]["yaw"]
+    return out
 
 
 def fusion_rows(seeds=range(1, 13), scenarios=WALK_SCENARIOS, workers: int = 2):
@@ -249,6 +259,9 @@ def drive_rows(duration_s: float = 1200.0, seed: int = 2):
     tru = geodesy.ecef_to_enu(geodesy.llh_to_ecef(d.llh), ref)
     err = est - np.column_stack([np.interp(r.t, d.t, tru[:, i]) for i in range(3)])
     yield Row("drive.sim", "rmse_h", float(np.sqrt(np.mean(err[:, 0] ** 2 + err[:, 1] ** 2))), seconds=time.perf_counter() - t0)
+    yaw = np.unwrap(d.rpy[:, 2])
+    dyaw = np.degrees(np.angle(np.exp(1j * (r.rpy[:, 2] - np.interp(r.t, d.t, yaw)))))
+    yield Row("drive.sim", "yaw_rmse_deg", float(np.sqrt(np.mean(dyaw ** 2))), unit="deg")
 
 
 GROUPS = {"rtkx": rtkx_rows, "comma2k19": comma2k19_rows, "kfgins": kfgins_rows, "walks": walk_rows, "fusion": fusion_rows,
@@ -317,6 +330,12 @@ def summary(compared: list) -> dict:
             s[f"walks_{grp}_gnss_imu_mean"] = float(np.mean(v))
         if b and len(b) == len(v):
             s[f"walks_{grp}_gnss_imu_mean_baseline"] = float(np.mean(b))
+    yaw_max = [d["value"] for d in compared if d["case"].startswith("walk.") and d["metric"] == "gnss_imu_yaw_max_deg"]
+    if yaw_max:
+        # a heading off by more than 30 deg is outside the error-state filter's small-angle model
+        s["walks_gnss_imu_yaw_rmse_mean_deg"] = float(np.mean([d["value"] for d in compared if d["case"].startswith("walk.")
+                                                               and d["metric"] == "gnss_imu_yaw_rmse_deg"]))
+        s["walks_gnss_imu_yaw_over_30deg"] = int(np.sum(np.asarray(yaw_max) > 30.0))
     for metric, bound in (("fused_over_gnss_imu", 1.0), ("smoothed_over_best", 1.05)):
         v = [d["value"] for d in compared if d["metric"] == metric and d["value"] is not None]
         if v:

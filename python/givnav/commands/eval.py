@@ -30,6 +30,9 @@ def configure(p):
     p.add_argument("--max-diff", type=float, default=0.01, help="pose association window for local frames [s] (evo default 0.01)")
     p.add_argument("--fps", type=float, default=30.0, help="frame rate of a 7-Scenes folder given as truth (default 30)")
     p.add_argument("--plots", action="store_true", help="also write trajectory and error plots")
+    p.add_argument("--attitude", action="store_true",
+                   help="also score roll, pitch and yaw (RMSE and largest error, deg): every estimate and the truth carry "
+                        "the same body's attitude, e.g. GNSS/IMU output against a KF-GINS .nav truth or givnav simulate's truth.csv")
 
 
 def read_truth(args) -> Trajectory:
@@ -59,6 +62,9 @@ def read_truth(args) -> Trajectory:
 def run(args) -> int:
     truth = read_truth(args)
     static = len(truth) == 1
+    if args.attitude and (static or truth.quat is None):
+        raise DataError("--attitude: the truth carries no attitude (a static point, or a file without qw..qz columns or "
+                        "a .nav's roll/pitch/yaw)")
     if args.max_gap is not None and args.max_gap <= 0:
         raise ConfigError(f"--max-gap {args.max_gap}: expected a positive number of seconds")
     results = {}
@@ -69,7 +75,9 @@ def run(args) -> int:
         est = load(f)
         if static and est.frame.kind == "local":
             raise DataError(f"{f}: a trajectory in a local frame cannot be scored against a static point")
-        m = evaluate(est, truth, max_gap_s=args.max_gap, max_diff_s=args.max_diff)
+        if args.attitude and est.quat is None:
+            raise DataError(f"{f}: --attitude, but the file carries no attitude (qw..qz columns or a .nav's roll/pitch/yaw)")
+        m = evaluate(est, truth, max_gap_s=args.max_gap, max_diff_s=args.max_diff, attitude=args.attitude)
         if getattr(truth, "height_reliable", True) is False:
             m["height_reliable"] = False
         key = Path(f).name
@@ -78,6 +86,11 @@ def run(args) -> int:
         s, r = m["std_m"], m["rmse_m"]
         print(f"{key[:28]:28s} {m['n']:7d} {s['e']:8.3f} {s['n']:8.3f} {s['h']:8.3f} {r['e']:8.3f} {r['n']:8.3f} {r['h']:8.3f} "
               f"{m['ate_rmse_m']:8.4f} " + (f"{m['challenge']['score_m']:8.3f} {100 * m['availability']:5.1f}%" if "challenge" in m else ""))
+    if args.attitude:
+        print(f"{'attitude [deg]':28s} {'RMSE roll':>10s} {'pitch':>8s} {'yaw':>8s} {'max roll':>9s} {'pitch':>8s} {'yaw':>8s}")
+        for key, m in results.items():
+            r, x = m["attitude"]["rmse_deg"], m["attitude"]["max_deg"]
+            print(f"{key[:28]:28s} {r['roll']:10.3f} {r['pitch']:8.3f} {r['yaw']:8.3f} {x['roll']:9.3f} {x['pitch']:8.3f} {x['yaw']:8.3f}")
     truth_name = args.truth or (f"ECEF {' '.join(map(str, args.truth_point))}" if args.truth_point
                                 else f"LLH {' '.join(map(str, args.truth_llh))}")
     if args.output:

@@ -42,6 +42,38 @@ def enu_errors(est: Trajectory, truth: Trajectory, max_gap_s: float | None = Non
     return t, ee.pos[m][gap <= max_gap_s] - tru
 
 
+def attitude_errors(est: Trajectory, truth: Trajectory, max_gap_s: float | None = None):
+    """(t, (K,3) roll, pitch, yaw errors [rad], yaw wrapped to +-pi) of ``est`` against
+    ``truth`` interpolated to its epochs (SLERP, no gap > ``max_gap_s``), both attitudes of the
+    same body in a global frame (body-to-local-ENU quaternions, compared as roll, pitch, yaw of
+    body to NED, as KF-GINS prints them)."""
+    from givnav.fusion.timealign import interpolate
+    from givnav.rotations import ned_euler_from_enu_quat
+
+    if est.quat is None or truth.quat is None:
+        raise DataError(f"{est.name or 'estimate'}: attitude scoring needs attitude in both the estimate and the truth")
+    if "local" in (est.frame.kind, truth.frame.kind) or len(truth) < 2:
+        raise DataError("attitude scoring needs an estimate and a truth trajectory in a global frame")
+    e, tr = est.to_llh(), truth.to_llh()
+    if max_gap_s is None:
+        max_gap_s = default_max_gap_s(truth)
+    _, q, ok = interpolate(tr, e.t, max_gap_s)
+    ok &= np.isfinite(e.quat).all(axis=1)
+    if not ok.any():
+        raise DataError(f"{est.name or 'estimate'}: no epoch within the truth's attitude without a gap > {max_gap_s} s")
+    d = ned_euler_from_enu_quat(e.quat[ok]) - ned_euler_from_enu_quat(q[ok])
+    d = np.angle(np.exp(1j * d))
+    return e.t[ok], d
+
+
+def attitude_metrics(err_rad: np.ndarray) -> dict:
+    """RMSE and largest absolute error [deg] of roll, pitch and yaw errors (K,3) [rad]."""
+    deg = np.degrees(err_rad)
+    axes = ("roll", "pitch", "yaw")
+    return {"rmse_deg": {a: float(np.sqrt(np.mean(deg[:, i] ** 2))) for i, a in enumerate(axes)},
+            "max_deg": {a: float(np.max(np.abs(deg[:, i]))) for i, a in enumerate(axes)}, "n": int(len(deg))}
+
+
 def availability(est: Trajectory, n_solved: int) -> float:
     """Solved epochs over the epochs the solver was given: ``est.epochs_given`` where the file
     says (givnav SPP), else the epochs the estimate's own median rate puts in its span."""

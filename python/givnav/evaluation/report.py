@@ -11,20 +11,24 @@ import numpy as np
 
 from givnav.errors import DataError
 from givnav.evaluation.ate import ate
-from givnav.evaluation.metrics import availability, challenge_metric, enu_errors, horizontal_metrics, improvement_pct
+from givnav.evaluation.metrics import (attitude_errors, attitude_metrics, availability, challenge_metric, enu_errors,
+                                       horizontal_metrics, improvement_pct)
 from givnav.trajectory import Trajectory
 
 #: the solutions of the paper's tables, in column order, with their headings
 SOLUTIONS = {"spp": "Satellite positioning", "gnss_imu": "GNSS/IMU integrated", "fused": "GNSS/IMU/visual fused"}
 
 
-def evaluate(est: Trajectory, truth: Trajectory, max_gap_s: float | None = None, max_diff_s: float = 0.01) -> dict:
+def evaluate(est: Trajectory, truth: Trajectory, max_gap_s: float | None = None, max_diff_s: float = 0.01,
+             attitude: bool = False) -> dict:
     """Metrics of one estimate. Geo-referenced estimate and truth: eq. (14) STD/RMSE of the
     east/north errors (truth interpolated, no gap > ``max_gap_s``, default 1.5x the truth's
     median spacing; a one-epoch truth is a static point) and ``ate_rmse_m``, the 3D RMSE
     without alignment; ``availability``, the share of the epochs the solver was given that are
     scored. Local frames (VO, TUM): SE(3) Umeyama alignment first, as evo does;
-    then e/n stand for the aligned x/y errors."""
+    then e/n stand for the aligned x/y errors. ``attitude``: also ``attitude`` -- roll, pitch
+    and yaw RMSE and largest error [deg] (`attitude_errors`), for an estimate whose attitude is
+    the truth's body (GNSS/IMU output against an INS truth; a camera's is not)."""
     geo = est.frame.kind != "local" and truth.frame.kind != "local"
     if geo:
         t, err = enu_errors(est, truth, max_gap_s)
@@ -38,7 +42,11 @@ def evaluate(est: Trajectory, truth: Trajectory, max_gap_s: float | None = None,
         m["challenge"] = challenge_metric(err)
         m["availability"] = availability(est, len(est))
         m["frame"] = "enu"
+        if attitude:
+            m["attitude"] = attitude_metrics(attitude_errors(est, truth, max_gap_s)[1])
         return m
+    if attitude:
+        raise DataError("attitude scoring needs an estimate and a truth in a global frame (a local-frame VO is scored by ATE)")
     a = ate(est, truth, max_diff=max_diff_s)
     err = a.alignment.apply(est.pos[a.est_index]) - truth.pos[a.ref_index]
     m = horizontal_metrics(err)

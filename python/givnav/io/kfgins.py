@@ -18,8 +18,7 @@ import numpy as np
 
 from givnav import _core
 from givnav.errors import ConfigError, format_error
-from givnav.rotations import euler_to_dcm
-from givnav.rotations import dcm_to_quat
+from givnav.rotations import quat_enu_from_ned_euler
 from givnav.io.textrows import increasing, read_rows
 from givnav.trajectory import Frame, Trajectory
 
@@ -34,8 +33,9 @@ def read_nav(path) -> Trajectory:
     t, a = a[:, 0], a[:, 1:]
     llh = np.column_stack([np.radians(a[:, 2]), np.radians(a[:, 3]), a[:, 4]])
     vel_enu = np.column_stack([a[:, 6], a[:, 5], -a[:, 7]])
-    # attitude C_nb (NED) as a quaternion: the body-to-navigation rotation
-    quat = dcm_to_quat(euler_to_dcm(np.radians(a[:, 8:11])))
+    # the file's roll, pitch, yaw (body to NED) as the body-to-ENU quaternion of a trajectory
+    # in a global frame, as givnav's own GNSS/IMU output carries it
+    quat = quat_enu_from_ned_euler(np.radians(a[:, 8:11]))
     return Trajectory(t, llh, Frame.llh(), vel=vel_enu, quat=quat, extra={"week": a[:, 0]}, name=path.stem)
 
 

@@ -134,8 +134,8 @@ def build(s: Scenario, seed: int = 0) -> SimData:
     t0 = s.t0_gps + seed * 600.0  # runs at different times see different skies
     clean.t = clean.t + t0
     imu = _phone_imu(clean, s, rng)
-    c_nb = rotations.euler_to_dcm(rpy)
-    quat = rotations.dcm_to_quat(c_nb)
+    # body-to-ENU, the convention of every trajectory in a global frame (the filter's output too)
+    quat = rotations.quat_enu_from_ned_euler(rpy)
     vel_enu = rotations.ned_to_enu(v_ned)
     truth = Trajectory(t0 + tr, llh, Frame.llh(), vel=vel_enu, quat=quat, name="truth")
     # GNSS at 1 Hz on the receiver's own (unaligned) sampling phase
