@@ -443,8 +443,10 @@ def test_attitude_errors_of_an_estimate_against_its_truth(tmp_path, capsys):
         evaluate(Trajectory(t, llh, Frame.llh(), name="spp"), truth, attitude=True)
     save(truth, tmp_path / "truth.csv")
     save(est, tmp_path / "est.csv")
-    assert main(["eval", "--truth", str(tmp_path / "truth.csv"), str(tmp_path / "est.csv"), "--attitude", "-o", str(tmp_path / "ev")]) == 0
+    assert main(["eval", "--truth", str(tmp_path / "truth.csv"), str(tmp_path / "est.csv"), "--attitude", "--plots",
+                 "-o", str(tmp_path / "ev")]) == 0
     assert "attitude [deg]" in capsys.readouterr().out
+    assert (tmp_path / "ev" / "attitude_error.png").stat().st_size > 10_000
     m = json.loads((tmp_path / "ev" / "metrics.json").read_text())["estimates"]["est.csv"]
     assert m["attitude"]["rmse_deg"]["yaw"] == pytest.approx(2.0, abs=1e-6)
     save(Trajectory(t, llh, Frame.llh(), name="spp"), tmp_path / "spp.csv")

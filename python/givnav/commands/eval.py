@@ -102,5 +102,7 @@ def run(args) -> int:
 
             plots.plot_trajectories(trajs, truth, out / "trajectories.png", title=f"Trajectories against {Path(str(truth_name)).name}")
             plots.plot_errors(trajs, truth, out / "error_time.png", out / "error_cdf.png")
+            if args.attitude:
+                plots.plot_attitude_errors(trajs, truth, out / "attitude_error.png")
         print(f"wrote {out / 'metrics.json'}")
     return 0

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from givnav.evaluation.metrics import enu_errors
+from givnav.evaluation.metrics import attitude_errors, enu_errors
 from givnav.trajectory import Trajectory
 
 STYLE = {"truth": ("k", 1.8), "spp": ("tab:red", 0.8), "gnss_imu": ("tab:blue", 1.0), "vo": ("tab:olive", 0.8),
@@ -77,6 +77,29 @@ def plot_errors(trajs: dict, truth: Trajectory, path_time, path_cdf, title: str 
         f.savefig(p, dpi=110)
         plt.close(f)
     return Path(path_time), Path(path_cdf)
+
+
+def plot_attitude_errors(trajs: dict, truth: Trajectory, path, title: str = "") -> Path:
+    """Roll, pitch and yaw error [deg] against time for each trajectory (`attitude_errors`),
+    one panel each: a heading that runs away while the position holds shows here first."""
+    plt = _plt()
+    fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
+    t0 = truth.t[0]
+    for name, tr in trajs.items():
+        t, err = attitude_errors(tr, truth)
+        c, lw = STYLE.get(name, (None, 1.0))
+        for i, ax in enumerate(axes):
+            ax.plot(t - t0, np.degrees(err[:, i]), color=c, lw=lw, label=name)
+    for ax, axis in zip(axes, ("roll", "pitch", "yaw")):
+        ax.set_ylabel(f"{axis} error [deg]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(ncol=3, fontsize=8)
+    axes[0].set_title(title or "Attitude error")
+    axes[-1].set_xlabel("time since start [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
 
 
 def plot_alignment(alignment, path, title: str = "") -> Path:

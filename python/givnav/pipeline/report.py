@@ -43,6 +43,9 @@ def write_outputs(res, truth, plots: bool, provenance: dict):
         evald = {k: v for k, v in res.trajectories.items() if k in res.metrics}
         pl.plot_trajectories(evald, truth, out / "trajectories.png", f"{res.name}: trajectories (Figure 4)")
         pl.plot_errors(evald, truth, out / "error_time.png", out / "error_cdf.png", f"{res.name}: horizontal error")
+        att = {k: v for k, v in evald.items() if "attitude" in res.metrics[k]}
+        if att:
+            pl.plot_attitude_errors(att, truth, out / "attitude_error.png", f"{res.name}: GNSS/IMU attitude error")
     if plots and res.alignment is not None:
         from givnav.evaluation import plots as pl
 
