@@ -102,6 +102,8 @@ def test_tour_vo_gins_and_chain(tour):
     att = metrics(work, "walk/eval_attitude")["gnss_imu.csv"]["attitude"]  # the README's 3.90 and 12.6 deg
     assert round(att["rmse_deg"]["yaw"], 2) == 3.90 and round(att["max_deg"]["yaw"], 1) == 12.6
     assert max(att["rmse_deg"]["roll"], att["rmse_deg"]["pitch"]) < 1.0
+    run_report = (work / "out" / "walk" / "run" / "report.md").read_text()  # `givnav run` scores and plots it too
+    assert "Attitude against the truth" in run_report and "attitude_error.png" in run_report
     assert "time offset" in log  # --kfgins --estimate-time-offset took effect
     assert json.loads((work / "out" / "sweep" / "batch.json").read_text())
     assert "0 findings" in log

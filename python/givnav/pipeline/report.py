@@ -66,6 +66,12 @@ def report_markdown(res, provenance: dict | None = None) -> str:
             s, r = m["std_m"], m["rmse_m"]
             lines.append(f"| {k} | {s['e']:.3f} | {s['n']:.3f} | {s['h']:.3f} | {r['e']:.3f} | {r['n']:.3f} | {r['h']:.3f} | "
                          f"{m.get('ate_rmse_m', float('nan')):.3f} | {m['n']} |")
+        att = {k: m["attitude"] for k, m in res.metrics.items() if "attitude" in m}
+        if att:
+            lines += ["", "Attitude against the truth [deg]:", "", "| solution | RMSE roll | pitch | yaw | largest roll | pitch | yaw |",
+                      "|---|---|---|---|---|---|---|"]
+            lines += [f"| {k} | " + " | ".join(f"{a[w][ax]:.2f}" for w in ("rmse_deg", "max_deg") for ax in ("roll", "pitch", "yaw")) + " |"
+                      for k, a in att.items()]
         imp = (res.record or {}).get("improvement_pct", {})
         if imp:
             lines += ["", "Improvements [%]: " + ", ".join(f"{k} {v:.1f}" for k, v in imp.items())]
