@@ -11,6 +11,7 @@ import numpy as np
 
 from givnav.errors import ConfigError, DataError
 from givnav.evaluation import evaluate
+from givnav.evaluation.metrics import attitude_unscorable
 from givnav.io import load
 from givnav.trajectory import Frame, Trajectory
 
@@ -62,9 +63,6 @@ def read_truth(args) -> Trajectory:
 def run(args) -> int:
     truth = read_truth(args)
     static = len(truth) == 1
-    if args.attitude and (static or truth.quat is None):
-        raise DataError("--attitude: the truth carries no attitude (a static point, or a file without qw..qz columns or "
-                        "a .nav's roll/pitch/yaw)")
     if args.max_gap is not None and args.max_gap <= 0:
         raise ConfigError(f"--max-gap {args.max_gap}: expected a positive number of seconds")
     results = {}
@@ -75,8 +73,8 @@ def run(args) -> int:
         est = load(f)
         if static and est.frame.kind == "local":
             raise DataError(f"{f}: a trajectory in a local frame cannot be scored against a static point")
-        if args.attitude and est.quat is None:
-            raise DataError(f"{f}: --attitude, but the file carries no attitude (qw..qz columns or a .nav's roll/pitch/yaw)")
+        if args.attitude and (why := attitude_unscorable(est, truth)):
+            raise DataError(f"{f}: --attitude: {why}")
         m = evaluate(est, truth, max_gap_s=args.max_gap, max_diff_s=args.max_diff, attitude=args.attitude)
         if getattr(truth, "height_reliable", True) is False:
             m["height_reliable"] = False

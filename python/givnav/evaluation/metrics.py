@@ -42,6 +42,17 @@ def enu_errors(est: Trajectory, truth: Trajectory, max_gap_s: float | None = Non
     return t, ee.pos[m][gap <= max_gap_s] - tru
 
 
+def attitude_unscorable(est: Trajectory, truth: Trajectory) -> str:
+    """Why the attitude of ``est`` cannot be scored against ``truth`` ("" when it can)."""
+    if truth.quat is None or len(truth) < 2:
+        return "the truth carries no attitude (a static point, or a file without qw..qz columns or a .nav's roll/pitch/yaw)"
+    if est.quat is None:
+        return f"{est.name or 'the estimate'} carries no attitude (qw..qz columns or a .nav's roll/pitch/yaw)"
+    if "local" in (est.frame.kind, truth.frame.kind):
+        return "attitude scoring needs an estimate and a truth in a global frame (a local-frame VO is scored by ATE)"
+    return ""
+
+
 def attitude_errors(est: Trajectory, truth: Trajectory, max_gap_s: float | None = None):
     """(t, (K,3) roll, pitch, yaw errors [rad], yaw wrapped to +-pi) of ``est`` against
     ``truth`` interpolated to its epochs (SLERP, no gap > ``max_gap_s``), both attitudes of the
@@ -50,10 +61,8 @@ def attitude_errors(est: Trajectory, truth: Trajectory, max_gap_s: float | None 
     from givnav.fusion.timealign import interpolate
     from givnav.rotations import ned_euler_from_enu_quat
 
-    if est.quat is None or truth.quat is None:
-        raise DataError(f"{est.name or 'estimate'}: attitude scoring needs attitude in both the estimate and the truth")
-    if "local" in (est.frame.kind, truth.frame.kind) or len(truth) < 2:
-        raise DataError("attitude scoring needs an estimate and a truth trajectory in a global frame")
+    if why := attitude_unscorable(est, truth):
+        raise DataError(why)
     e, tr = est.to_llh(), truth.to_llh()
     if max_gap_s is None:
         max_gap_s = default_max_gap_s(truth)

@@ -11,8 +11,8 @@ import numpy as np
 
 from givnav.errors import DataError
 from givnav.evaluation.ate import ate
-from givnav.evaluation.metrics import (attitude_errors, attitude_metrics, availability, challenge_metric, enu_errors,
-                                       horizontal_metrics, improvement_pct)
+from givnav.evaluation.metrics import (attitude_errors, attitude_metrics, attitude_unscorable, availability, challenge_metric,
+                                       enu_errors, horizontal_metrics, improvement_pct)
 from givnav.trajectory import Trajectory
 
 #: the solutions of the paper's tables, in column order, with their headings
@@ -29,6 +29,8 @@ def evaluate(est: Trajectory, truth: Trajectory, max_gap_s: float | None = None,
     then e/n stand for the aligned x/y errors. ``attitude``: also ``attitude`` -- roll, pitch
     and yaw RMSE and largest error [deg] (`attitude_errors`), for an estimate whose attitude is
     the truth's body (GNSS/IMU output against an INS truth; a camera's is not)."""
+    if attitude and (why := attitude_unscorable(est, truth)):
+        raise DataError(why)
     geo = est.frame.kind != "local" and truth.frame.kind != "local"
     if geo:
         t, err = enu_errors(est, truth, max_gap_s)
@@ -45,8 +47,6 @@ def evaluate(est: Trajectory, truth: Trajectory, max_gap_s: float | None = None,
         if attitude:
             m["attitude"] = attitude_metrics(attitude_errors(est, truth, max_gap_s)[1])
         return m
-    if attitude:
-        raise DataError("attitude scoring needs an estimate and a truth in a global frame (a local-frame VO is scored by ATE)")
     a = ate(est, truth, max_diff=max_diff_s)
     err = a.alignment.apply(est.pos[a.est_index]) - truth.pos[a.ref_index]
     m = horizontal_metrics(err)

@@ -14,13 +14,9 @@ from givnav.io.atomic import write_text
 BODY_ATTITUDE_STAGES = ("gnss_imu", "gnss_imu_smoothed", "fused_vo_velocity")
 
 
-def scores_attitude(name: str, tr, truth) -> bool:
-    return (name in BODY_ATTITUDE_STAGES and tr.quat is not None and truth.quat is not None and len(truth) > 1
-            and "local" not in (tr.frame.kind, truth.frame.kind))
-
-
 def write_outputs(res, truth, plots: bool, provenance: dict):
     from givnav.evaluation import evaluate
+    from givnav.evaluation.metrics import attitude_unscorable
     from givnav.evaluation.report import run_record
     from givnav.io import save
 
@@ -33,7 +29,8 @@ def write_outputs(res, truth, plots: bool, provenance: dict):
     if truth is not None:
         for name, tr in res.trajectories.items():
             try:
-                res.metrics[name] = evaluate(tr, truth, attitude=scores_attitude(name, tr, truth))
+                attitude = name in BODY_ATTITUDE_STAGES and not attitude_unscorable(tr, truth)
+                res.metrics[name] = evaluate(tr, truth, attitude=attitude)
             except GivnavError as e:
                 res.notes.append(f"{name} not evaluated: {e}")
         res.record = run_record(res.name, res.group, res.metrics)
