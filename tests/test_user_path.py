@@ -344,9 +344,10 @@ def test_accuracy_matrix_fusion_rows(capsys):
     # (32 before the alignment pinned the VO in mid-segment)
     ratios = [v for (case, m), v in base.items() if m == "fused_over_gnss_imu"]
     assert len(ratios) == 60 and sum(v >= 1.0 for v in ratios) == 17
-    # and the smoothed fusion above the better input in 32 (42 against the causal GNSS/IMU)
+    # and the smoothed fusion above the better input in 33, at most 1.65x (32, 1.67x with the
+    # Cholesky RTS gain, whose figures jumped with rounding: `visual.rs::pseudo_inverse`)
     best = [v for (case, m), v in base.items() if m == "smoothed_over_best"]
-    assert len(best) == 60 and sum(v > 1.0 for v in best) == 32 and max(best) == pytest.approx(1.67, abs=5e-3)
+    assert len(best) == 60 and sum(v > 1.0 for v in best) == 33 and max(best) == pytest.approx(1.653, abs=5e-3)
     # which runs against the RTS-smoothed GNSS/IMU: mean 3.178 m against the causal 3.885 (0.818)
     gis = {case: v for (case, m), v in base.items() if m == "gnss_imu_smoothed_rmse_h"}
     assert len(gis) == 60 and sum(gis.values()) < 0.85 * sum(base[(c, "gnss_imu_rmse_h")] for c in gis)

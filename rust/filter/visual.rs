@@ -399,22 +399,48 @@ fn smooth_backward(hist: &[Hist], rows: &[f64], out: &mut VisualOutput) {
             xs = cur.x;
             ps = cur.p;
         } else {
-            match next.p_pred.cholesky() {
-                Some(ch) => {
-                    let c = (ch.solve(&(next.f * cur.p))).transpose();
-                    xs = cur.x + c * (xs - next.x_pred);
-                    ps = cur.p + c * (ps - next.p_pred) * c.transpose();
-                    ps = 0.5 * (ps + ps.transpose());
-                }
-                None => {
-                    xs = cur.x;
-                    ps = cur.p;
-                }
-            }
+            let c = cur.p * next.f.transpose() * pseudo_inverse(&next.p_pred);
+            xs = cur.x + c * (xs - next.x_pred);
+            ps = cur.p + c * (ps - next.p_pred) * c.transpose();
+            ps = 0.5 * (ps + ps.transpose());
         }
         write_row(out, rows, k, &xs, &ps);
     }
 }
+
+/// The pseudo-inverse of a covariance, on its correlations (diagonal scaling first) with
+/// eigenvalues below PINV_REL_TOL of the largest taken as zero. The predicted covariance the
+/// smoother inverts is singular by construction where the VO's error meets the point its
+/// alignment pins (dr_vis - dr_pin has no variance left there) and near-singular wherever a
+/// state is held (scale under an SE(3) alignment); a Cholesky solve there amplifies rounding
+/// without bound: a 1e-6 m change of the navigation moved a smoothed walk from 1.48 to 5.37 m.
+/// In the singular directions the state is determined by the forward pass, and the
+/// pseudo-inverse gives the RTS gain's limit there.
+fn pseudo_inverse(p: &MX) -> MX {
+    let d = p.diagonal().map(|v| if v > 0.0 { 1.0 / v.sqrt() } else { 0.0 });
+    let mut m = *p;
+    for i in 0..NX {
+        for j in 0..NX {
+            m[(i, j)] *= d[i] * d[j];
+        }
+    }
+    let eig = (0.5 * (m + m.transpose())).symmetric_eigen();
+    let tol = eig.eigenvalues.max() * PINV_REL_TOL;
+    let inv = eig.eigenvalues.map(|l| if l > tol { 1.0 / l } else { 0.0 });
+    let v = &eig.eigenvectors;
+    let mut out = v * MX::from_diagonal(&inv) * v.transpose();
+    for i in 0..NX {
+        for j in 0..NX {
+            out[(i, j)] *= d[i] * d[j];
+        }
+    }
+    out
+}
+
+/// eigenvalues of the smoother's scaled predicted covariance below this fraction of the
+/// largest are rounding, not information (double precision carries ~16 digits; the covariance
+/// is the product of several hundred updates)
+const PINV_REL_TOL: f64 = 1e-10;
 
 fn write_row(out: &mut VisualOutput, rows: &[f64], k: usize, x: &VX, p: &MX) {
     let r = &rows[k * IN_COLS..(k + 1) * IN_COLS];
@@ -670,6 +696,51 @@ mod tests {
         // measured, summed over the six seeds: causal 4.57 against 5.90 m, smoothed 4.44 against 5.87 m
         assert!(bridge.0 < 0.8 * start.0, "causal: pinned mid-segment {}, at the start {}", bridge.0, start.0);
         assert!(bridge.1 < 0.8 * start.1, "smoothed: pinned mid-segment {}, at the start {}", bridge.1, start.1);
+    }
+
+    #[test]
+    fn the_smoother_is_continuous_in_its_inputs_where_its_covariance_is_singular() {
+        // pinned in mid-segment, dr_vis - dr_pin has no variance left at the pin and the held
+        // states (scale under SE(3), dr_pin where unpinned) next to none: the predicted
+        // covariance the RTS pass inverts is singular. A Cholesky solve there flipped a
+        // simulated walk's smoothed result between 1.48 and 1.51 m on a 1e-7 m change of its
+        // navigation (and between machines); the smoothed output must move with its inputs
+        let (mut rows, truth) = scene(400, 3);
+        let mut s = 103;
+        let mut w = Vector3::zeros();
+        for (i, r) in rows.chunks_exact_mut(IN_COLS).enumerate() {
+            w += Vector3::new(gauss(&mut s), gauss(&mut s), gauss(&mut s)) * 0.05;
+            for k in 0..3 {
+                r[3 + k] = truth[i][k] + w[k];
+                r[12 + k] = if i == 0 { 0.0 } else { 0.0025 };
+                r[15 + k] = 0.09;
+                r[24 + k] = (0.0025 * (200.0 - i as f64)).max(0.0);
+            }
+        }
+        let mut c = cfg();
+        c.smooth = true;
+        let base = run(&c, &rows).unwrap();
+        let mut worst: f64 = 0.0;
+        for trial in 0..40u64 {
+            // rounding-level changes of every input (as another machine's arithmetic gives
+            // them), and 1e-9 m of the navigation
+            let mut seed = 7 + trial;
+            let mut moved = rows.clone();
+            for r in moved.chunks_exact_mut(IN_COLS) {
+                for v in r[3..].iter_mut() {
+                    *v *= 1.0 + 1e-15 * gauss(&mut seed);
+                }
+                for v in r[6..9].iter_mut() {
+                    *v += 1e-9 * gauss(&mut seed);
+                }
+            }
+            let out = run(&c, &moved).unwrap();
+            for (a, b) in base.fused.iter().zip(&out.fused) {
+                worst = worst.max((a - b).abs());
+            }
+        }
+        assert!(worst < 1e-6, "a rounding-level change of the inputs moved the smoothed output {worst} m");
+        assert!(rms(&base, &rows, &truth, false) < rms(&base, &rows, &truth, true));
     }
 
     #[test]
