@@ -197,7 +197,8 @@ def test_fused_beats_gnss_imu_on_full_walks_through_the_pipeline(tmp_path):
     the filter). Asserted 10 % below GNSS/IMU (measured 29 % and 17 %).
 
     The smoothed fusion (issue #26 item 3) runs against the RTS-smoothed GNSS/IMU: measured
-    1.52 m against the better input's 1.78 (aligned VO), and 3.00 against 3.01 (aligned VO);
+    1.58 m against the better input's 1.78 (aligned VO), and 2.97 against 3.01 (aligned VO)
+    (1.52 and 3.00 with the Cholesky RTS gain that jumped with rounding, `visual.rs`);
     against the causal GNSS/IMU it gave 1.46 and 2.95 m, but lost on average over the demo's
     18 walks and the accuracy matrix's 120 (see `stages.run_fusion`)."""
     from concurrent.futures import ProcessPoolExecutor
