@@ -611,6 +611,20 @@ mod tests {
         (rows, truth)
     }
 
+    /// The VO of `rows` replaced by truth + `err`, walking 5 cm/sqrt(s) (its variance
+    /// increments), its alignment's std 0.3 m, pinned at row `pin` (the walk's variance still
+    /// to come before it).
+    fn walking_vo_pinned_at(rows: &mut [f64], truth: &[Vector3<f64>], err: &[Vector3<f64>], pin: f64) {
+        for (i, r) in rows.chunks_exact_mut(IN_COLS).enumerate() {
+            for k in 0..3 {
+                r[3 + k] = truth[i][k] + err[i][k];
+                r[12 + k] = if i == 0 { 0.0 } else { 0.0025 };
+                r[15 + k] = 0.09;
+                r[24 + k] = (0.0025 * (pin - i as f64)).max(0.0);
+            }
+        }
+    }
+
     fn rms(out: &VisualOutput, rows: &[f64], truth: &[Vector3<f64>], nav: bool) -> f64 {
         let mut se = 0.0;
         for (i, tr) in truth.iter().enumerate() {
@@ -671,15 +685,8 @@ mod tests {
                 walk.push(w);
             }
             let mean = walk.iter().sum::<Vector3<f64>>() / 600.0;
-            for (i, r) in rows.chunks_exact_mut(IN_COLS).enumerate() {
-                let e = walk[i] - mean + Vector3::new(0.3, -0.2, 0.1);
-                for k in 0..3 {
-                    r[3 + k] = truth[i][k] + e[k];
-                    r[12 + k] = if i == 0 { 0.0 } else { 0.0025 };
-                    r[15 + k] = 0.09;
-                    r[24 + k] = (0.0025 * (300.0 - i as f64)).max(0.0);
-                }
-            }
+            let err: Vec<Vector3<f64>> = walk.iter().map(|w| w - mean + Vector3::new(0.3, -0.2, 0.1)).collect();
+            walking_vo_pinned_at(&mut rows, &truth, &err, 300.0);
             let mut c = cfg();
             for (acc, smooth) in [(&mut bridge.0, false), (&mut bridge.1, true)] {
                 c.smooth = smooth;
@@ -708,15 +715,13 @@ mod tests {
         let (mut rows, truth) = scene(400, 3);
         let mut s = 103;
         let mut w = Vector3::zeros();
-        for (i, r) in rows.chunks_exact_mut(IN_COLS).enumerate() {
-            w += Vector3::new(gauss(&mut s), gauss(&mut s), gauss(&mut s)) * 0.05;
-            for k in 0..3 {
-                r[3 + k] = truth[i][k] + w[k];
-                r[12 + k] = if i == 0 { 0.0 } else { 0.0025 };
-                r[15 + k] = 0.09;
-                r[24 + k] = (0.0025 * (200.0 - i as f64)).max(0.0);
-            }
-        }
+        let err: Vec<Vector3<f64>> = (0..400)
+            .map(|_| {
+                w += Vector3::new(gauss(&mut s), gauss(&mut s), gauss(&mut s)) * 0.05;
+                w
+            })
+            .collect();
+        walking_vo_pinned_at(&mut rows, &truth, &err, 200.0);
         let mut c = cfg();
         c.smooth = true;
         let base = run(&c, &rows).unwrap();
