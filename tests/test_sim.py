@@ -239,3 +239,34 @@ def test_a_simulated_phone_log_runs_the_chain_like_its_rinex_twin(tmp_path):
     a, b = out["rinex"], out["phone"]
     assert b["spp"]["rmse_m"]["h"] == pytest.approx(a["spp"]["rmse_m"]["h"], rel=1e-3)
     assert b["gnss_imu"]["rmse_m"]["h"] == pytest.approx(a["gnss_imu"]["rmse_m"]["h"], rel=0.10)
+
+
+def test_simulated_vo_turns_its_camera_with_its_heading_error():
+    """The VO-level simulator's keyframe orientations carry the heading error its positions
+    carry: the rotation taking a keyframe's true camera attitude to its VO one is the rotation
+    taking the true step into it to the VO's step (no scale, walk or noise here), and it turns
+    by the simulated yaw-rate bias over the walk (a VO heading measurement needs this; before,
+    every keyframe had its start frame's orientation)."""
+    from givnav.rotations import quat_to_dcm
+    from givnav.sim import scenario as sc
+    from givnav.sim.vo import VoErrorModel, simulate_vo
+
+    d = sc.build(sc.SCENARIOS["field-open"](), seed=3)
+    truth = d.truth.to_enu(tuple(d.truth.pos[0]))
+    model = VoErrorModel(keyframe_jitter_s=0.0, scale_std=0.0, yaw_rate_rw=0.0, yaw_rate_bias_std=1e-3,
+                         pos_rw_m_per_sqrt_m=0.0, noise_m=0.0)
+    vo = simulate_vo(truth, model, seed=5)
+    near = np.clip(np.searchsorted(truth.t, vo.t), 0, len(truth) - 1)
+    body_from_cam = np.array([[0, 0, 1.0], [1.0, 0, 0], [0, 1.0, 0]])
+    true_cam = quat_to_dcm(truth.quat[near]) @ body_from_cam
+    turn = quat_to_dcm(vo.quat) @ np.transpose(true_cam, (0, 2, 1))  # true ENU -> VO local, per keyframe
+    p_true = np.column_stack([np.interp(vo.t, truth.t, truth.pos[:, k]) for k in range(3)])
+    step_vo = np.einsum("nij,nj->ni", turn[1:], np.diff(p_true, axis=0))
+    assert np.allclose(step_vo, np.diff(vo.pos, axis=0), atol=1e-9)
+    # the heading error about the vertical, growing at one constant rate (the first keyframe's
+    # turn is the start frame's: no heading error there yet)
+    rz = np.transpose(turn[0]) @ turn  # ENU -> ENU: the heading error at each keyframe
+    assert np.allclose(rz[:, 2, 2], 1.0, atol=1e-9)
+    yaw = np.unwrap(np.arctan2(rz[:, 1, 0], rz[:, 0, 0]))
+    rate = np.polyfit(vo.t - vo.t[0], yaw, 1)[0]
+    assert abs(rate) > 1e-5 and np.allclose(yaw, rate * (vo.t - vo.t[0]), atol=1e-9)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from givnav.rotations import dcm_to_quat
+from givnav.rotations import dcm_to_quat, quat_to_dcm
 from givnav.trajectory import Frame, Trajectory
 
 
@@ -47,7 +47,10 @@ class VoErrorModel:
 
 def simulate_vo(truth_enu: Trajectory, model: VoErrorModel | None = None, seed: int = 0) -> Trajectory:
     """VO keyframe positions (local camera frame of each segment's first keyframe: x right,
-    y down, z forward) along a dense ENU truth. extra: keyframe (all 1), segment."""
+    y down, z forward) along a dense ENU truth. extra: keyframe (all 1), segment. Where the
+    truth carries its attitude (body-to-ENU), each keyframe's quaternion is the camera's
+    orientation in that local frame (camera-to-local; the camera looks along the body's x
+    axis) with the same heading error as its positions; else the start frame's, constant."""
     m = model or VoErrorModel()
     rng = np.random.default_rng(seed)
     t_all = truth_enu.t
@@ -65,6 +68,10 @@ def simulate_vo(truth_enu: Trajectory, model: VoErrorModel | None = None, seed: 
     p_true = np.column_stack([np.interp(ts, t_all, truth_enu.pos[:, k]) for k in range(3)])
     out = np.zeros_like(p_true)
     quat = np.zeros((len(ts), 4))
+    # camera (right, down, forward) to body (forward, right, down)
+    body_from_cam = np.array([[0, 0, 1.0], [1.0, 0, 0], [0, 1.0, 0]])
+    near = np.clip(np.searchsorted(t_all, ts), 0, len(t_all) - 1)
+    enu_from_body = quat_to_dcm(truth_enu.quat[near]) if truth_enu.quat is not None else None
     for s in np.unique(segs):
         idx = np.flatnonzero(segs == s)
         d = np.diff(p_true[idx], axis=0)
@@ -84,6 +91,13 @@ def simulate_vo(truth_enu: Trajectory, model: VoErrorModel | None = None, seed: 
         cam_from_level = np.array([[0, -1.0, 0], [0, 0, -1.0], [1.0, 0, 0]])  # fwd-left-up -> right-down-fwd
         r_cam_enu = cam_from_level @ r_enu_fwd.T
         out[idx] = p @ r_cam_enu.T
-        quat[idx] = dcm_to_quat(np.broadcast_to(r_cam_enu.T, (len(idx), 3, 3)))
+        if enu_from_body is None:
+            quat[idx] = dcm_to_quat(np.broadcast_to(r_cam_enu.T, (len(idx), 3, 3)))
+        else:
+            # the odometry's heading error turns the camera as it turns the steps
+            cy, sy = np.cos(yaw), np.sin(yaw)
+            rz = np.zeros((len(idx), 3, 3))
+            rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = cy, -sy, sy, cy, 1.0
+            quat[idx] = dcm_to_quat(r_cam_enu @ rz @ enu_from_body[idx] @ body_from_cam)
     extra = {"keyframe": np.ones(len(ts)), "segment": segs.astype(float)}
     return Trajectory(ts, out, Frame.local("camera"), quat=quat, extra=extra, name="vo")
