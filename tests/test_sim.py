@@ -249,7 +249,7 @@ def test_simulated_vo_turns_its_camera_with_its_heading_error():
     every keyframe had its start frame's orientation)."""
     from givnav.rotations import quat_to_dcm
     from givnav.sim import scenario as sc
-    from givnav.sim.vo import VoErrorModel, simulate_vo
+    from givnav.sim.vo import BODY_FROM_CAM, VoErrorModel, simulate_vo
 
     d = sc.build(sc.SCENARIOS["field-open"](), seed=3)
     truth = d.truth.to_enu(tuple(d.truth.pos[0]))
@@ -257,8 +257,7 @@ def test_simulated_vo_turns_its_camera_with_its_heading_error():
                          pos_rw_m_per_sqrt_m=0.0, noise_m=0.0)
     vo = simulate_vo(truth, model, seed=5)
     near = np.clip(np.searchsorted(truth.t, vo.t), 0, len(truth) - 1)
-    body_from_cam = np.array([[0, 0, 1.0], [1.0, 0, 0], [0, 1.0, 0]])
-    true_cam = quat_to_dcm(truth.quat[near]) @ body_from_cam
+    true_cam = quat_to_dcm(truth.quat[near]) @ BODY_FROM_CAM
     turn = quat_to_dcm(vo.quat) @ np.transpose(true_cam, (0, 2, 1))  # true ENU -> VO local, per keyframe
     p_true = np.column_stack([np.interp(vo.t, truth.t, truth.pos[:, k]) for k in range(3)])
     step_vo = np.einsum("nij,nj->ni", turn[1:], np.diff(p_true, axis=0))

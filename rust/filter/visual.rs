@@ -412,29 +412,20 @@ fn smooth_backward(hist: &[Hist], rows: &[f64], out: &mut VisualOutput) {
 /// eigenvalues below PINV_REL_TOL of the largest taken as zero. The predicted covariance the
 /// smoother inverts is singular by construction where the VO's error meets the point its
 /// alignment pins (dr_vis - dr_pin has no variance left there) and near-singular wherever a
-/// state is held (scale under an SE(3) alignment); a Cholesky solve there amplifies rounding
-/// without bound: a 1e-6 m change of the navigation moved a smoothed walk from 1.48 to 5.37 m.
-/// In the singular directions the state is determined by the forward pass, and the
-/// pseudo-inverse gives the RTS gain's limit there.
+/// state is held (scale under an SE(3) alignment); whether a Cholesky solve got through there
+/// turned on rounding: a 6e-8 m change of the navigation flipped a simulated walk's smoothed
+/// result between 1.48 and 1.51 m, and its figures differed between machines. In the singular
+/// directions the state is determined by the forward pass, and the pseudo-inverse gives the
+/// RTS gain's limit there.
 fn pseudo_inverse(p: &MX) -> MX {
     let d = p.diagonal().map(|v| if v > 0.0 { 1.0 / v.sqrt() } else { 0.0 });
-    let mut m = *p;
-    for i in 0..NX {
-        for j in 0..NX {
-            m[(i, j)] *= d[i] * d[j];
-        }
-    }
+    let scale = d * d.transpose();
+    let m = p.component_mul(&scale);
     let eig = (0.5 * (m + m.transpose())).symmetric_eigen();
     let tol = eig.eigenvalues.max() * PINV_REL_TOL;
     let inv = eig.eigenvalues.map(|l| if l > tol { 1.0 / l } else { 0.0 });
     let v = &eig.eigenvectors;
-    let mut out = v * MX::from_diagonal(&inv) * v.transpose();
-    for i in 0..NX {
-        for j in 0..NX {
-            out[(i, j)] *= d[i] * d[j];
-        }
-    }
-    out
+    (v * MX::from_diagonal(&inv) * v.transpose()).component_mul(&scale)
 }
 
 /// eigenvalues of the smoother's scaled predicted covariance below this fraction of the
@@ -710,7 +701,7 @@ mod tests {
         // pinned in mid-segment, dr_vis - dr_pin has no variance left at the pin and the held
         // states (scale under SE(3), dr_pin where unpinned) next to none: the predicted
         // covariance the RTS pass inverts is singular. A Cholesky solve there flipped a
-        // simulated walk's smoothed result between 1.48 and 1.51 m on a 1e-7 m change of its
+        // simulated walk's smoothed result between 1.48 and 1.51 m on a 6e-8 m change of its
         // navigation (and between machines); the smoothed output must move with its inputs
         let (mut rows, truth) = scene(400, 3);
         let mut s = 103;

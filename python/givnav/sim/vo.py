@@ -16,6 +16,11 @@ from givnav.rotations import dcm_to_quat, quat_to_dcm
 from givnav.trajectory import Frame, Trajectory
 
 
+#: the camera's axes (right, down, forward) in the body frame (forward, right, down): the
+#: camera looks along the body's x axis
+BODY_FROM_CAM = np.array([[0, 0, 1.0], [1.0, 0, 0], [0, 1.0, 0]])
+
+
 @dataclass
 class VoErrorModel:
     #: mean and jitter of the interval between keyframes [s]
@@ -68,8 +73,6 @@ def simulate_vo(truth_enu: Trajectory, model: VoErrorModel | None = None, seed: 
     p_true = np.column_stack([np.interp(ts, t_all, truth_enu.pos[:, k]) for k in range(3)])
     out = np.zeros_like(p_true)
     quat = np.zeros((len(ts), 4))
-    # camera (right, down, forward) to body (forward, right, down)
-    body_from_cam = np.array([[0, 0, 1.0], [1.0, 0, 0], [0, 1.0, 0]])
     near = np.clip(np.searchsorted(t_all, ts), 0, len(t_all) - 1)
     enu_from_body = quat_to_dcm(truth_enu.quat[near]) if truth_enu.quat is not None else None
     for s in np.unique(segs):
@@ -98,6 +101,6 @@ def simulate_vo(truth_enu: Trajectory, model: VoErrorModel | None = None, seed: 
             cy, sy = np.cos(yaw), np.sin(yaw)
             rz = np.zeros((len(idx), 3, 3))
             rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = cy, -sy, sy, cy, 1.0
-            quat[idx] = dcm_to_quat(r_cam_enu @ rz @ enu_from_body[idx] @ body_from_cam)
+            quat[idx] = dcm_to_quat(r_cam_enu @ rz @ enu_from_body[idx] @ BODY_FROM_CAM)
     extra = {"keyframe": np.ones(len(ts)), "segment": segs.astype(float)}
     return Trajectory(ts, out, Frame.local("camera"), quat=quat, extra=extra, name="vo")
