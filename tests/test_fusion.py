@@ -201,6 +201,61 @@ def test_heading_states_and_mean_pinning_take_effect_or_are_refused():
         VisualFusionConfig(align_heading=True, yaw_walk_rad_per_sqrt_m=-1.0).to_core()
 
 
+def test_heading_measurement_is_the_camera_against_the_body_relative_to_the_first_epoch():
+    """`heading_measurement`: each epoch's z is the aligned VO camera's heading minus the
+    navigation body's, less the segment's first such difference (the camera's mounting
+    unknown), or against a given `camera_to_body`; its variance is the navigation's heading
+    variance; it is refused without the heading states and changes the fused result."""
+    from givnav.fusion import visual as fv
+    from givnav.sim.vo import BODY_FROM_CAM
+
+    n = 60
+    t = np.arange(n, dtype=float)
+    yaw = np.radians(30.0) + 0.02 * t  # the body's true heading [rad], ENU about up
+    nav_err = np.radians(3.0) * np.sin(t / 7.0)  # the navigation's heading error
+    vo_err = np.radians(-2.0) + 0.003 * t  # the aligned VO camera's heading error
+    rz = lambda a: np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1.0]])
+    c_nav = np.array([rz(y + e) for y, e in zip(yaw, nav_err)])
+    c_vis = np.array([rz(y + e) @ BODY_FROM_CAM for y, e in zip(yaw, vo_err)])
+    pos = np.column_stack([np.cumsum(np.cos(yaw)), np.cumsum(np.sin(yaw)), np.zeros(n)])
+    ref = (0.6, 2.0, 100.0)
+    nav = Trajectory(t, pos + 1.0, Frame.enu(ref), quat=dcm_to_quat(c_nav), extra={"yaw_std_rad": np.full(n, 0.05)})
+    vo = Trajectory(t, pos, Frame.enu(ref), quat=dcm_to_quat(c_vis), extra={"segment": np.zeros(n)})
+    cfg = VisualFusionConfig(align_heading=True, heading_measurement=True)
+    rows, _ = fv.fusion_rows(nav, vo, cfg, ref)
+    from givnav import _core
+
+    assert rows.shape[1] == _core.VISUAL_IN_COLS
+    want = (vo_err - nav_err) - (vo_err[0] - nav_err[0])
+    np.testing.assert_allclose(rows[:, 27], want, atol=1e-9)
+    np.testing.assert_allclose(rows[:, 28], 0.05 ** 2)
+    # the rate pin: the fit turns a drifting VO back about its centroid, so its start's heading
+    # error per unit rate is about minus half the segment's span (a straight-ish path)
+    assert 20.0 < rows[0, 29] < 40.0
+    # a calibrated mounting: against it, not the first epoch
+    known = VisualFusionConfig(align_heading=True, heading_measurement=True, camera_to_body=tuple(map(tuple, BODY_FROM_CAM)))
+    np.testing.assert_allclose(fv.fusion_rows(nav, vo, known, ref)[0][:, 27], vo_err - nav_err, atol=1e-9)
+    # off: no heading rows, and the option is refused without the heading states
+    assert not fv.fusion_rows(nav, vo, VisualFusionConfig(align_heading=True), ref)[0][:, 27:].any()
+    with pytest.raises(ConfigError, match="align_heading"):
+        VisualFusionConfig.from_dict({"heading_measurement": True})
+    a = fuse(nav, vo, VisualFusionConfig(align_heading=True, nav_sigma_h_m=2.0, nav_tau_s=20.0, white_std_m=0.3, vo_cov_scale=1.0))
+    b = fuse(nav, vo, VisualFusionConfig(align_heading=True, heading_measurement=True, nav_sigma_h_m=2.0, nav_tau_s=20.0,
+                                         white_std_m=0.3, vo_cov_scale=1.0))
+    assert not np.allclose(a.fused.pos, b.fused.pos)
+    # the report gives the rate it estimated: the VO's heading drifts 0.003 rad/s = 10.3 deg/min
+    # against the body's, the navigation's heading error a 3 deg sine over this minute (the
+    # filter's dpsi_nav: correlated over the navigation's 20 s). Measured 7.71 +- 3.79 deg/min
+    # at the last epoch, from the prior's +-34.4 (0.01 rad/s)
+    rate, rate_std = b.heading_rate[0]
+    assert abs(rate - np.degrees(0.003) * 60) < 2 * rate_std and rate_std < 0.15 * np.degrees(0.01) * 60, b.heading_rate
+    assert not a.heading_rate
+    assert re.search(r"VO heading rate \+\d+\.\d+ \+- \d+\.\d+ deg/min", b.summary()), b.summary()
+    for bad in ({"camera_to_body": [[1, 0], [0, 1]]}, {"heading_rate_std_rad_s": -1.0}):
+        with pytest.raises(ConfigError, match="camera_to_body|heading_rate_std"):
+            VisualFusionConfig.from_dict({"align_heading": True, "heading_measurement": True, **bad})
+
+
 def test_smoothed_fusion_runs_against_the_smoothed_navigation_in_run_and_fuse(tmp_path, capsys):
     """Issue #26 item 3: `[fusion] smoothed = true` runs a GNSS/IMU pass of its own with RTS
     (written as gnss_imu_smoothed, the causal GNSS/IMU unchanged) and fuses the VO against it;
@@ -249,6 +304,67 @@ def test_smoothed_fusion_runs_against_the_smoothed_navigation_in_run_and_fuse(tm
     assert main(["fuse", str(out / "gnss_imu.csv"), str(tmp_path / "vo.tum"), "--nav-smoothed", str(out / "gnss_imu_smoothed.csv"),
                  "-o", str(tmp_path / "x.csv")]) == 1
     assert "goes with --smooth" in capsys.readouterr().err
+    # --heading: the heading states measured by the VO camera against the gnss_imu.csv's heading
+    # (its yaw_std_rad column), the alignment levelled; each flag takes effect or is refused
+    plain = ["fuse", str(out / "gnss_imu.csv"), str(tmp_path / "vo.tum"), "--fixes", str(out / "spp.csv")]
+    assert "yaw_std_rad" in load(out / "gnss_imu.csv").extra
+    for flags, name in (([], "plain"), (["--align-level"], "level"), (["--heading"], "heading")):
+        capsys.readouterr()
+        assert main([*plain, *flags, "-o", str(tmp_path / f"{name}.csv")]) == 0
+        err = capsys.readouterr().err
+        assert ("VO heading rate" in err) == (name == "heading"), err
+        # this 0.4-lap walk is nearly straight: the report says why it was not levelled
+        assert ("not levelled: the VO path spans no plane" in err) == (name != "plain"), err
+    pos = {k: load(tmp_path / f"{k}.csv").pos for k in ("plain", "level", "heading")}
+    assert np.allclose(pos["plain"], pos["level"]) and not np.allclose(pos["level"], pos["heading"])
+    nav = load(out / "gnss_imu.csv")
+    nav.extra.pop("yaw_std_rad")
+    save(nav, tmp_path / "nav_no_yaw_std.csv")
+    assert main(["fuse", str(tmp_path / "nav_no_yaw_std.csv"), str(tmp_path / "vo.tum"), "--heading", "-o", str(tmp_path / "x.csv")]) == 1
+    assert "yaw_std_rad" in capsys.readouterr().err
+    assert main([*plain, "--align", "yaw", "--align-level", "-o", str(tmp_path / "x.csv")]) == 1
+    assert "--align yaw" in capsys.readouterr().err
+
+
+def test_alignment_levelled_on_the_vo_paths_own_plane():
+    """`align_vo(level=True)`: a walk's VO path is level, so its se3 fit is turned to put the
+    path's plane horizontal and its heading and translation refitted, instead of the tilt the
+    reference's heights give (SPP heights scatter by tens of metres against a path tens of
+    metres wide); a path spanning no plane is left as the 3-D fit gives it; [fusion]
+    heading_measurement without a level alignment and align_level with align = 'yaw' are refused."""
+    from givnav.fusion.align import _path_normal
+    from givnav.pipeline.config import parse_fusion_section
+
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 120.0, 1.0)
+    a = 2 * np.pi * t / 60.0
+    enu = np.column_stack([15.0 * np.cos(a), 8.0 * np.sin(a), np.zeros_like(t)])  # two laps of an ellipse
+    # the VO in a camera start frame (x right, y down, z forward), 2 cm white noise
+    cam_from_enu = np.array([[0, -1.0, 0], [0, 0, -1.0], [1.0, 0, 0]]) @ np.array(
+        [[np.cos(0.7), np.sin(0.7), 0], [-np.sin(0.7), np.cos(0.7), 0], [0, 0, 1.0]])
+    vo = Trajectory(t, enu @ cam_from_enu.T + 0.02 * rng.normal(size=enu.shape), Frame.local("camera"))
+    ref_llh = (0.6, 2.0, 100.0)
+    # fixes: 1.5 m horizontal, 15 m vertical noise (SPP heights)
+    fixes = Trajectory(t, enu + rng.normal(size=enu.shape) * [1.5, 1.5, 15.0], Frame.enu(ref_llh))
+    tilt = {}
+    for level in (False, True):
+        al = align_vo(vo, fixes, ref_llh=ref_llh, weighted=False, level=level)
+        assert ("levelled on the VO path's plane" in al.summary()) == level
+        up = al.transform.r @ _path_normal(vo.pos)
+        tilt[level] = float(np.degrees(np.arccos(min(abs(up[2]), 1.0))))
+        herr = al.apply(vo).pos[:, :2] - enu[:, :2]
+        tilt[f"h{level}"] = float(np.sqrt(np.mean(np.sum(herr ** 2, axis=1))))
+    # measured: the 3-D fit tilted 18.8 deg, levelled 0.0 deg; horizontal error 0.446 against 0.140 m
+    assert tilt[False] > 10.0 and tilt[True] < 0.05, tilt
+    assert tilt["hTrue"] < 0.4 * tilt["hFalse"], tilt
+    # a line (a corridor walk) spans no plane: left alone
+    line = Trajectory(t, np.column_stack([t, 0.01 * rng.normal(size=t.size), 0.01 * rng.normal(size=t.size)]), Frame.local("camera"))
+    assert _path_normal(line.pos) is None
+    with pytest.raises(ConfigError, match="align_level"):
+        parse_fusion_section({"align_heading": True, "heading_measurement": True})
+    with pytest.raises(ConfigError, match="align_level"):
+        parse_fusion_section({"align_level": True, "align": "yaw"})
+    assert parse_fusion_section({"align_level": True, "align_heading": True, "heading_measurement": True}).align_level
 
 
 def test_rtklib_pos_and_kfgins_nav_readers():

@@ -256,6 +256,10 @@ class VisualCoreConfig:
         vo_var_scale: float = 1.0,
         yaw_walk_rad_per_sqrt_m: float = 0.0,
         scale_std: float = 0.0,
+        heading_rate_std_rad_s: float = 0.0,
+        heading_rate_rw_rad_s_sqrt_s: float = 0.0,
+        heading_white_rad: float = 0.0,
+        heading_offset_std_rad: float = 0.0,
     ) -> VisualCoreConfig: ...
 
 @final

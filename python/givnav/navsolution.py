@@ -53,4 +53,7 @@ class NavSolution:
         cov = np.zeros((len(s), 3, 3))
         cov[:, 0, 0], cov[:, 1, 1], cov[:, 2, 2] = s.std[:, 1] ** 2, s.std[:, 0] ** 2, s.std[:, 2] ** 2
         quat = rotations.quat_enu_from_ned_euler(s.rpy)
-        return Trajectory(s.t, s.llh, Frame.llh(), vel=rotations.ned_to_enu(s.v_ned), quat=quat, cov=cov, name=s.name)
+        # the heading's own std (the down-axis attitude error), for a heading check of the VO
+        extra = {"yaw_std_rad": s.std[:, 8].copy()}
+        return Trajectory(s.t, s.llh, Frame.llh(), vel=rotations.ned_to_enu(s.v_ned), quat=quat, cov=cov, extra=extra,
+                          name=s.name)

@@ -18,11 +18,13 @@ impl PyVisualConfig {
     #[new]
     #[pyo3(signature = (*, q_vel_psd_m2_s3=0.0, init_vel_std_mps=1e-3, nav_sigma_h_m=3.0, nav_sigma_v_m=9.0, nav_tau_s=30.0,
         white_std_m=0.3, adaptive=true, fading_b=0.97, r_floor_m2=1e-4, gate_chi2=0.0, smooth=false, vo_var_scale=1.0,
-        yaw_walk_rad_per_sqrt_m=0.0, scale_std=0.0))]
+        yaw_walk_rad_per_sqrt_m=0.0, scale_std=0.0, heading_rate_std_rad_s=0.0, heading_rate_rw_rad_s_sqrt_s=0.0,
+        heading_white_rad=0.0, heading_offset_std_rad=0.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(q_vel_psd_m2_s3: f64, init_vel_std_mps: f64, nav_sigma_h_m: f64, nav_sigma_v_m: f64, nav_tau_s: f64, white_std_m: f64,
            adaptive: bool, fading_b: f64, r_floor_m2: f64, gate_chi2: f64, smooth: bool, vo_var_scale: f64,
-           yaw_walk_rad_per_sqrt_m: f64, scale_std: f64) -> PyResult<Self> {
+           yaw_walk_rad_per_sqrt_m: f64, scale_std: f64, heading_rate_std_rad_s: f64, heading_rate_rw_rad_s_sqrt_s: f64,
+           heading_white_rad: f64, heading_offset_std_rad: f64) -> PyResult<Self> {
         let inner = VisualConfig {
             q_vel_psd: q_vel_psd_m2_s3,
             init_vel_std: init_vel_std_mps,
@@ -38,6 +40,10 @@ impl PyVisualConfig {
             vo_var_scale,
             yaw_walk: yaw_walk_rad_per_sqrt_m,
             scale_std,
+            heading_rate_std: heading_rate_std_rad_s,
+            heading_rate_rw: heading_rate_rw_rad_s_sqrt_s,
+            heading_white: heading_white_rad,
+            heading_offset_std: heading_offset_std_rad,
         };
         inner.validate().map_err(to_py)?;
         Ok(PyVisualConfig { inner })
@@ -49,7 +55,7 @@ impl PyVisualConfig {
 }
 
 /// The visual filter's results per row: fused ENU position, state (`VISUAL_STATE`: dr_vis, dv_vis,
-/// dr_nav, b_nav, dpsi_vis, ds_vis, dr_pin) and its std, flag (index into `VISUAL_FLAGS`), NIS,
+/// dr_nav, b_nav, dpsi_vis, ds_vis, dr_pin, dw_vis, c_head, dr_head, dpsi_nav) and its std, flag (index into `VISUAL_FLAGS`), NIS,
 /// R diagonal; adaptive-R fallbacks, adapted updates and updates whose R was not identifiable,
 /// segment resets and the -2 log-likelihood of the horizontal innovations.
 #[pyclass(module = "givnav._core", frozen, get_all)]
@@ -72,7 +78,10 @@ pub struct VisualOutput {
 /// variance increment ENU [m^2], initial VO error variance at a segment start ENU [m^2], prior
 /// variance of the navigation's constant error over the segment ENU [m^2], the VO heading
 /// error's variance at a segment start [rad^2], the start's offset from the alignment's pin E, N [m],
-/// the VO walk's variance still to come before the epoch the alignment pins ENU [m^2].
+/// the VO walk's variance still to come before the epoch the alignment pins ENU [m^2], the heading
+/// measurement [rad] and its variance [rad^2] (0: none), the time from the segment start to the
+/// epoch whose heading the alignment pins [s] and the start's position error per unit heading
+/// rate E, N [m s/rad].
 #[pyfunction]
 fn visual_run<'py>(py: Python<'py>, rows: PyReadonlyArray2<'py, f64>, config: &PyVisualConfig) -> PyResult<VisualOutput> {
     let r = flat("rows", &rows, visual::IN_COLS)?;
@@ -121,8 +130,10 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("VISUAL_IN_COLS", visual::IN_COLS)?;
     // the state's names in column order (`VisualOutput.state` / `std`)
     let names = ["dr_vis_e", "dr_vis_n", "dr_vis_u", "dv_vis_e", "dv_vis_n", "dv_vis_u", "dr_nav_e", "dr_nav_n", "dr_nav_u",
-                 "b_nav_e", "b_nav_n", "b_nav_u", "dpsi_vis", "ds_vis", "dr_pin_e", "dr_pin_n", "dr_pin_u"];
-    debug_assert!(names.len() == visual::NX && names[visual::YAW] == "dpsi_vis" && names[visual::SCALE] == "ds_vis");
+                 "b_nav_e", "b_nav_n", "b_nav_u", "dpsi_vis", "ds_vis", "dr_pin_e", "dr_pin_n", "dr_pin_u", "dw_vis", "c_head", "dr_head_e", "dr_head_n", "dr_head_u", "dpsi_nav"];
+    debug_assert!(names.len() == visual::NX && names[visual::YAW] == "dpsi_vis" && names[visual::SCALE] == "ds_vis"
+                   && names[visual::RATE] == "dw_vis" && names[visual::HOFF] == "c_head" && names[visual::HEAD] == "dr_head_e"
+                   && names[visual::NAVH] == "dpsi_nav");
     m.add("VISUAL_STATE", pyo3::types::PyTuple::new(m.py(), names)?)?;
     m.add("VISUAL_FLAGS", pyo3::types::PyTuple::new(m.py(), ["no_vis", "accepted", "rejected"])?)?;
     Ok(())

@@ -24,6 +24,16 @@
 //!   VO walk's variance still to come before the epoch where it is half done (an input column,
 //!   0 where the caller pins the start), dr_vis - dr_pin runs as a Brownian bridge towards 0
 //!   up to that epoch, shrinking by the ratio of what remains, and walks on after it.
+//! * dw_vis and c_head (issue #26 item 2, opt-in): the VO's heading drifts at a rate dw_vis
+//!   (a random constant with a random walk) and is measured against the navigation's heading:
+//!   z = dpsi_vis + c_head - dpsi_nav, the camera's attitude against the body's, relative to
+//!   the segment's first epoch (c_head the offset that leaves: the camera's mounting need not be
+//!   known). dpsi_nav, the navigation's heading error, is a state: first-order Gauss-Markov with
+//!   the navigation's own heading std and the correlation time of its position error (taken as
+//!   white, a smooth heading error would read as VO drift). The alignment pins the heading where its
+//!   fit does (an input: the start's heading and position per unit rate), so a drifting VO was
+//!   off at its start by the rate times that time. The steps are turned by the estimated
+//!   heading exactly (an extended filter), not by its small-angle form.
 //! * b_nav is a random constant per VO segment. Over a segment the offset between the aligned
 //!   VO and the navigation is either the alignment's error or a bias of the navigation, and no
 //!   innovation can tell which; a filter without b_nav gives all of it to the VO (a
@@ -38,14 +48,26 @@ use super::config::AdaptiveMode;
 use crate::error::{config_err, data_err, ensure_finite, ensure_increasing, CoreError, CoreResult};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-/// state size: dr_vis, dv_vis, dr_nav, b_nav (3 each), dpsi_vis, ds_vis, dr_pin (3)
-pub const NX: usize = 17;
+/// state size: dr_vis, dv_vis, dr_nav, b_nav (3 each), dpsi_vis, ds_vis, dr_pin (3),
+/// dw_vis, c_head, dr_head (3), dpsi_nav
+pub const NX: usize = 23;
 /// index of the VO's heading error dpsi_vis [rad] and scale error ds_vis in the state
 pub const YAW: usize = 12;
 pub const SCALE: usize = 13;
 /// first index of dr_pin: the aligned VO's error at the point of the segment its alignment
 /// pins (where the VO walk's remaining variance to the pin reaches zero)
 pub const PIN: usize = 14;
+/// the VO's heading-rate error dw_vis [rad/s] (dpsi_vis grows by it) and the constant offset
+/// c_head [rad] between the VO camera's heading and the navigation body's over a segment (the
+/// camera's mounting, as the segment's first heading measurement left it unknown)
+pub const RATE: usize = 17;
+pub const HOFF: usize = 18;
+/// first index of dr_head: the part of dr_vis the VO's heading and scale errors have turned
+/// and stretched into it (the rest is the VO's walk, which its alignment pins)
+pub const HEAD: usize = 19;
+/// the navigation's heading error dpsi_nav [rad]: first-order Gauss-Markov, its std the
+/// navigation's own heading std, its correlation time the navigation error's (nav_tau)
+pub const NAVH: usize = 22;
 type MX = SMatrix<f64, NX, NX>;
 type VX = SVector<f64, NX>;
 
@@ -76,6 +98,15 @@ pub struct VisualConfig {
     pub yaw_walk: f64,
     /// std of the aligned VO's scale error at a segment start (0: no scale error)
     pub scale_std: f64,
+    /// prior std of the VO's heading-rate error dw_vis at a segment start [rad/s] (0: no rate state)
+    pub heading_rate_std: f64,
+    /// its random walk [rad/s/sqrt(s)]
+    pub heading_rate_rw: f64,
+    /// white noise of a heading measurement beyond the navigation's heading variance [rad]
+    pub heading_white: f64,
+    /// std of c_head where the camera's mounting is known (the heading measurement then taken
+    /// against it, not against the segment's first difference) [rad]; 0: unknown mounting
+    pub heading_offset_std: f64,
 }
 
 impl VisualConfig {
@@ -83,7 +114,9 @@ impl VisualConfig {
         for (name, v) in [("q_vel_psd", self.q_vel_psd), ("init_vel_std", self.init_vel_std), ("nav_sigma_h", self.nav_sigma_h),
                           ("nav_sigma_v", self.nav_sigma_v), ("white_std", self.white_std), ("r_floor", self.r_floor),
                           ("vo_var_scale", self.vo_var_scale),
-                          ("yaw_walk", self.yaw_walk), ("scale_std", self.scale_std)] {
+                          ("yaw_walk", self.yaw_walk), ("scale_std", self.scale_std),
+                          ("heading_rate_std", self.heading_rate_std), ("heading_rate_rw", self.heading_rate_rw),
+                          ("heading_white", self.heading_white), ("heading_offset_std", self.heading_offset_std)] {
             if !(v.is_finite() && v >= 0.0) {
                 return config_err(format!("visual filter: {name} must be finite and >= 0, got {v}"));
             }
@@ -107,8 +140,15 @@ impl VisualConfig {
 /// segment ENU (3) [m^2], variance of the VO's heading error at a segment start [rad^2], the
 /// segment start's offset from the point its alignment pins (E, N) [m], the VO walk's variance
 /// still to accumulate before the epoch its alignment pins ENU (3) [m^2; 0 from that epoch on,
-/// and everywhere when the alignment is taken to pin the segment start].
-pub const IN_COLS: usize = 27;
+/// and everywhere when the alignment is taken to pin the segment start], the heading measurement
+/// [rad]: the aligned VO camera's heading minus the navigation body's, less the segment's first
+/// such difference (z = dpsi_vis + c_head - dpsi_nav), and its variance [rad^2]: the
+/// navigation's heading variance (0: no heading measurement on the row), and, per segment, the
+/// time from its start to the epoch its alignment pins [s] and the VO position error a unit
+/// heading-rate error leaves at the start relative to that epoch (E, N) [m per rad/s]: the
+/// alignment pins the VO's heading there, so a drifting heading was off at the start by the
+/// rate times that time, and the start's position by the turned steps in between.
+pub const IN_COLS: usize = 32;
 
 pub const NO_VIS: u8 = 0;
 pub const ACCEPTED: u8 = 1;
@@ -118,7 +158,7 @@ pub const REJECTED: u8 = 2;
 pub struct VisualOutput {
     /// fused ENU position per row (the navigation position where there is no VO)
     pub fused: Vec<f64>,
-    /// posterior state per row (NX entries: dr_vis, dv_vis, dr_nav, b_nav, dpsi_vis, ds_vis, dr_pin)
+    /// posterior state per row (NX entries: dr_vis, dv_vis, dr_nav, b_nav, dpsi_vis, ds_vis, dr_pin, dw_vis, c_head, dr_head, dpsi_nav)
     pub state: Vec<f64>,
     /// posterior std of the state per row
     pub std: Vec<f64>,
@@ -146,7 +186,7 @@ fn check(rows: &[f64]) -> CoreResult<()> {
     let t: Vec<f64> = rows.chunks_exact(IN_COLS).map(|r| r[0]).collect();
     ensure_increasing("visual fusion input", &t)?;
     for (i, r) in rows.chunks_exact(IN_COLS).enumerate() {
-        if r[12..22].iter().chain(&r[24..27]).any(|v| *v < 0.0) {
+        if r[12..22].iter().chain(&r[24..27]).chain(&r[28..29]).any(|v| *v < 0.0) {
             return data_err(format!("visual fusion input: negative variance in row {i}"));
         }
     }
@@ -155,20 +195,50 @@ fn check(rows: &[f64]) -> CoreResult<()> {
 
 /// `step`: the VO's own ENU displacement since the row before [m]; `heading`: dpsi_vis and
 /// ds_vis are modelled (otherwise they stay zero and apart, and the filter is the 12-state one).
+///
+/// Returns (F, Q, u): the state moves as x' = F x + u. A heading error turns each VO step and a
+/// scale error stretches it: the true step is R(-dpsi) v / (1 + ds) for the VO's step v, so the
+/// VO's error grows by v - R(-dpsi) v / (1 + ds). That is exact in the estimate `x` (u carries
+/// what F's linearisation about it leaves out): the aligned VO's heading error reaches tens of
+/// degrees on a long walk, where the small-angle increment dpsi z x v is off by 1 - cos(dpsi)
+/// of every step (17 % at 35 deg).
+#[allow(clippy::too_many_arguments)]
 fn transition(dt: f64, cfg: &VisualConfig, vo_inc: &Vector3<f64>, step: &Vector3<f64>, heading: bool,
-              to_pin: (&Vector3<f64>, &Vector3<f64>)) -> (MX, MX) {
+              to_pin: (&Vector3<f64>, &Vector3<f64>), x: &VX, head_var: f64) -> (MX, MX, Vector3<f64>) {
     let mut f = MX::identity();
     let mut q = MX::zeros();
+    let mut u = Vector3::zeros();
     if heading {
-        // a heading error turns each step, a scale error stretches it
-        f[(0, YAW)] = -step.y;
-        f[(1, YAW)] = step.x;
+        let (psi, ds) = (x[YAW], x[SCALE]);
+        let k = 1.0 / (1.0 + ds).max(0.1);
+        let (c, sn) = (psi.cos(), psi.sin());
+        // R(-psi) v and its derivative in psi
+        let back = Vector3::new(c * step.x + sn * step.y, -sn * step.x + c * step.y, step.z);
+        let d_psi = Vector3::new(sn * step.x - c * step.y, c * step.x + sn * step.y, 0.0) * k;
+        let d_ds = back * (k * k);
+        let inc = step - back * k;
         for i in 0..3 {
-            f[(i, SCALE)] = step[i];
+            for row in [i, HEAD + i] {
+                f[(row, YAW)] = d_psi[i];
+                f[(row, SCALE)] = d_ds[i];
+            }
         }
+        u = inc - d_psi * psi - d_ds * ds;
         q[(YAW, YAW)] = cfg.yaw_walk * cfg.yaw_walk * step.xy().norm();
+        // a heading-rate error turns the VO by dw dt; its random walk integrates into the heading
+        f[(YAW, RATE)] = dt;
+        let qw = cfg.heading_rate_rw * cfg.heading_rate_rw;
+        q[(RATE, RATE)] = qw * dt;
+        q[(YAW, RATE)] = qw * dt * dt / 2.0;
+        q[(RATE, YAW)] = qw * dt * dt / 2.0;
+        q[(YAW, YAW)] += qw * dt.powi(3) / 3.0;
     }
     let a = (-dt / cfg.nav_tau).exp();
+    if heading && head_var > 0.0 {
+        // the navigation's heading error lasts as long as its position error does
+        f[(NAVH, NAVH)] = a;
+        q[(NAVH, NAVH)] = head_var * (1.0 - a * a);
+    }
     let qv = cfg.q_vel_psd;
     let sig = [cfg.nav_sigma_h, cfg.nav_sigma_h, cfg.nav_sigma_v];
     for i in 0..3 {
@@ -177,11 +247,15 @@ fn transition(dt: f64, cfg: &VisualConfig, vo_inc: &Vector3<f64>, step: &Vector3
         // constant-velocity error driven by white acceleration, plus the VO's own random walk
         let (before, now) = (to_pin.0[i], to_pin.1[i]);
         let walk = if before > 0.0 {
-            // before the pinned epoch the walk runs backwards from the pin: dr_vis - dr_pin is a
-            // Brownian bridge in the walk's variance, shrinking by now/before towards the pin
+            // before the pinned epoch the walk runs backwards from the pin: the walk's part of
+            // dr_vis (dr_vis - dr_head) less dr_pin is a Brownian bridge in the walk's variance,
+            // shrinking by now/before towards the pin; the heading's part is not the walk's
             let rho = (now / before).clamp(0.0, 1.0);
             f[(i, i)] = rho;
             f[(i, PIN + i)] = 1.0 - rho;
+            if heading {
+                f[(i, HEAD + i)] = 1.0 - rho;
+            }
             cfg.vo_var_scale * now * (before - now).max(0.0) / before
         } else {
             cfg.vo_var_scale * vo_inc[i]
@@ -192,46 +266,91 @@ fn transition(dt: f64, cfg: &VisualConfig, vo_inc: &Vector3<f64>, step: &Vector3
         q[(i + 3, i + 3)] = qv * dt;
         q[(i + 6, i + 6)] = sig[i] * sig[i] * (1.0 - a * a);
     }
-    (f, q)
+    (f, q, u)
 }
 
 /// The state's covariance at a segment start: the alignment pins the VO at `offset` (E, N)
 /// from the start, so a heading or scale error of the alignment is an error of the start too
 /// (dr_vis = dt + J [dpsi, ds], J = [-off_n, off_e; off_e, off_n] with off = start - pin).
+/// `head_var`: the first heading measurement's variance, the offset c_head's prior (the
+/// measurement is taken relative to it, so c_head is minus the heading errors there).
+/// `rate_pin` (T [s], g (E, N) [m s/rad]): with a heading-rate error w the alignment's heading
+/// error a holds at the pinned epoch, T after the start, so the start's is a - w T and its
+/// position error carries w g on top of a's (dr_vis = ... + J [a, ds] + g w).
+#[allow(clippy::too_many_arguments)]
 fn start_cov(cfg: &VisualConfig, init_var: &Vector3<f64>, bias_var: &Vector3<f64>, yaw_var: f64, offset: (f64, f64),
-             to_pin: &Vector3<f64>) -> MX {
-    let mut p = MX::zeros();
+             to_pin: &Vector3<f64>, head_var: f64, rate_pin: (f64, f64, f64)) -> MX {
+    // the state as a linear map of independent sources (P = L D L^T): the alignment's error e
+    // at the pinned epoch, the VO walk back from it to the start, the navigation's errors, the
+    // alignment's heading a and scale s about its pin, the VO's heading rate w, the mounting's
+    // calibration error and the navigation's heading error at the first heading measurement
+    const NS: usize = 23;
+    let mut l = SMatrix::<f64, NX, NS>::zeros();
+    let mut d = SVector::<f64, NS>::zeros();
     let sig = [cfg.nav_sigma_h, cfg.nav_sigma_h, cfg.nav_sigma_v];
     for i in 0..3 {
-        p[(i, i)] = init_var[i].max(1e-8);
+        d[i] = init_var[i].max(1e-8);
+        l[(i, i)] = 1.0;
         if to_pin[i] > 0.0 {
             // the alignment's variance is the pinned epoch's; the start is the walk back from it
-            p[(PIN + i, PIN + i)] = init_var[i].max(1e-8);
-            p[(i, PIN + i)] = init_var[i].max(1e-8);
-            p[(PIN + i, i)] = init_var[i].max(1e-8);
-            p[(i, i)] += cfg.vo_var_scale * to_pin[i];
+            l[(PIN + i, i)] = 1.0;
+            d[3 + i] = cfg.vo_var_scale * to_pin[i];
+            l[(i, 3 + i)] = 1.0;
         } else {
-            p[(PIN + i, PIN + i)] = 1e-8;
+            d[6 + i] = 1e-8;
+            l[(PIN + i, 6 + i)] = 1.0;
         }
-        p[(i + 3, i + 3)] = cfg.init_vel_std.powi(2).max(1e-12);
-        p[(i + 6, i + 6)] = (sig[i] * sig[i]).max(1e-8);
-        p[(i + 9, i + 9)] = bias_var[i].max(1e-8);
+        d[9 + i] = cfg.init_vel_std.powi(2).max(1e-12);
+        l[(3 + i, 9 + i)] = 1.0;
+        d[12 + i] = (sig[i] * sig[i]).max(1e-8);
+        l[(6 + i, 12 + i)] = 1.0;
+        d[15 + i] = bias_var[i].max(1e-8);
+        l[(9 + i, 15 + i)] = 1.0;
     }
-    p[(YAW, YAW)] = yaw_var.max(1e-12);
-    p[(SCALE, SCALE)] = (cfg.scale_std * cfg.scale_std).max(1e-12);
+    let (sa, ss, sw, sn) = (18, 19, 20, 21);
+    d[sa] = yaw_var.max(1e-12);
+    d[ss] = (cfg.scale_std * cfg.scale_std).max(1e-12);
+    d[sw] = (cfg.heading_rate_std * cfg.heading_rate_std).max(1e-16);
+    l[(YAW, sa)] = 1.0;
+    l[(SCALE, ss)] = 1.0;
+    l[(RATE, sw)] = 1.0;
+    // the alignment pins the VO at `offset` (E, N) from the start, so its heading or scale
+    // error is an error of the start too (J = [-off_n, off_e; off_e, off_n], off = start - pin);
+    // with a rate w the heading held at the pinned epoch, T after the start: a - w T there, and
+    // the turned steps in between leave w g. Both are the heading's part dr_head of dr_vis
     let (oe, on) = offset;
     let j = [[-on, oe], [oe, on]];
+    let (tp, g) = (rate_pin.0, [rate_pin.1, rate_pin.2]);
+    l[(YAW, sw)] = -tp;
     for a in 0..2 {
-        for (k, idx) in [YAW, SCALE].into_iter().enumerate() {
-            let c = j[a][k] * p[(idx, idx)];
-            p[(a, idx)] = c;
-            p[(idx, a)] = c;
-        }
-        for b in 0..2 {
-            p[(a, b)] += j[a][0] * j[b][0] * p[(YAW, YAW)] + j[a][1] * j[b][1] * p[(SCALE, SCALE)];
+        for row in [a, HEAD + a] {
+            l[(row, sa)] = j[a][0];
+            l[(row, ss)] = j[a][1];
+            l[(row, sw)] = g[a];
         }
     }
-    p
+    // the navigation's heading error at the first measurement (source sh), and c_head: with
+    // the measurement relative to that epoch, c_head = -(dpsi_vis - dpsi_nav) there; with a
+    // known mounting, its calibration error alone (source sn)
+    let sh = 22;
+    if head_var <= 0.0 {
+        d[sn] = 1e-12; // no heading measurement: c_head is never observed and stays apart
+        l[(HOFF, sn)] = 1.0;
+    } else {
+        d[sh] = head_var;
+        l[(NAVH, sh)] = 1.0;
+        if cfg.heading_offset_std > 0.0 {
+            d[sn] = cfg.heading_offset_std * cfg.heading_offset_std;
+            l[(HOFF, sn)] = 1.0;
+        } else {
+            l[(HOFF, sh)] = 1.0;
+            l[(HOFF, sa)] = -1.0;
+            l[(HOFF, sw)] = tp;
+        }
+    }
+    let ld = l * SMatrix::<f64, NS, NS>::from_diagonal(&d);
+    let p = ld * l.transpose();
+    0.5 * (p + p.transpose())
 }
 
 pub fn run(cfg: &VisualConfig, rows: &[f64]) -> CoreResult<VisualOutput> {
@@ -268,7 +387,11 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
     let mut last_t = f64::NAN;
     let mut last_vis = Vector3::zeros();
     let mut last_pin = Vector3::zeros();
-    let heading = cfg.yaw_walk > 0.0 || cfg.scale_std > 0.0 || rows.chunks_exact(IN_COLS).any(|r| r[21] > 0.0);
+    let heading = cfg.yaw_walk > 0.0 || cfg.scale_std > 0.0 || rows.chunks_exact(IN_COLS).any(|r| r[21] > 0.0 || r[28] > 0.0);
+    let mut h_head = SMatrix::<f64, 1, NX>::zeros();
+    h_head[YAW] = 1.0;
+    h_head[HOFF] = 1.0;
+    h_head[NAVH] = -1.0;
     let mut segment = f64::NAN;
     let mut started = false;
     let mut hist: Vec<Hist> = if cfg.smooth { Vec::with_capacity(n) } else { Vec::new() };
@@ -288,6 +411,7 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
         let bias_var = Vector3::new(r[18], r[19], r[20]);
         let (yaw_var, offset) = (r[21], (r[22], r[23]));
         let to_pin = Vector3::new(r[24], r[25], r[26]);
+        let (z_head, head_var, rate_pin) = (r[27], r[28], (r[29], r[30], r[31]));
         let mut start = false;
         if has_vis && (!started || seg != segment) {
             // a new VO segment (first, or re-aligned after loss): its error starts afresh at the
@@ -299,7 +423,7 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
             let nav_err = x.fixed_rows::<3>(6).into_owned();
             let p_nav = p.fixed_view::<3, 3>(6, 6).into_owned();
             x = VX::zeros();
-            p = start_cov(cfg, &init_var, &bias_var, yaw_var, offset, &to_pin);
+            p = start_cov(cfg, &init_var, &bias_var, yaw_var, offset, &to_pin, head_var, rate_pin);
             if started {
                 x.fixed_rows_mut::<3>(6).copy_from(&nav_err);
                 p.fixed_view_mut::<3, 3>(6, 6).copy_from(&p_nav);
@@ -319,9 +443,13 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
             }
             // rows without VO do not move along the walk towards the pin
             let pin_now = if has_vis { to_pin } else { last_pin };
-            let (f, q) = transition(dt, cfg, &vo_inc, &step, heading, (&last_pin, &pin_now));
+            let (f, q, u) = transition(dt, cfg, &vo_inc, &step, heading, (&last_pin, &pin_now), &x, head_var);
             last_pin = pin_now;
             x = f * x;
+            for i in 0..3 {
+                x[i] += u[i];
+                x[HEAD + i] += u[i];
+            }
             p = f * p * f.transpose() + q;
             last_t = ti;
             if cfg.smooth {
@@ -366,6 +494,24 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
         let ikh = MX::identity() - k * h;
         p = ikh * p * ikh.transpose() + k * r_use * k.transpose();
         p = 0.5 * (p + p.transpose());
+        if heading && head_var > 0.0 && (!start || cfg.heading_offset_std > 0.0) {
+            // the VO's heading against the navigation's: z = dpsi_vis + c_head - dpsi_nav, the
+            // navigation's heading error white with its own variance
+            let r_h = cfg.heading_white * cfg.heading_white;
+            let nu = z_head - (x[YAW] + x[HOFF] - x[NAVH]);
+            let pht = p * h_head.transpose();
+            let s_h = (h_head * pht)[0] + r_h;
+            if s_h > 0.0 {
+                // the heading innovations score the model too: a navigation model that bends
+                // the VO's heading away from the measured one is less likely
+                out.neg2_log_likelihood += nu * nu / s_h + s_h.ln();
+                let k = pht / s_h;
+                x += k * nu;
+                let ikh = MX::identity() - k * h_head;
+                p = ikh * p * ikh.transpose() + k * k.transpose() * r_h;
+                p = 0.5 * (p + p.transpose());
+            }
+        }
         if cfg.smooth {
             if let Some(last) = hist.last_mut() {
                 last.x = x;
@@ -567,6 +713,10 @@ mod tests {
             vo_var_scale: 1.0,
             yaw_walk: 0.0,
             scale_std: 0.0,
+            heading_rate_std: 0.0,
+            heading_rate_rw: 0.0,
+            heading_white: 0.0,
+            heading_offset_std: 0.0,
         }
     }
 
@@ -596,7 +746,7 @@ mod tests {
             let vis = tr + rw;
             let nav = tr + gm + Vector3::new(gauss(&mut s), gauss(&mut s), gauss(&mut s)) * 0.3;
             let inc = if i == 0 { 0.0 } else { 1e-4 };
-            rows.extend_from_slice(&[t, 0.0, 1.0, vis.x, vis.y, vis.z, nav.x, nav.y, nav.z, 3.0, 3.0, 3.0, inc, inc, inc, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+            rows.extend_from_slice(&[t, 0.0, 1.0, vis.x, vis.y, vis.z, nav.x, nav.y, nav.z, 3.0, 3.0, 3.0, inc, inc, inc, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
             truth.push(tr);
         }
         (rows, truth)
@@ -797,7 +947,7 @@ mod tests {
                 let nav = tr + gm;
                 let inc = if i == 0 { 0.0 } else { 1e-4 };
                 rows.extend_from_slice(&[i as f64, 0.0, 1.0, vis.x, vis.y, vis.z, nav.x, nav.y, nav.z, 1.5, 1.5, 1.5, inc, inc, inc,
-                                         1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.035f64.powi(2), -20.0, -20.0, 0.0, 0.0, 0.0]);
+                                         1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.035f64.powi(2), -20.0, -20.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
                 truth.push(tr);
             }
             let mut c = cfg();
@@ -817,12 +967,92 @@ mod tests {
     }
 
     #[test]
+    fn a_heading_measurement_finds_the_rate_of_a_vos_heading_drift() {
+        // the square walk again; the VO's heading drifts at a constant rate (2 mrad/s, ~7 deg/min)
+        // from a 2 deg alignment error to 35-39 deg after 320 s, its covariance saying nothing of
+        // it; the navigation has a 1.5 m, 60 s correlated position error and a 2 deg heading
+        // error correlated as long (the filter's dpsi_nav). The heading measurement (camera
+        // against body, relative to the first epoch: the camera's mounting unknown) narrows the
+        // rate and the heading down. Measured, worst of the six seeds: rate within 7.4 %
+        // (without the measurement 11.3 %), end heading within 0.032 rad (without 0.055). With
+        // the navigation's heading error taken as white instead, the measurement makes it worse
+        // than none (15.2 %, 0.055 rad; fused 5.79 m summed)
+        let (mut rate_err, mut psi_err) = ([0.0f64; 2], [0.0f64; 2]);
+        let (mut fused_sum, mut nav_sum) = ([0.0f64; 2], 0.0);
+        for seed in 1..=6u64 {
+            let mut s = seed + 40;
+            let a = (-1.0f64 / 60.0).exp();
+            let mut gm = Vector3::zeros();
+            let (psi0, rate) = (0.035, 0.002 * if seed % 2 == 0 { 1.0 } else { -1.0 });
+            let mut err = Vector3::zeros();
+            let mut nav_head = 0.035 * gauss(&mut s);
+            let mut prev = Vector3::zeros();
+            let (mut rows, mut truth) = (Vec::new(), Vec::new());
+            let mut z0 = 0.0;
+            for i in 0..320 {
+                let d = (i as f64 * 1.0) % 160.0;
+                let (e, n) = match (d / 40.0) as i32 {
+                    0 => (d, 0.0),
+                    1 => (40.0, d - 40.0),
+                    2 => (120.0 - d, 40.0),
+                    _ => (0.0, 160.0 - d),
+                };
+                let tr = Vector3::new(e - 20.0, n - 20.0, 0.0);
+                let step = if i == 0 { Vector3::zeros() } else { tr - prev };
+                prev = tr;
+                let psi = psi0 + rate * i as f64;
+                // the VO's step is the true one turned by its heading error
+                err += Vector3::new(psi.cos() * step.x - psi.sin() * step.y - step.x,
+                                    psi.sin() * step.x + psi.cos() * step.y - step.y, 0.0);
+                gm = gm * a + Vector3::new(gauss(&mut s), gauss(&mut s), gauss(&mut s)) * 1.5 * (1.0 - a * a).sqrt();
+                let (vis, nav) = (tr + err, tr + gm);
+                // the navigation's heading error: 2 deg, correlated over 60 s as its position's
+                nav_head = nav_head * a + 0.035 * (1.0 - a * a).sqrt() * gauss(&mut s);
+                let meas = psi - nav_head;
+                if i == 0 {
+                    z0 = meas;
+                }
+                let inc = if i == 0 { 0.0 } else { 1e-4 };
+                rows.extend_from_slice(&[i as f64, 0.0, 1.0, vis.x, vis.y, vis.z, nav.x, nav.y, nav.z, 1.5, 1.5, 1.5, inc, inc, inc,
+                                         1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.035f64.powi(2), 0.0, 0.0, 0.0, 0.0, 0.0,
+                                         meas - z0, 0.035f64.powi(2), 0.0, 0.0, 0.0]);
+                truth.push(tr);
+            }
+            let mut c = cfg();
+            c.nav_sigma_h = 1.5;
+            c.nav_tau = 60.0;
+            c.heading_rate_std = 0.01;
+            let mut off = rows.clone();
+            for r in off.chunks_exact_mut(IN_COLS) {
+                r[27] = 0.0;
+                r[28] = 0.0;
+            }
+            for (k, r) in [&rows, &off].into_iter().enumerate() {
+                let o = run(&c, r).unwrap();
+                rate_err[k] = rate_err[k].max((o.state[NX * 319 + RATE] / rate - 1.0).abs());
+                psi_err[k] = psi_err[k].max((o.state[NX * 319 + YAW] - (psi0 + rate * 319.0)).abs());
+                fused_sum[k] += rms(&o, r, &truth, false);
+                if k == 0 {
+                    nav_sum += rms(&o, r, &truth, true);
+                }
+            }
+        }
+        assert!(rate_err[0] < 0.085 && psi_err[0] < 0.037, "with the heading measurement: rate off by {:.3}, heading by {:.4} rad",
+                rate_err[0], psi_err[0]);
+        assert!(rate_err[1] > 0.1 && psi_err[1] > 0.045, "without: rate off by {:.3}, heading by {:.4} rad", rate_err[1], psi_err[1]);
+        // summed over the seeds: fused 4.69 m with the measurement, 5.42 m without, the
+        // navigation 9.66 m. The steps turned by the small-angle form instead (dpsi z x v) give
+        // 12.42 and 12.64 m: the VO's heading error reaches 35-39 deg here
+        assert!(fused_sum[0] < 0.92 * fused_sum[1] && fused_sum[1] < 0.65 * nav_sum, "fused {fused_sum:?}, navigation {nav_sum}");
+    }
+
+    #[test]
     fn rows_without_vo_keep_navigation_and_segments_reset() {
         let mut rows = Vec::new();
         for i in 0..20 {
             let has = if (8..12).contains(&i) { 0.0 } else { 1.0 };
             let seg = if i < 12 { 0.0 } else { 1.0 };
-            rows.extend_from_slice(&[i as f64, seg, has, 5.0, 5.0, 0.0, 1.0, 1.0, 0.0, 2.0, 2.0, 2.0, 1e-4, 1e-4, 1e-4, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+            rows.extend_from_slice(&[i as f64, seg, has, 5.0, 5.0, 0.0, 1.0, 1.0, 0.0, 2.0, 2.0, 2.0, 1e-4, 1e-4, 1e-4, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
         }
         let out = run(&cfg(), &rows).unwrap();
         assert_eq!(out.flag[9], NO_VIS);

@@ -23,8 +23,8 @@ def configure(p):
     p.add_argument("--gins", action="append", default=[], metavar="KEY=VALUE",
                    help="with --accuracy: a GinsConfig key set on every case (to try a change across the matrix)")
     p.add_argument("--fusion", action="append", default=[], metavar="KEY=VALUE",
-                   help="with --accuracy: a visual-AKF key (VisualFusionConfig, e.g. align_heading=true) set on every "
-                        "fusion row")
+                   help="with --accuracy: a visual-AKF key (VisualFusionConfig, e.g. align_heading=true) or a [fusion] "
+                        "alignment key (e.g. align_level=true) set on every fusion row")
     p.add_argument("--spp", action="append", default=[], metavar="KEY=VALUE",
                    help="with --accuracy: an SppConfig key (e.g. doppler_sigma_from_data=true) set on the simulated "
                         "walks' SPP (walk and fusion rows)")
@@ -88,10 +88,8 @@ def _accuracy(args, root) -> int:
     from givnav.batch import parse_value
     from givnav.gins import GinsConfig
 
-    from givnav.fusion import VisualFusionConfig
-
     for flag, target, check in (("gins", acc.OVERRIDES, GinsConfig.from_dict),
-                                ("fusion", acc.FUSION_OVERRIDES, VisualFusionConfig.from_dict),
+                                ("fusion", acc.FUSION_OVERRIDES, _check_fusion),
                                 ("spp", acc.SPP_OVERRIDES, _check_spp)):
         target.clear()
         for kv in getattr(args, flag):
@@ -139,6 +137,14 @@ def _accuracy(args, root) -> int:
 
         Path(args.write_baseline).write_text(json.dumps({"version": __version__, "rows": [r.as_dict() for r in rows]}, indent=1) + "\n")
     return 0
+
+
+def _check_fusion(kw: dict) -> None:
+    """Refuses an unknown [fusion] key or a bad value (ConfigError) before any work: the
+    pipeline's own parse of a [fusion] section with these keys."""
+    from givnav.pipeline.config import parse_fusion_section
+
+    parse_fusion_section({"mode": "akf", **kw})
 
 
 def _check_spp(kw: dict) -> None:

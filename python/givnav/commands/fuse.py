@@ -24,6 +24,12 @@ def configure(p):
     p.add_argument("--vo-clock", choices=("auto", "gps", "unix"), default="auto",
                    help="clock of the VO file's times: GPS seconds, or Unix seconds (a TUM sequence's, as `givnav vo` and "
                         "ORB-SLAM2 write them); auto: Unix where only that overlaps NAV (default)")
+    p.add_argument("--align-level", action="store_true",
+                   help="level the se3/sim3 alignment on the VO path's own plane (not on the reference's heights)")
+    p.add_argument("--heading", action="store_true",
+                   help="the VO's heading and scale errors as filter states, measured by the VO camera's heading "
+                        "against the navigation's (its heading std: a givnav gnss_imu.csv's yaw_std_rad); "
+                        "implies --align-level")
     p.add_argument("--fading-b", type=float, default=0.97, help="fading factor b of eq. (11)")
     p.add_argument("--smooth", action="store_true", help="RTS backward pass after the filter (batch reprocessing)")
     p.add_argument("--nav-smoothed", default=None, metavar="FILE",
@@ -35,20 +41,27 @@ def configure(p):
 def run(args) -> int:
     if args.nav_smoothed and not args.smooth:
         raise ConfigError("fuse: --nav-smoothed is the smoothed pass's navigation and goes with --smooth")
+    if args.align == "yaw" and (args.align_level or args.heading):
+        raise ConfigError("fuse: --align-level/--heading level an se3/sim3 alignment; --align yaw takes the VO frame as level")
+    level = args.align_level or args.heading
     nav = load(args.nav)
+    if args.heading and "yaw_std_rad" not in nav.extra:
+        raise ConfigError(f"fuse: --heading needs the navigation's heading std: {args.nav} has no yaw_std_rad column "
+                          "(a givnav gnss_imu.csv has it)")
     vo = read_orbslam(args.vo)
     vo = _on_gps_clock(vo, nav, args.vo_clock)
     if args.fixes:
         fixes = load(args.fixes)
         vo_enu, fits, skipped = align_segments(vo, fixes, mode=args.align, window_s=args.align_window, realign_ref=nav,
-                                               rotation_from=nav, ref_llh=tuple(nav.to_llh().pos[0]))
+                                               rotation_from=nav, ref_llh=tuple(nav.to_llh().pos[0]), level=level)
     else:
-        vo_enu, fits, skipped = align_segments(vo, nav, mode=args.align, window_s=args.align_window)
+        vo_enu, fits, skipped = align_segments(vo, nav, mode=args.align, window_s=args.align_window, level=level)
     for al in fits.values():
         print(f"fuse: {al.summary()}", file=sys.stderr)
     for s, why in skipped.items():
         print(f"fuse: VO segment {s} skipped: {why}", file=sys.stderr)
-    cfg = VisualFusionConfig(fading_b=args.fading_b, smooth=args.smooth and not args.nav_smoothed)
+    cfg = VisualFusionConfig(fading_b=args.fading_b, smooth=args.smooth and not args.nav_smoothed,
+                             align_heading=args.heading, heading_measurement=args.heading)
     res = fuse(nav, vo_enu, cfg)
     if args.nav_smoothed:
         print(f"fuse: causal pass against {args.nav}: {res.summary()}", file=sys.stderr)

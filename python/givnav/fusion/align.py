@@ -54,6 +54,8 @@ class VoAlignment:
     pin_enu: np.ndarray | None = None
     #: std of the fitted yaw [rad] (`yaw_std_rad`)
     yaw_std: float | None = None
+    #: with ``level``: how the rotation was levelled (the tilt removed), or why it was not
+    level: str = ""
 
     @property
     def rms_m(self) -> dict:
@@ -87,6 +89,8 @@ class VoAlignment:
              f"yaw {np.degrees(self.transform.yaw_rad):.1f} deg; deviation RMS E {r['e']:.2f} N {r['n']:.2f} U {r['u']:.2f} m")
         if self.rotation_from:
             s += f"; rotation from the {self.rotation_from}"
+        if self.level:
+            s += f"; {self.level}"
         if self.rotation_refused:
             s += (f"; WARNING: rotation fitted to the reference, the second trajectory's yaw was "
                   f"{self.rotation_refused:.1f} sigma off")
@@ -149,20 +153,64 @@ def _translation(src: np.ndarray, dst: np.ndarray, fixed: Similarity, w: np.ndar
     return Similarity(fixed.r, np.average(d, axis=0, weights=w), fixed.s)
 
 
+#: a VO path is taken as level (its plane's normal the vertical) where its positions spread
+#: over at least this much in their second direction [m, std] and at most PLANAR_RATIO of that
+#: across their plane: a walk or a drive on the ground
+PLANAR_MIN_STD_M = 2.0
+PLANAR_RATIO = 0.05
+
+
+def _path_normal(src: np.ndarray) -> np.ndarray | None:
+    """The unit normal of the plane the VO positions ``src`` (N,3, its own frame) lie in, or None
+    where they do not span one (a line, a point, or a 3-D cloud)."""
+    x = src - src.mean(axis=0)
+    lam, vec = np.linalg.eigh(x.T @ x / max(len(x), 1))
+    lam = np.clip(lam, 0.0, None)
+    if not (np.sqrt(lam[1]) >= PLANAR_MIN_STD_M and np.sqrt(lam[0]) <= PLANAR_RATIO * np.sqrt(lam[1])):
+        return None
+    return vec[:, 0]
+
+
+def _levelled(sim: Similarity, src: np.ndarray, dst: np.ndarray, w: np.ndarray, with_scale: bool) -> tuple:
+    """``sim`` turned so that the VO path's plane is horizontal, then its heading, translation
+    (and scale) refitted about the vertical. A 3-D fit takes its tilt from the reference's
+    heights, which for SPP fixes scatter by metres to tens of metres against a path a few tens
+    of metres wide: measured on the simulated court walks, 2-9 deg and once 74 deg of tilt, where
+    the VO's own path is level to centimetres. Unchanged where the path spans no plane.
+    Returns (the similarity, the tilt removed [deg] or None where there was no plane)."""
+    n = _path_normal(src)
+    if n is None:
+        return sim, None
+    up = sim.r @ n
+    up = up if up[2] >= 0 else -up
+    axis = np.cross(up, [0.0, 0.0, 1.0])
+    sin_a, cos_a = np.linalg.norm(axis), float(up[2])
+    if sin_a < 1e-12:
+        return sim, 0.0
+    k = axis / sin_a
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    tilt = np.eye(3) + sin_a * kx + (1 - cos_a) * (kx @ kx)
+    r1 = tilt @ sim.r
+    yaw = umeyama(src @ r1.T, dst, with_scale=with_scale, yaw_only=True, weights=w)
+    return Similarity(yaw.r @ r1, yaw.t, yaw.s), float(np.degrees(np.arctan2(sin_a, cos_a)))
+
+
 def align_vo(vo: Trajectory, ref: Trajectory, mode: str = "se3", window_s: float | None = None,
              max_gap_s: float = 3.0, trim_sigma: float = 3.0, iterations: int = 5, ref_llh=None,
-             weighted: bool = True, rotation_from: Trajectory | None = None) -> VoAlignment:
+             weighted: bool = True, rotation_from: Trajectory | None = None, level: bool = False) -> VoAlignment:
     """Fits ENU = s R vo + t against ``ref`` (a global trajectory: SPP or integrated navigation),
     using ``ref``'s epochs within the first ``window_s`` seconds of overlap (None: all), at which
     VO is interpolated (no gap longer than ``max_gap_s``). Fixes are weighted by their inverse
     horizontal variance (``weighted``); SPP fixes whose chi-square test failed after RAIM are
     left out; residuals beyond ``trim_sigma`` robust sigmas are dropped and the fit repeated.
     With ``rotation_from`` (the integrated navigation), s R are fitted to that trajectory and
-    only t to ``ref``."""
-    fixed = None
+    only t to ``ref``. ``level``: an se3/sim3 rotation is levelled on the VO path's own plane
+    where it spans one (`_levelled`; off by default, `[fusion] align_level`)."""
+    fixed, level_note = None, ""
     if rotation_from is not None:
-        fixed = align_vo(vo, rotation_from, mode=mode, window_s=window_s, max_gap_s=max_gap_s, trim_sigma=trim_sigma,
-                         iterations=iterations, ref_llh=ref_llh, weighted=weighted).transform
+        inner = align_vo(vo, rotation_from, mode=mode, window_s=window_s, max_gap_s=max_gap_s, trim_sigma=trim_sigma,
+                         iterations=iterations, ref_llh=ref_llh, weighted=weighted, level=level)
+        fixed, level_note = inner.transform, inner.level
     if mode not in ("se3", "sim3", "yaw"):
         raise DataError(f"align: mode must be se3, sim3 or yaw, not {mode!r}")
     if vo.frame.kind != "local":
@@ -185,10 +233,17 @@ def align_vo(vo: Trajectory, ref: Trajectory, mode: str = "se3", window_s: float
         raise DataError(f"align: only {len(t)} reference epochs overlap VO without gaps (need {need + 2})")
     used = np.ones(len(t), bool)
 
+    tilt: list = []
+
     def fit(m):
         if fixed is not None:
             return _translation(src[m], dst[m], fixed, w_all[m])
-        return umeyama(src[m], dst[m], with_scale=mode == "sim3", yaw_only=mode == "yaw", weights=w_all[m])
+        sim = umeyama(src[m], dst[m], with_scale=mode == "sim3", yaw_only=mode == "yaw", weights=w_all[m])
+        if mode == "yaw" or not level:
+            return sim
+        sim, removed = _levelled(sim, src[m], dst[m], w_all[m], mode == "sim3")
+        tilt[:] = [removed]
+        return sim
 
     for _ in range(max(1, iterations)):
         sim = fit(used)
@@ -210,6 +265,11 @@ def align_vo(vo: Trajectory, ref: Trajectory, mode: str = "se3", window_s: float
     at_fixes = sim.apply(src[used])
     al.pin_enu = np.average(at_fixes, axis=0, weights=w_all[used])
     al.yaw_std = yaw_std_rad(al, at_fixes)
+    if tilt:
+        al.level = ("not levelled: the VO path spans no plane" if tilt[0] is None
+                    else f"levelled on the VO path's plane ({tilt[0]:.1f} deg of tilt removed)")
+    else:
+        al.level = level_note
     return al
 
 

@@ -54,6 +54,24 @@ class VisualFusionConfig:
     #: depth-scale calibration error of structured-light RGB-D sensors (Khoshelham & Elberink
     #: 2012, Kinect: ~1 % of range)
     scale_std: float = 0.01
+    #: the VO camera's heading against the navigation body's as a measurement of the VO's
+    #: heading error (with `align_heading`; issue #26 item 2): z = dpsi_vis + c_head - dpsi_nav
+    #: per epoch, taken relative to the segment's first epoch (so the camera's mounting need not
+    #: be known: c_head is a state), its variance the navigation's own heading variance. The
+    #: VO's heading drift is then a rate state dw_vis, a constant per segment (prior
+    #: `heading_rate_std_rad_s`: 0.01 rad/s = 0.57 deg/s, wider than any VO worth fusing) with
+    #: an optional random walk `heading_rate_rw_rad_s_sqrt_s`. Off by default: on the accuracy
+    #: matrix's fusion rows it is a trade (see README)
+    heading_measurement: bool = False
+    heading_rate_std_rad_s: float = 0.01
+    heading_rate_rw_rad_s_sqrt_s: float = 0.0
+    #: a heading measurement's white noise beyond the navigation's heading std [deg]
+    heading_white_deg: float = 0.5
+    #: the camera's axes in the body frame (3x3, camera-to-body), where the rig's mounting is
+    #: calibrated: the heading measurement is then taken against it and its offset c_head's
+    #: prior is `camera_to_body_std_deg`; None: unknown, relative to each segment's first epoch
+    camera_to_body: tuple | None = None
+    camera_to_body_std_deg: float = 1.0
     #: the alignment fits the whole segment, so it pins the VO error's mean over it, not its
     #: value at the start. True (default): the filter pins the VO's error (state dr_pin, prior
     #: the alignment's std) where the VO walk has run half its variance over the segment, and
@@ -101,6 +119,21 @@ class VisualFusionConfig:
         if not self.align_heading and (self.yaw_walk_rad_per_sqrt_m != 0.0 or self.scale_std != 0.01):
             raise ConfigError("fusion: yaw_walk_rad_per_sqrt_m and scale_std model the VO's heading and scale errors, "
                               "which are states only with align_heading = true")
+        if self.heading_measurement and not self.align_heading:
+            raise ConfigError("fusion: heading_measurement measures the VO's heading error, a state only with align_heading = true")
+        if self.camera_to_body is not None:
+            if not self.heading_measurement:
+                raise ConfigError("fusion: camera_to_body is the mounting the heading measurement is taken against; "
+                                  "set heading_measurement = true")
+            m = np.asarray(self.camera_to_body, float)
+            if m.shape != (3, 3) or not np.allclose(m @ m.T, np.eye(3), atol=1e-6) or not np.linalg.det(m) > 0:
+                raise ConfigError(f"fusion: camera_to_body must be a 3x3 rotation (camera axes in the body frame), "
+                                  f"got {self.camera_to_body!r}")
+            self.camera_to_body = tuple(tuple(float(v) for v in row) for row in m)
+        for name in ("heading_rate_std_rad_s", "heading_rate_rw_rad_s_sqrt_s", "heading_white_deg", "camera_to_body_std_deg"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ConfigError(f"fusion: {name} must be finite and >= 0, got {v!r}")
 
     def to_core(self, nav_sigma_h_m: float | None = None, nav_tau_s: float | None = None,
                 white_std_m: float | None = None, vo_cov_scale: float | None = None,
@@ -119,6 +152,10 @@ class VisualFusionConfig:
             yaw_walk_rad_per_sqrt_m=float(yaw_walk if yaw_walk is not None else (self.yaw_walk_rad_per_sqrt_m or 0.0))
             if self.align_heading else 0.0,
             scale_std=float(self.scale_std) if self.align_heading else 0.0,
+            heading_rate_std_rad_s=float(self.heading_rate_std_rad_s) if self.heading_measurement else 0.0,
+            heading_rate_rw_rad_s_sqrt_s=float(self.heading_rate_rw_rad_s_sqrt_s) if self.heading_measurement else 0.0,
+            heading_white_rad=float(np.radians(self.heading_white_deg)),
+            heading_offset_std_rad=float(np.radians(self.camera_to_body_std_deg)) if self.camera_to_body is not None else 0.0,
         )
 
     @classmethod
@@ -156,6 +193,9 @@ class FusionResult:
     #: "not_identifiable": updates where the prediction's variance H P H^T exceeded the nominal
     #: R, so that the innovations could not measure R and the nominal one stood}
     adaptive: dict = field(default_factory=dict)
+    #: with `heading_measurement`: per VO segment, the VO's heading rate the filter estimated
+    #: at its last epoch, with its std: {segment: (rate [deg/min], std [deg/min])}
+    heading_rate: dict = field(default_factory=dict)
 
     def summary(self) -> str:
         n = len(self.flag)
@@ -168,7 +208,9 @@ class FusionResult:
                 f", VO variance x{m.get('vo_cov_scale', float('nan')):g}"
                 f", VO heading walk {1e3 * m.get('yaw_walk_rad_per_sqrt_m', float('nan')):g} mrad/sqrt(m)"
                 + "".join(f"; segment {k}: heading {a:+.2f} +- {sa:.2f} deg, scale {100 * b:+.2f} +- {100 * sb:.2f} %"
-                          for k, (a, sa, b, sb) in self.heading.items()))
+                          for k, (a, sa, b, sb) in self.heading.items())
+                + "".join(f"; segment {k}: VO heading rate {r:+.2f} +- {sr:.2f} deg/min (against the navigation's heading)"
+                          for k, (r, sr) in self.heading_rate.items()))
 
     def _adaptive_note(self) -> str:
         a = self.adaptive
@@ -201,7 +243,7 @@ def fusion_rows(nav: Trajectory, vo_enu: Trajectory, cfg: VisualFusionConfig, re
     the VO walk's variance still to come before the epoch the alignment pins
     (`VisualFusionConfig.align_pins_mean`)."""
     n_enu = nav.to_enu(ref)
-    vis, _, ok = interpolate(vo_enu, n_enu.t, cfg.max_gap_s)
+    vis, q_vis, ok = interpolate(vo_enu, n_enu.t, cfg.max_gap_s)
     seg = np.zeros(len(n_enu))
     i = np.clip(np.searchsorted(vo_enu.t, n_enu.t, side="right") - 1, 0, len(vo_enu) - 1)
     if "segment" in vo_enu.extra:
@@ -243,9 +285,61 @@ def fusion_rows(nav: Trajectory, vo_enu: Trajectory, cfg: VisualFusionConfig, re
             first = np.flatnonzero(m)[0]
             offset[seg == s] = vis[first, :2] - pin[first]
     yaw_var = np.where(np.isfinite(yaw_var), yaw_var, 0.0)
+    z_head, head_var = _heading_rows(n_enu, q_vis, ok, seg, cfg)
+    rate_pin = _rate_pin(n_enu.t, vis, ok, seg) if cfg.heading_measurement else np.zeros((len(n_enu), 3))
     rows = np.column_stack([n_enu.t, seg, ok.astype(float), np.where(ok[:, None], vis, 0.0), n_enu.pos, std, inc, init_var,
-                            bias, yaw_var, offset, to_pin])
+                            bias, yaw_var, offset, to_pin, z_head, head_var, rate_pin])
     return np.ascontiguousarray(rows), n_enu
+
+
+def _rate_pin(t: np.ndarray, vis: np.ndarray, ok: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    """(K,3) per segment: T [s], minus the start's heading error per unit heading-rate error of
+    the VO, and g (E, N) [m s/rad], the start's position error per unit rate, as the alignment
+    leaves them: the segment's steps turned by a small rate (w0 (t - t_start)) and fitted back
+    onto the unturned ones by a horizontal rotation and translation about their centroid (the
+    alignment's own fit), the turn and offset it leaves at the start divided by w0. T is the
+    time from the start to the epoch whose heading the fit pins."""
+    out = np.zeros((len(t), 3))
+    w0 = 1e-4
+    for s in np.unique(seg[ok]):
+        m = np.flatnonzero(ok & (seg == s))
+        if m.size < 3:
+            continue
+        p = vis[m, :2]
+        turn = w0 * (t[m] - t[m[0]])
+        step = np.diff(p, axis=0)
+        c, sn = np.cos(turn[:-1]), np.sin(turn[:-1])
+        turned = np.vstack([p[:1], p[0] + np.cumsum(np.column_stack([c * step[:, 0] - sn * step[:, 1],
+                                                                      sn * step[:, 0] + c * step[:, 1]]), axis=0)])
+        a, b = turned - turned.mean(axis=0), p - p.mean(axis=0)
+        th = np.arctan2(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), np.sum(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]))
+        r = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+        start = r @ a[0] + p.mean(axis=0)
+        out[seg == s] = [-th / w0, (start[0] - p[0, 0]) / w0, (start[1] - p[0, 1]) / w0]
+    return out
+
+
+def _heading_rows(n_enu: Trajectory, q_vis, ok: np.ndarray, seg: np.ndarray, cfg: VisualFusionConfig) -> tuple:
+    """(z [rad], variance [rad^2]) per row: the aligned VO camera's heading minus the navigation
+    body's (the up component of the rotation C_vis M0^T C_nav^T, M0 the camera-to-body rotation
+    at the segment's first epoch), unwrapped along the segment, and the navigation's heading
+    variance; zeros where there is no heading measurement (`heading_measurement` off, no
+    attitude on either side, no heading std from the navigation)."""
+    n = len(n_enu)
+    z, var = np.zeros(n), np.zeros(n)
+    ys = n_enu.extra.get("yaw_std_rad")
+    if not cfg.heading_measurement or q_vis is None or n_enu.quat is None or ys is None:
+        return z, var
+    c_nav = rotations.quat_to_dcm(np.where(ok[:, None], n_enu.quat, [1.0, 0, 0, 0]))
+    c_vis = rotations.quat_to_dcm(np.where(ok[:, None], q_vis, [1.0, 0, 0, 0]))
+    good = ok & np.isfinite(ys) & (ys > 0)
+    for s in np.unique(seg[good]):
+        m = np.flatnonzero(good & (seg == s))
+        m0 = np.asarray(cfg.camera_to_body, float) if cfg.camera_to_body is not None else c_nav[m[0]].T @ c_vis[m[0]]
+        d = rotations.so3_log(np.einsum("nij,kj,nlk->nil", c_vis[m], m0, c_nav[m]))[:, 2]
+        z[m] = np.unwrap(d)
+        var[m] = ys[m] ** 2
+    return z, var
 
 
 def fuse(nav: Trajectory, vo_enu: Trajectory, config: VisualFusionConfig | None = None, ref_llh=None) -> FusionResult:
@@ -278,7 +372,7 @@ def fuse(nav: Trajectory, vo_enu: Trajectory, config: VisualFusionConfig | None 
     fused = Trajectory(n_enu.t, out.fused, Frame.enu(ref), cov=cov, extra={"flag": out.flag.astype(float)}, name="fused")
     model = {"sigma_h_m": float(sig), "tau_s": float(tau), "white_m": float(white), "vo_cov_scale": float(k),
              "yaw_walk_rad_per_sqrt_m": float(yw), "fitted": bool(fitted)}
-    heading = {}
+    heading, heading_rate = {}, {}
     if cfg.align_heading:
         yaw, scale = _core.VISUAL_STATE.index("dpsi_vis"), _core.VISUAL_STATE.index("ds_vis")
         seg, has = rows[:, 1], rows[:, 2] > 0
@@ -286,9 +380,13 @@ def fuse(nav: Trajectory, vo_enu: Trajectory, config: VisualFusionConfig | None 
             last = np.flatnonzero(has & (seg == sg))[-1]
             heading[int(sg)] = (float(np.degrees(out.state[last, yaw])), float(np.degrees(out.std[last, yaw])),
                                 float(out.state[last, scale]), float(out.std[last, scale]))
+            if cfg.heading_measurement:
+                rate = _core.VISUAL_STATE.index("dw_vis")
+                heading_rate[int(sg)] = (float(np.degrees(out.state[last, rate]) * 60.0),
+                                         float(np.degrees(out.std[last, rate]) * 60.0))
     adaptive = {"on": bool(cfg.adaptive), "adapted": int(out.adapted), "not_identifiable": int(out.not_identifiable)}
     return FusionResult(fused, out.flag, out.state[:, :3], out.nis, out.r_diag, out.fallbacks, out.resets, model, std,
-                        heading, adaptive)
+                        heading, adaptive, heading_rate)
 
 
 def fuse_smoothed(nav_smoothed: Trajectory, vo_enu: Trajectory, config: VisualFusionConfig, causal: FusionResult,

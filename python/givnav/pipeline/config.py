@@ -110,6 +110,12 @@ class FusionSection:
     #: GNSS/IMU trajectory keeps its shape where metres of white SPP noise tilt a fitted yaw by
     #: degrees; the translation stays the reference's) or "reference" (all from the reference)
     align_rotation: str = "integrated"
+    #: level an se3/sim3 alignment on the VO path's own plane (a walk or drive on the ground)
+    #: instead of taking its tilt from the reference's heights, which for SPP fixes scatter by
+    #: tens of metres (`fusion.align._levelled`); the VO's attitude is then level too, which the
+    #: heading measurement (`heading_measurement`) needs. Off by default: a trade on the
+    #: accuracy matrix's fusion rows (see README)
+    align_level: bool = False
     #: also write the RTS-smoothed fusion (post-processing) beside the causal one
     smoothed: bool = False
     filter: object = None  # VisualFusionConfig
@@ -191,9 +197,36 @@ def _phone_log(table: dict) -> dict:
     return out
 
 
+def parse_fusion_section(table: dict) -> FusionSection:
+    """The [fusion] section (its own alignment keys and VisualFusionConfig's), checked."""
+    from givnav.fusion import VisualFusionConfig
+
+    f = dict(table)
+    vf_keys = {x.name for x in fields(VisualFusionConfig)}
+    own = {x.name for x in fields(FusionSection)} - {"filter"}
+    _check_keys("fusion", f, own | vf_keys)
+    filt = VisualFusionConfig.from_dict({k: f.pop(k) for k in list(f) if k in vf_keys and k not in own})
+    fusion = _dataclass_from(FusionSection, "fusion", f, filter=filt)
+    if fusion.mode not in ("akf", "vo_velocity", "both"):
+        raise ConfigError(f"[fusion] mode: {fusion.mode!r} is not 'akf', 'vo_velocity' or 'both'")
+    for key in ("align_reference", "realign_reference"):
+        if getattr(fusion, key) not in ("spp", "integrated"):
+            raise ConfigError(f"[fusion] {key}: {getattr(fusion, key)!r} is not 'spp' or 'integrated'")
+    if fusion.align not in ("se3", "sim3", "yaw"):
+        raise ConfigError(f"[fusion] align: {fusion.align!r} is not 'se3', 'sim3' or 'yaw'")
+    if fusion.align_rotation not in ("integrated", "reference"):
+        raise ConfigError(f"[fusion] align_rotation: {fusion.align_rotation!r} is not 'integrated' or 'reference'")
+    if filt.heading_measurement and not fusion.align_level and fusion.align != "yaw":
+        raise ConfigError("[fusion] heading_measurement compares the VO camera's attitude with the navigation's, which needs "
+                          "a level VO frame: set align_level = true (or align = 'yaw' for a VO already level)")
+    if fusion.align_level and fusion.align == "yaw":
+        raise ConfigError("[fusion] align_level levels an se3/sim3 alignment; align = 'yaw' takes the VO frame as level already")
+
+    return fusion
+
+
 def parse(table: dict, base, source=None) -> RunConfig:
     """The typed configuration of a run table (paths relative to `base`)."""
-    from givnav.fusion import VisualFusionConfig
     from givnav.gins import GinsConfig
     from givnav.gnss import SppConfig
     from givnav.vo import VoConfig
@@ -282,21 +315,7 @@ def parse(table: dict, base, source=None) -> RunConfig:
         if vo.sequence is None and vo.file is None and vo.simulate is None:
             raise ConfigError("[vo]: expected one of 'sequence' (RGB-D frames), 'file' (VO/ORB-SLAM2 trajectory) or 'simulate'")
 
-    f = dict(table.get("fusion", {}))
-    vf_keys = {x.name for x in fields(VisualFusionConfig)}
-    own = {x.name for x in fields(FusionSection)} - {"filter"}
-    _check_keys("fusion", f, own | vf_keys)
-    filt = VisualFusionConfig.from_dict({k: f.pop(k) for k in list(f) if k in vf_keys and k not in own})
-    fusion = _dataclass_from(FusionSection, "fusion", f, filter=filt)
-    if fusion.mode not in ("akf", "vo_velocity", "both"):
-        raise ConfigError(f"[fusion] mode: {fusion.mode!r} is not 'akf', 'vo_velocity' or 'both'")
-    for key in ("align_reference", "realign_reference"):
-        if getattr(fusion, key) not in ("spp", "integrated"):
-            raise ConfigError(f"[fusion] {key}: {getattr(fusion, key)!r} is not 'spp' or 'integrated'")
-    if fusion.align not in ("se3", "sim3", "yaw"):
-        raise ConfigError(f"[fusion] align: {fusion.align!r} is not 'se3', 'sim3' or 'yaw'")
-    if fusion.align_rotation not in ("integrated", "reference"):
-        raise ConfigError(f"[fusion] align_rotation: {fusion.align_rotation!r} is not 'integrated' or 'reference'")
+    fusion = parse_fusion_section(table.get("fusion", {}))
 
     truth = None
     if table.get("truth"):

@@ -200,13 +200,14 @@ def align_vo(f, nav: Trajectory, spp: Trajectory | None, vo: Trajectory, notes: 
         notes.append("VO alignment: no SPP fixes; aligned to the integrated navigation")
     ref = tuple(nav.to_llh().pos[0])
     if f.align_window_s:
-        vo_enu = align_sliding(vo, ref_src, f.align_window_s, mode=f.align, ref_llh=ref, weighted=f.align_weighted)
+        vo_enu = align_sliding(vo, ref_src, f.align_window_s, mode=f.align, ref_llh=ref, weighted=f.align_weighted,
+                               level=f.align_level)
         notes.append(f"VO alignment: {f.align} in sliding windows of {f.align_window_s:g} s to the {name(ref_src)}")
         return vo_enu, None
     re_src = pick(f.realign_reference)
     rot_src = nav if (f.align_rotation == "integrated" and ref_src is not nav) else None
     vo_enu, fits, skipped = align_segments(vo, ref_src, mode=f.align, ref_llh=ref, weighted=f.align_weighted,
-                                           realign_ref=re_src, rotation_from=rot_src)
+                                           realign_ref=re_src, rotation_from=rot_src, level=f.align_level)
     if skipped:
         notes.append(f"{len(skipped)} VO segment(s) of {len(skipped) + len(fits)} not aligned: {skipped_summary(skipped)}")
     for s, al in fits.items():
