@@ -913,6 +913,18 @@ mod tests {
         assert!(with_b < 0.6 * without_b, "with b_nav {with_b}, without {without_b}");
     }
 
+    /// Row `i` of a walk round a 40 m square centred on the origin at 1 m per row.
+    fn square_walk(i: usize) -> Vector3<f64> {
+        let d = i as f64 % 160.0;
+        let (e, n) = match (d / 40.0) as i32 {
+            0 => (d, 0.0),
+            1 => (40.0, d - 40.0),
+            2 => (120.0 - d, 40.0),
+            _ => (0.0, 160.0 - d),
+        };
+        Vector3::new(e - 20.0, n - 20.0, 0.0)
+    }
+
     #[test]
     fn heading_states_follow_a_vo_whose_heading_drifts() {
         // a walk round a 40 m square; the VO's heading error walks (3 mrad/sqrt(m)) on top of a
@@ -930,14 +942,7 @@ mod tests {
             let mut rows = Vec::new();
             let mut truth = Vec::new();
             for i in 0..320 {
-                let d = (i as f64 * 1.0) % 160.0;
-                let (e, n) = match (d / 40.0) as i32 {
-                    0 => (d, 0.0),
-                    1 => (40.0, d - 40.0),
-                    2 => (120.0 - d, 40.0),
-                    _ => (0.0, 160.0 - d),
-                };
-                let tr = Vector3::new(e - 20.0, n - 20.0, 0.0);
+                let tr = square_walk(i);
                 let step = if i == 0 { Vector3::zeros() } else { tr - prev };
                 prev = tr;
                 psi += 0.003 * step.xy().norm().sqrt() * gauss(&mut s);
@@ -990,14 +995,7 @@ mod tests {
             let (mut rows, mut truth) = (Vec::new(), Vec::new());
             let mut z0 = 0.0;
             for i in 0..320 {
-                let d = (i as f64 * 1.0) % 160.0;
-                let (e, n) = match (d / 40.0) as i32 {
-                    0 => (d, 0.0),
-                    1 => (40.0, d - 40.0),
-                    2 => (120.0 - d, 40.0),
-                    _ => (0.0, 160.0 - d),
-                };
-                let tr = Vector3::new(e - 20.0, n - 20.0, 0.0);
+                let tr = square_walk(i);
                 let step = if i == 0 { Vector3::zeros() } else { tr - prev };
                 prev = tr;
                 let psi = psi0 + rate * i as f64;
