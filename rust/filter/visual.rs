@@ -46,7 +46,7 @@
 use super::adaptive::AdaptiveR;
 use super::config::AdaptiveMode;
 use crate::error::{config_err, data_err, ensure_finite, ensure_increasing, CoreError, CoreResult};
-use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use nalgebra::{DMatrix, Matrix3, SMatrix, SVector, Vector3};
 
 /// state size: dr_vis, dv_vis, dr_nav, b_nav (3 each), dpsi_vis, ds_vis, dr_pin (3),
 /// dw_vis, c_head, dr_head (3), dpsi_nav
@@ -68,8 +68,11 @@ pub const HEAD: usize = 19;
 /// the navigation's heading error dpsi_nav [rad]: first-order Gauss-Markov, its std the
 /// navigation's own heading std, its correlation time the navigation error's (nav_tau)
 pub const NAVH: usize = 22;
-type MX = SMatrix<f64, NX, NX>;
-type VX = SVector<f64, NX>;
+/// the state without the heading states (dpsi_vis and ds_vis stay, held at zero): a run
+/// without them is done in this smaller state, at (17/23)^3 of the arithmetic
+const NX_PLAIN: usize = 17;
+type M<const N: usize> = SMatrix<f64, N, N>;
+type V<const N: usize> = SVector<f64, N>;
 
 #[derive(Clone, Debug)]
 pub struct VisualConfig {
@@ -203,10 +206,12 @@ fn check(rows: &[f64]) -> CoreResult<()> {
 /// degrees on a long walk, where the small-angle increment dpsi z x v is off by 1 - cos(dpsi)
 /// of every step (17 % at 35 deg).
 #[allow(clippy::too_many_arguments)]
-fn transition(dt: f64, cfg: &VisualConfig, vo_inc: &Vector3<f64>, step: &Vector3<f64>, heading: bool,
-              to_pin: (&Vector3<f64>, &Vector3<f64>), x: &VX, head_var: f64) -> (MX, MX, Vector3<f64>) {
-    let mut f = MX::identity();
-    let mut q = MX::zeros();
+fn transition<const N: usize>(dt: f64, cfg: &VisualConfig, vo_inc: &Vector3<f64>, step: &Vector3<f64>, heading: bool,
+                              to_pin: (&Vector3<f64>, &Vector3<f64>), x: &V<N>, head_var: f64) -> (M<N>, M<N>, Vector3<f64>) {
+    // the heading states exist (N == NX) exactly where `heading` is set
+    let heading = heading && N == NX;
+    let mut f = M::<N>::identity();
+    let mut q = M::<N>::zeros();
     let mut u = Vector3::zeros();
     if heading {
         let (psi, ds) = (x[YAW], x[SCALE]);
@@ -278,14 +283,14 @@ fn transition(dt: f64, cfg: &VisualConfig, vo_inc: &Vector3<f64>, step: &Vector3
 /// error a holds at the pinned epoch, T after the start, so the start's is a - w T and its
 /// position error carries w g on top of a's (dr_vis = ... + J [a, ds] + g w).
 #[allow(clippy::too_many_arguments)]
-fn start_cov(cfg: &VisualConfig, init_var: &Vector3<f64>, bias_var: &Vector3<f64>, yaw_var: f64, offset: (f64, f64),
-             to_pin: &Vector3<f64>, head_var: f64, rate_pin: (f64, f64, f64)) -> MX {
+fn start_cov<const N: usize>(cfg: &VisualConfig, init_var: &Vector3<f64>, bias_var: &Vector3<f64>, yaw_var: f64,
+                             offset: (f64, f64), to_pin: &Vector3<f64>, head_var: f64, rate_pin: (f64, f64, f64)) -> M<N> {
     // the state as a linear map of independent sources (P = L D L^T): the alignment's error e
     // at the pinned epoch, the VO walk back from it to the start, the navigation's errors, the
     // alignment's heading a and scale s about its pin, the VO's heading rate w, the mounting's
     // calibration error and the navigation's heading error at the first heading measurement
     const NS: usize = 23;
-    let mut l = SMatrix::<f64, NX, NS>::zeros();
+    let mut l = SMatrix::<f64, N, NS>::zeros();
     let mut d = SVector::<f64, NS>::zeros();
     let sig = [cfg.nav_sigma_h, cfg.nav_sigma_h, cfg.nav_sigma_v];
     for i in 0..3 {
@@ -313,7 +318,10 @@ fn start_cov(cfg: &VisualConfig, init_var: &Vector3<f64>, bias_var: &Vector3<f64
     d[sw] = (cfg.heading_rate_std * cfg.heading_rate_std).max(1e-16);
     l[(YAW, sa)] = 1.0;
     l[(SCALE, ss)] = 1.0;
-    l[(RATE, sw)] = 1.0;
+    let full = N == NX; // the heading states dw_vis, c_head, dr_head, dpsi_nav exist
+    if full {
+        l[(RATE, sw)] = 1.0;
+    }
     // the alignment pins the VO at `offset` (E, N) from the start, so its heading or scale
     // error is an error of the start too (J = [-off_n, off_e; off_e, off_n], off = start - pin);
     // with a rate w the heading held at the pinned epoch, T after the start: a - w T there, and
@@ -323,7 +331,8 @@ fn start_cov(cfg: &VisualConfig, init_var: &Vector3<f64>, bias_var: &Vector3<f64
     let (tp, g) = (rate_pin.0, [rate_pin.1, rate_pin.2]);
     l[(YAW, sw)] = -tp;
     for a in 0..2 {
-        for row in [a, HEAD + a] {
+        let rows: &[usize] = if full { &[a, HEAD + a] } else { &[a] };
+        for &row in rows {
             l[(row, sa)] = j[a][0];
             l[(row, ss)] = j[a][1];
             l[(row, sw)] = g[a];
@@ -333,7 +342,9 @@ fn start_cov(cfg: &VisualConfig, init_var: &Vector3<f64>, bias_var: &Vector3<f64
     // the measurement relative to that epoch, c_head = -(dpsi_vis - dpsi_nav) there; with a
     // known mounting, its calibration error alone (source sn)
     let sh = 22;
-    if head_var <= 0.0 {
+    if !full {
+        // no heading states: nothing more to place
+    } else if head_var <= 0.0 {
         d[sn] = 1e-12; // no heading measurement: c_head is never observed and stays apart
         l[(HOFF, sn)] = 1.0;
     } else {
@@ -356,20 +367,34 @@ fn start_cov(cfg: &VisualConfig, init_var: &Vector3<f64>, bias_var: &Vector3<f64
 pub fn run(cfg: &VisualConfig, rows: &[f64]) -> CoreResult<VisualOutput> {
     cfg.validate()?;
     check(rows)?;
-    Ok(run_checked(cfg, rows))
+    Ok(run_dispatched(cfg, rows, heading_states(cfg, rows)))
 }
 
-struct Hist {
-    x_pred: VX,
-    p_pred: MX,
-    x: VX,
-    p: MX,
-    f: MX,
+/// The VO's heading and scale errors are modelled (a heading walk, a scale prior, the
+/// alignment's yaw std or a heading measurement on some row): the run needs the heading states.
+fn heading_states(cfg: &VisualConfig, rows: &[f64]) -> bool {
+    cfg.yaw_walk > 0.0 || cfg.scale_std > 0.0 || rows.chunks_exact(IN_COLS).any(|r| r[21] > 0.0 || r[28] > 0.0)
+}
+
+fn run_dispatched(cfg: &VisualConfig, rows: &[f64], heading: bool) -> VisualOutput {
+    if heading {
+        run_checked::<NX>(cfg, rows, true)
+    } else {
+        run_checked::<NX_PLAIN>(cfg, rows, false)
+    }
+}
+
+struct Hist<const N: usize> {
+    x_pred: V<N>,
+    p_pred: M<N>,
+    x: V<N>,
+    p: M<N>,
+    f: M<N>,
     /// the row starts a segment (no transition from the row before)
     start: bool,
 }
 
-fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
+fn run_checked<const N: usize>(cfg: &VisualConfig, rows: &[f64], heading: bool) -> VisualOutput {
     let n = rows.len() / IN_COLS;
     let mut out = VisualOutput {
         fused: Vec::with_capacity(3 * n),
@@ -380,22 +405,23 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
         r_diag: Vec::with_capacity(3 * n),
         ..Default::default()
     };
-    let mut x = VX::zeros();
-    let mut p = MX::zeros();
+    let mut x = V::<N>::zeros();
+    let mut p = M::<N>::zeros();
     let mode = if cfg.adaptive { AdaptiveMode::Innovation } else { AdaptiveMode::Off };
     let mut ar = AdaptiveR::<3>::new(mode, cfg.fading_b, cfg.r_floor).with_relative_floor(0.1);
     let mut last_t = f64::NAN;
     let mut last_vis = Vector3::zeros();
     let mut last_pin = Vector3::zeros();
-    let heading = cfg.yaw_walk > 0.0 || cfg.scale_std > 0.0 || rows.chunks_exact(IN_COLS).any(|r| r[21] > 0.0 || r[28] > 0.0);
-    let mut h_head = SMatrix::<f64, 1, NX>::zeros();
-    h_head[YAW] = 1.0;
-    h_head[HOFF] = 1.0;
-    h_head[NAVH] = -1.0;
+    let mut h_head = SMatrix::<f64, 1, N>::zeros();
+    if heading {
+        h_head[YAW] = 1.0;
+        h_head[HOFF] = 1.0;
+        h_head[NAVH] = -1.0;
+    }
     let mut segment = f64::NAN;
     let mut started = false;
-    let mut hist: Vec<Hist> = if cfg.smooth { Vec::with_capacity(n) } else { Vec::new() };
-    let mut h = SMatrix::<f64, 3, NX>::zeros();
+    let mut hist: Vec<Hist<N>> = if cfg.smooth { Vec::with_capacity(n) } else { Vec::new() };
+    let mut h = SMatrix::<f64, 3, N>::zeros();
     for i in 0..3 {
         h[(i, i)] = 1.0;
         h[(i, i + 6)] = -1.0;
@@ -422,7 +448,7 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
             }
             let nav_err = x.fixed_rows::<3>(6).into_owned();
             let p_nav = p.fixed_view::<3, 3>(6, 6).into_owned();
-            x = VX::zeros();
+            x = V::<N>::zeros();
             p = start_cov(cfg, &init_var, &bias_var, yaw_var, offset, &to_pin, head_var, rate_pin);
             if started {
                 x.fixed_rows_mut::<3>(6).copy_from(&nav_err);
@@ -448,7 +474,9 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
             x = f * x;
             for i in 0..3 {
                 x[i] += u[i];
-                x[HEAD + i] += u[i];
+                if heading {
+                    x[HEAD + i] += u[i];
+                }
             }
             p = f * p * f.transpose() + q;
             last_t = ti;
@@ -457,11 +485,11 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
             }
         }
         if start && cfg.smooth {
-            hist.push(Hist { x_pred: x, p_pred: p, x, p, f: MX::identity(), start: true });
+            hist.push(Hist { x_pred: x, p_pred: p, x, p, f: M::<N>::identity(), start: true });
         }
         if !has_vis || !started {
             if cfg.smooth && !started {
-                hist.push(Hist { x_pred: x, p_pred: p, x, p, f: MX::identity(), start: true });
+                hist.push(Hist { x_pred: x, p_pred: p, x, p, f: M::<N>::identity(), start: true });
             }
             push(&mut out, &x, &p, vis, nav, false, NO_VIS, f64::NAN, &Vector3::from_element(f64::NAN));
             continue;
@@ -491,7 +519,7 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
         let pht = p * h.transpose();
         let k = (sc.solve(&pht.transpose())).transpose();
         x += k * z;
-        let ikh = MX::identity() - k * h;
+        let ikh = M::<N>::identity() - k * h;
         p = ikh * p * ikh.transpose() + k * r_use * k.transpose();
         p = 0.5 * (p + p.transpose());
         if heading && head_var > 0.0 && (!start || cfg.heading_offset_std > 0.0) {
@@ -507,7 +535,7 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
                 out.neg2_log_likelihood += nu * nu / s_h + s_h.ln();
                 let k = pht / s_h;
                 x += k * nu;
-                let ikh = MX::identity() - k * h_head;
+                let ikh = M::<N>::identity() - k * h_head;
                 p = ikh * p * ikh.transpose() + k * k.transpose() * r_h;
                 p = 0.5 * (p + p.transpose());
             }
@@ -530,7 +558,7 @@ fn run_checked(cfg: &VisualConfig, rows: &[f64]) -> VisualOutput {
 
 /// Rauch-Tung-Striebel: x_s(k) = x_f(k) + C (x_s(k+1) - x_p(k+1)), C = P_f(k) F^T P_p(k+1)^-1,
 /// within each VO segment (a segment start has no transition from the row before).
-fn smooth_backward(hist: &[Hist], rows: &[f64], out: &mut VisualOutput) {
+fn smooth_backward<const N: usize>(hist: &[Hist<N>], rows: &[f64], out: &mut VisualOutput) {
     let n = hist.len();
     if n == 0 {
         return;
@@ -563,15 +591,17 @@ fn smooth_backward(hist: &[Hist], rows: &[f64], out: &mut VisualOutput) {
 /// result between 1.48 and 1.51 m, and its figures differed between machines. In the singular
 /// directions the state is determined by the forward pass, and the pseudo-inverse gives the
 /// RTS gain's limit there.
-fn pseudo_inverse(p: &MX) -> MX {
+fn pseudo_inverse<const N: usize>(p: &M<N>) -> M<N> {
     let d = p.diagonal().map(|v| if v > 0.0 { 1.0 / v.sqrt() } else { 0.0 });
     let scale = d * d.transpose();
     let m = p.component_mul(&scale);
-    let eig = (0.5 * (m + m.transpose())).symmetric_eigen();
+    // a dynamic matrix for the eigen-decomposition: nalgebra's is not generic over a const size
+    let eig = DMatrix::from_column_slice(N, N, (0.5 * (m + m.transpose())).as_slice()).symmetric_eigen();
     let tol = eig.eigenvalues.max() * PINV_REL_TOL;
     let inv = eig.eigenvalues.map(|l| if l > tol { 1.0 / l } else { 0.0 });
     let v = &eig.eigenvectors;
-    (v * MX::from_diagonal(&inv) * v.transpose()).component_mul(&scale)
+    let pinv = v * DMatrix::from_diagonal(&inv) * v.transpose();
+    M::<N>::from_column_slice(pinv.as_slice()).component_mul(&scale)
 }
 
 /// eigenvalues of the smoother's scaled predicted covariance below this fraction of the
@@ -579,26 +609,29 @@ fn pseudo_inverse(p: &MX) -> MX {
 /// is the product of several hundred updates)
 const PINV_REL_TOL: f64 = 1e-10;
 
-fn write_row(out: &mut VisualOutput, rows: &[f64], k: usize, x: &VX, p: &MX) {
+/// The output keeps NX columns per row whatever the run's state size (zeros beyond it).
+fn write_row<const N: usize>(out: &mut VisualOutput, rows: &[f64], k: usize, x: &V<N>, p: &M<N>) {
     let r = &rows[k * IN_COLS..(k + 1) * IN_COLS];
     if r[2] != 0.0 {
         for i in 0..3 {
             out.fused[3 * k + i] = r[3 + i] - x[i];
         }
     }
-    out.state[NX * k..NX * k + NX].copy_from_slice(x.as_slice());
-    for i in 0..NX {
+    out.state[NX * k..NX * k + N].copy_from_slice(x.as_slice());
+    for i in 0..N {
         out.std[NX * k + i] = p[(i, i)].max(0.0).sqrt();
     }
 }
 
 #[allow(clippy::too_many_arguments)]
-fn push(out: &mut VisualOutput, x: &VX, p: &MX, vis: Vector3<f64>, nav: Vector3<f64>, has_vis: bool, flag: u8, nis: f64, r: &Vector3<f64>) {
+fn push<const N: usize>(out: &mut VisualOutput, x: &V<N>, p: &M<N>, vis: Vector3<f64>, nav: Vector3<f64>, has_vis: bool, flag: u8, nis: f64, r: &Vector3<f64>) {
     // a row without VO keeps the navigation position; elsewhere VO corrected by its error
     let fused = if has_vis { vis - x.fixed_rows::<3>(0) } else { nav };
     out.fused.extend_from_slice(fused.as_slice());
     out.state.extend_from_slice(x.as_slice());
-    out.std.extend((0..NX).map(|i| p[(i, i)].max(0.0).sqrt()));
+    out.state.resize(out.state.len() + NX - N, 0.0);
+    out.std.extend((0..N).map(|i| p[(i, i)].max(0.0).sqrt()));
+    out.std.resize(out.std.len() + NX - N, 0.0);
     out.flag.push(flag);
     out.nis.push(nis);
     out.r_diag.extend_from_slice(r.as_slice());
@@ -673,7 +706,7 @@ pub fn fit(cfg: &VisualConfig, rows: &[f64], grid: &FitGrid) -> CoreResult<FitRe
                 c.yaw_walk = y;
                 c.smooth = false;
                 c.adaptive = false; // the likelihood of the model itself, not of its adapted R
-                [s, t, w, k, y, run_checked(&c, rows).neg2_log_likelihood]
+                [s, t, w, k, y, run_dispatched(&c, rows, heading_states(&c, rows)).neg2_log_likelihood]
             })
             .collect()
     })?;
