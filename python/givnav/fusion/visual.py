@@ -57,8 +57,10 @@ class VisualFusionConfig:
     #: the VO camera's heading against the navigation body's as a measurement of the VO's
     #: heading error (with `align_heading`; issue #26 item 2): z = dpsi_vis + c_head - dpsi_nav
     #: per epoch, taken relative to the segment's first epoch (so the camera's mounting need not
-    #: be known: c_head is a state), its variance the navigation's own heading variance. The
-    #: VO's heading drift is then a rate state dw_vis, a constant per segment (prior
+    #: be known: c_head is a state); the navigation's heading error dpsi_nav a Gauss-Markov
+    #: state with the navigation's own heading std and its position error's correlation time
+    #: (taken as white, a smooth heading error reads as VO drift). The VO's heading drift is
+    #: then a rate state dw_vis, a constant per segment (prior
     #: `heading_rate_std_rad_s`: 0.01 rad/s = 0.57 deg/s, wider than any VO worth fusing) with
     #: an optional random walk `heading_rate_rw_rad_s_sqrt_s`. Off by default: on the accuracy
     #: matrix's fusion rows it is a trade (see README)
