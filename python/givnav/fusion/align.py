@@ -21,7 +21,7 @@ import numpy as np
 from givnav.errors import DataError
 from givnav.fusion.timealign import check_overlap, interpolate
 from givnav.geometry import Similarity, umeyama
-from givnav.rotations import dcm_to_quat, quat_to_dcm
+from givnav.rotations import dcm_to_quat, quat_to_dcm, so3_exp
 from givnav.trajectory import Frame, Trajectory
 
 #: SPP status of a fix whose chi-square test failed even after RAIM exclusion
@@ -187,12 +187,10 @@ def _levelled(sim: Similarity, src: np.ndarray, dst: np.ndarray, w: np.ndarray, 
     sin_a, cos_a = np.linalg.norm(axis), float(up[2])
     if sin_a < 1e-12:
         return sim, 0.0
-    k = axis / sin_a
-    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    tilt = np.eye(3) + sin_a * kx + (1 - cos_a) * (kx @ kx)
-    r1 = tilt @ sim.r
+    angle = float(np.arctan2(sin_a, cos_a))
+    r1 = so3_exp(axis / sin_a * angle) @ sim.r
     yaw = umeyama(src @ r1.T, dst, with_scale=with_scale, yaw_only=True, weights=w)
-    return Similarity(yaw.r @ r1, yaw.t, yaw.s), float(np.degrees(np.arctan2(sin_a, cos_a)))
+    return Similarity(yaw.r @ r1, yaw.t, yaw.s), float(np.degrees(angle))
 
 
 def align_vo(vo: Trajectory, ref: Trajectory, mode: str = "se3", window_s: float | None = None,

@@ -9,6 +9,7 @@ import numpy as np
 from givnav import _core, rotations
 from givnav.errors import ConfigError, DataError
 from givnav.fusion.timealign import check_overlap, interpolate
+from givnav.geometry import umeyama
 from givnav.trajectory import Frame, Trajectory
 
 NO_VIS, ACCEPTED, REJECTED = (_core.VISUAL_FLAGS.index(f) for f in ("no_vis", "accepted", "rejected"))
@@ -313,11 +314,10 @@ def _rate_pin(t: np.ndarray, vis: np.ndarray, ok: np.ndarray, seg: np.ndarray) -
         c, sn = np.cos(turn[:-1]), np.sin(turn[:-1])
         turned = np.vstack([p[:1], p[0] + np.cumsum(np.column_stack([c * step[:, 0] - sn * step[:, 1],
                                                                       sn * step[:, 0] + c * step[:, 1]]), axis=0)])
-        a, b = turned - turned.mean(axis=0), p - p.mean(axis=0)
-        th = np.arctan2(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), np.sum(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]))
-        r = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
-        start = r @ a[0] + p.mean(axis=0)
-        out[seg == s] = [-th / w0, (start[0] - p[0, 0]) / w0, (start[1] - p[0, 1]) / w0]
+        flat = lambda xy: np.column_stack([xy, np.zeros(len(xy))])
+        fit = umeyama(flat(turned), flat(p), yaw_only=True)
+        start = fit.apply(flat(turned[:1]))[0, :2]
+        out[seg == s] = [-fit.yaw_rad / w0, *((start - p[0]) / w0)]
     return out
 
 

@@ -221,7 +221,6 @@ def parse_fusion_section(table: dict) -> FusionSection:
                           "a level VO frame: set align_level = true (or align = 'yaw' for a VO already level)")
     if fusion.align_level and fusion.align == "yaw":
         raise ConfigError("[fusion] align_level levels an se3/sim3 alignment; align = 'yaw' takes the VO frame as level already")
-
     return fusion
 
 
