@@ -351,13 +351,24 @@ def test_accuracy_matrix_fusion_rows(capsys):
     # which runs against the RTS-smoothed GNSS/IMU: mean 3.178 m against the causal 3.885 (0.818)
     gis = {case: v for (case, m), v in base.items() if m == "gnss_imu_smoothed_rmse_h"}
     assert len(gis) == 60 and sum(gis.values()) < 0.85 * sum(base[(c, "gnss_imu_rmse_h")] for c in gis)
+    # the README's statement on the level: 87 % of the smoothed fused result's squared error is
+    # its offset (the mean error over the walk), and 18 of its 33 losses to the better input
+    # come with a shape (the error about that mean) no worse than the input's: lost on the
+    # offset alone
+    s = acc.summary([{"case": c, "metric": m, "value": v, "baseline": None} for (c, m), v in base.items()])
+    assert s["fusion_smoothed_runs_over_best"] == 33 and s["fusion_smoothed_lost_on_offset_alone"] == 18
+    assert s["fusion_smoothed_offset_share"] == pytest.approx(0.872, abs=5e-4)
+    for x, shape, offset in (("fused_smoothed", 1.20, 2.91), ("vo", 2.86, 2.80), ("gnss_imu", 1.98, 3.19)):
+        assert (s[f"fusion_{x}_shape_mean_m"], s[f"fusion_{x}_offset_mean_m"]) == pytest.approx((shape, offset), abs=5e-3)
     assert main(["bench", "--accuracy", "--json", "--groups", "fusion,walks", "--seeds", "3", "--workers", "2"]) == 0
     rows = [json.loads(l) for l in capsys.readouterr().out.splitlines()]
     by = {(r["case"], r["metric"]): r for r in rows}
     for sc in acc.WALK_SCENARIOS:
         case = f"fusion.{sc}.s3"
         got = {m: by[(case, m)]["value"] for m in ("fused_rmse_h", "fused_smoothed_rmse_h", "vo_rmse_h", "gnss_imu_rmse_h",
-                                                    "gnss_imu_smoothed_rmse_h", "fused_over_gnss_imu", "smoothed_over_best")}
+                                                    "gnss_imu_smoothed_rmse_h", "fused_over_gnss_imu", "smoothed_over_best",
+                                                    "fused_smoothed_offset_h", "vo_offset_h", "gnss_imu_offset_h")}
+        assert all(0 <= got[f"{x}_offset_h"] <= got[f"{x}_rmse_h"] for x in ("fused_smoothed", "vo", "gnss_imu"))
         assert got["fused_over_gnss_imu"] == pytest.approx(got["fused_rmse_h"] / got["gnss_imu_rmse_h"])
         assert got["smoothed_over_best"] == pytest.approx(got["fused_smoothed_rmse_h"] / min(got["vo_rmse_h"], got["gnss_imu_rmse_h"]))
         assert all(abs(by[(case, m)]["change_pct"]) < 0.5 for m in got), [by[(case, m)] for m in got]

@@ -216,6 +216,8 @@ def _simulated_run(key: str, seed: int, gins_overrides: dict, fusion: dict | Non
         cfg.setdefault("run", {})["cache"] = ""
         res = run_chain(cfg, base, Path(tmp) / "out", plots=False)
     out = {k: v["rmse_m"]["h"] for k, v in res.metrics.items()}
+    # the error's offset (its mean over the run), horizontal: rmse^2 = offset^2 + std^2 (eq. 14)
+    out["offset"] = {k: float(np.sqrt(max(v["rmse_m"]["h"] ** 2 - v["std_m"]["h"] ** 2, 0.0))) for k, v in res.metrics.items()}
     att = res.metrics.get("gnss_imu", {}).get("attitude")
     if att:
         out["gnss_imu_yaw_rmse_deg"], out["gnss_imu_yaw_max_deg"] = att["rmse_deg"]["yaw"], att["max_deg"]["yaw"]
@@ -240,6 +242,11 @@ def _fusion_job(job) -> list:
     if {"fused", "fused_smoothed", "vo", "gnss_imu"} <= set(m):
         rows.append(Row(case, "fused_over_gnss_imu", m["fused"] / m["gnss_imu"], unit="ratio"))
         rows.append(Row(case, "smoothed_over_best", m["fused_smoothed"] / min(m["vo"], m["gnss_imu"]), unit="ratio"))
+    # the level of each error apart from its shape: every one of these draws its level from
+    # the same GNSS fixes (the alignment's translation, the filter's), and no fusion of them
+    # removes what the fixes share over the walk
+    rows += [Row(case, f"{sol}_offset_h", m["offset"][sol]) for sol in ("fused_smoothed", "vo", "gnss_imu")
+             if sol in m["offset"]]
     return rows
 
 
@@ -319,7 +326,10 @@ def format_table(compared: list) -> str:
 
 def summary(compared: list) -> dict:
     """Group means of the walks' GNSS/IMU (issue #24's targets) and the fusion rows' ratios
-    (issue #26's: worst, mean, and the runs over its bound)."""
+    (issue #26's: worst, mean, and the runs over its bound), and the fusion rows' errors split
+    into offset (the mean error over a walk) and shape (the error about it): means of each, the
+    share of the smoothed fused result's squared error that is offset, and how many of its
+    losses to the better input are the offset's alone."""
     s = {}
     for grp, keys in (("open", ("open", "field-open")), ("obstructed", ("obstructed", "field-obstructed"))):
         walks = [d for d in compared if d["case"].startswith("walk.") and d["metric"] == "gnss_imu_rmse_h"
@@ -336,6 +346,25 @@ def summary(compared: list) -> dict:
         s["walks_gnss_imu_yaw_rmse_mean_deg"] = float(np.mean([d["value"] for d in compared if d["case"].startswith("walk.")
                                                                and d["metric"] == "gnss_imu_yaw_rmse_deg"]))
         s["walks_gnss_imu_yaw_over_30deg"] = int(np.sum(np.asarray(yaw_max) > 30.0))
+    by = {(d["case"], d["metric"]): d["value"] for d in compared if d["case"].startswith("fusion.")}
+    cases = sorted({c for c, m in by if m == "smoothed_over_best"})
+    sols = ("fused_smoothed", "vo", "gnss_imu")
+    if cases and all((c, f"{x}_offset_h") in by for c in cases for x in sols):
+        # the smoothed fused result's squared error that is its offset, and the runs it loses to
+        # the better input with a shape (the error about its mean) no worse than that input's:
+        # lost on the offset alone
+        rms = {x: np.array([by[(c, f"{x}_rmse_h")] for c in cases]) for x in sols}
+        off = {x: np.array([by[(c, f"{x}_offset_h")] for c in cases]) for x in sols}
+        shape = {x: np.sqrt(np.maximum(rms[x] ** 2 - off[x] ** 2, 0.0)) for x in sols}
+        s["fusion_smoothed_offset_share"] = float(np.sum(off["fused_smoothed"] ** 2) / np.sum(rms["fused_smoothed"] ** 2))
+        for x in sols:
+            s[f"fusion_{x}_offset_mean_m"] = float(off[x].mean())
+            s[f"fusion_{x}_shape_mean_m"] = float(shape[x].mean())
+        vo_better = rms["vo"] <= rms["gnss_imu"]
+        best_shape = np.where(vo_better, shape["vo"], shape["gnss_imu"])
+        lost = rms["fused_smoothed"] > np.minimum(rms["vo"], rms["gnss_imu"])
+        s["fusion_smoothed_runs_over_best"] = int(lost.sum())
+        s["fusion_smoothed_lost_on_offset_alone"] = int(np.sum(lost & (shape["fused_smoothed"] <= best_shape)))
     for metric, bound in (("fused_over_gnss_imu", 1.0), ("smoothed_over_best", 1.05)):
         v = [d["value"] for d in compared if d["metric"] == metric and d["value"] is not None]
         if v:
