@@ -313,6 +313,14 @@ def test_accuracy_matrix_rows_and_baseline(tmp_path, capsys):
     assert len(yaw) == 2 * len(acc.WALK_SCENARIOS) + 1 and all(abs(r["change_pct"]) < 0.5 for r in yaw)
     assert next(r["value"] for r in yaw if r["case"] == "drive.sim") < 0.05
     assert json.loads((tmp_path / "b.json").read_text())["rows"]
+    # the README's statement on the walks' level: GNSS/IMU's offset (the mean error over the
+    # walk) and shape against the SPP's own offset, seeds 1-12, from the baseline
+    s = acc.summary([{"case": c, "metric": m, "value": v, "baseline": None} for (c, m), v in base.items()])
+    for grp, (total, offset, shape, spp) in (("open", (3.315, 2.61, 1.81, 2.30)), ("obstructed", (4.613, 3.88, 2.25, 3.27))):
+        got = tuple(s[f"walks_{grp}_{k}"] for k in ("gnss_imu_mean", "gnss_imu_offset_mean", "gnss_imu_shape_mean", "spp_offset_mean"))
+        assert got == pytest.approx((total, offset, shape, spp), abs=5e-3)
+    offsets = [r for r in rows if r["case"].startswith("walk.") and r["metric"] in ("gnss_imu_offset_h", "spp_offset_h")]
+    assert len(offsets) == 2 * len(acc.WALK_SCENARIOS) and all(abs(r["change_pct"]) < 0.5 for r in offsets)
     assert main(["bench", "--accuracy", "--groups", "nope"]) == 1
     assert main(["bench", "--accuracy", "--groups", "drive", "--gins", "fading_bb=0.9"]) == 1
     assert "fading_b" in capsys.readouterr().err

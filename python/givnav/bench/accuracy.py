@@ -186,6 +186,10 @@ def _walk_job(job) -> list:
     secs = time.perf_counter() - t0
     case = f"walk.{key}.s{seed}"
     rows = [Row(case, f"{sol}_rmse_h", m[sol], seconds=secs) for sol in ("gnss_imu", "spp") if sol in m]
+    # the level apart from the shape: a causal filter holds the fixes' early error in its level
+    # for as long as it takes to follow them, where the SPP's own mean error over the walk is
+    # the level any estimate from these fixes shares
+    rows += [Row(case, f"{sol}_offset_h", m["offset"][sol]) for sol in ("gnss_imu", "spp") if sol in m["offset"]]
     # the heading against the simulator's attitude: a filter whose position holds can still
     # have lost its heading (weakly observable on a walk at constant speed)
     rows += [Row(case, f"gnss_imu_yaw_{k}_deg", m[f"gnss_imu_yaw_{k}_deg"], unit="deg") for k in ("rmse", "max")
@@ -325,7 +329,8 @@ def format_table(compared: list) -> str:
 
 
 def summary(compared: list) -> dict:
-    """Group means of the walks' GNSS/IMU (issue #24's targets) and the fusion rows' ratios
+    """Group means of the walks' GNSS/IMU (issue #24's targets; its error's offset -- the mean
+    error over a walk -- and shape, beside the SPP's own offset) and the fusion rows' ratios
     (issue #26's: worst, mean, and the runs over its bound), and the fusion rows' errors split
     into offset (the mean error over a walk) and shape (the error about it): means of each, the
     share of the smoothed fused result's squared error that is offset, and how many of its
@@ -338,6 +343,14 @@ def summary(compared: list) -> dict:
         b = [d["baseline"] for d in walks if d["baseline"] is not None]
         if v:
             s[f"walks_{grp}_gnss_imu_mean"] = float(np.mean(v))
+        off = {(d["case"], d["metric"]): d["value"] for d in compared if d["case"].startswith("walk.")
+               and d["metric"] in ("gnss_imu_offset_h", "spp_offset_h") and d["case"].split(".")[1] in keys}
+        cases = [d["case"] for d in walks]
+        if v and all((c, f"{x}_offset_h") in off for c in cases for x in ("gnss_imu", "spp")):
+            gi_off = np.array([off[(c, "gnss_imu_offset_h")] for c in cases])
+            s[f"walks_{grp}_gnss_imu_offset_mean"] = float(gi_off.mean())
+            s[f"walks_{grp}_gnss_imu_shape_mean"] = float(np.mean(np.sqrt(np.maximum(np.asarray(v) ** 2 - gi_off ** 2, 0.0))))
+            s[f"walks_{grp}_spp_offset_mean"] = float(np.mean([off[(c, "spp_offset_h")] for c in cases]))
         if b and len(b) == len(v):
             s[f"walks_{grp}_gnss_imu_mean_baseline"] = float(np.mean(b))
     yaw_max = [d["value"] for d in compared if d["case"].startswith("walk.") and d["metric"] == "gnss_imu_yaw_max_deg"]
