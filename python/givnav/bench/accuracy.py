@@ -328,6 +328,11 @@ def format_table(compared: list) -> str:
     return "\n".join(lines)
 
 
+def _shape(rmse: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """The error about its mean (eq. 14's STD) from its RMSE and offset: rmse^2 = offset^2 + shape^2."""
+    return np.sqrt(np.maximum(rmse ** 2 - offset ** 2, 0.0))
+
+
 def summary(compared: list) -> dict:
     """Group means of the walks' GNSS/IMU (issue #24's targets; its error's offset -- the mean
     error over a walk -- and shape, beside the SPP's own offset) and the fusion rows' ratios
@@ -349,7 +354,7 @@ def summary(compared: list) -> dict:
         if v and all((c, f"{x}_offset_h") in off for c in cases for x in ("gnss_imu", "spp")):
             gi_off = np.array([off[(c, "gnss_imu_offset_h")] for c in cases])
             s[f"walks_{grp}_gnss_imu_offset_mean"] = float(gi_off.mean())
-            s[f"walks_{grp}_gnss_imu_shape_mean"] = float(np.mean(np.sqrt(np.maximum(np.asarray(v) ** 2 - gi_off ** 2, 0.0))))
+            s[f"walks_{grp}_gnss_imu_shape_mean"] = float(np.mean(_shape(np.asarray(v), gi_off)))
             s[f"walks_{grp}_spp_offset_mean"] = float(np.mean([off[(c, "spp_offset_h")] for c in cases]))
         if b and len(b) == len(v):
             s[f"walks_{grp}_gnss_imu_mean_baseline"] = float(np.mean(b))
@@ -368,7 +373,7 @@ def summary(compared: list) -> dict:
         # lost on the offset alone
         rms = {x: np.array([by[(c, f"{x}_rmse_h")] for c in cases]) for x in sols}
         off = {x: np.array([by[(c, f"{x}_offset_h")] for c in cases]) for x in sols}
-        shape = {x: np.sqrt(np.maximum(rms[x] ** 2 - off[x] ** 2, 0.0)) for x in sols}
+        shape = {x: _shape(rms[x], off[x]) for x in sols}
         s["fusion_smoothed_offset_share"] = float(np.sum(off["fused_smoothed"] ** 2) / np.sum(rms["fused_smoothed"] ** 2))
         for x in sols:
             s[f"fusion_{x}_offset_mean_m"] = float(off[x].mean())
