@@ -366,6 +366,10 @@ def test_accuracy_matrix_fusion_rows(capsys):
     s = acc.summary([{"case": c, "metric": m, "value": v, "baseline": None} for (c, m), v in base.items()])
     assert s["fusion_smoothed_runs_over_best"] == 33 and s["fusion_smoothed_lost_on_offset_alone"] == 18
     assert s["fusion_smoothed_offset_share"] == pytest.approx(0.872, abs=5e-4)
+    # and the README's: the smoothed fusion does not yet beat the RTS-smoothed GNSS/IMU it runs
+    # on (mean 3.215 against 3.178 m, worse in 24 of the 60 walks)
+    assert s["fusion_smoothed_runs_over_gnss_imu_smoothed"] == 24
+    assert (s["fusion_fused_smoothed_mean_m"], s["fusion_gnss_imu_smoothed_mean_m"]) == pytest.approx((3.215, 3.178), abs=5e-4)
     for x, shape, offset in (("fused_smoothed", 1.20, 2.91), ("vo", 2.86, 2.80), ("gnss_imu", 1.98, 3.19)):
         assert (s[f"fusion_{x}_shape_mean_m"], s[f"fusion_{x}_offset_mean_m"]) == pytest.approx((shape, offset), abs=5e-3)
     assert main(["bench", "--accuracy", "--json", "--groups", "fusion,walks", "--seeds", "3", "--workers", "2"]) == 0

@@ -338,8 +338,9 @@ def summary(compared: list) -> dict:
     error over a walk -- and shape, beside the SPP's own offset) and the fusion rows' ratios
     (issue #26's: worst, mean, and the runs over its bound), and the fusion rows' errors split
     into offset (the mean error over a walk) and shape (the error about it): means of each, the
-    share of the smoothed fused result's squared error that is offset, and how many of its
-    losses to the better input are the offset's alone."""
+    share of the smoothed fused result's squared error that is offset, how many of its losses to
+    the better input are the offset's alone, and its mean beside the RTS-smoothed GNSS/IMU's it
+    runs on (and the runs it is worse than that input)."""
     s = {}
     for grp, keys in (("open", ("open", "field-open")), ("obstructed", ("obstructed", "field-obstructed"))):
         walks = [d for d in compared if d["case"].startswith("walk.") and d["metric"] == "gnss_imu_rmse_h"
@@ -383,6 +384,14 @@ def summary(compared: list) -> dict:
         lost = rms["fused_smoothed"] > np.minimum(rms["vo"], rms["gnss_imu"])
         s["fusion_smoothed_runs_over_best"] = int(lost.sum())
         s["fusion_smoothed_lost_on_offset_alone"] = int(np.sum(lost & (shape["fused_smoothed"] <= best_shape)))
+    if cases and all((c, "gnss_imu_smoothed_rmse_h") in by for c in cases):
+        # the smoothed fusion against the input it runs on, the RTS-smoothed GNSS/IMU, which
+        # draws on every fix as the smoother does: what the VO adds to the batch answer
+        fs = np.array([by[(c, "fused_smoothed_rmse_h")] for c in cases])
+        gis = np.array([by[(c, "gnss_imu_smoothed_rmse_h")] for c in cases])
+        s["fusion_fused_smoothed_mean_m"] = float(fs.mean())
+        s["fusion_gnss_imu_smoothed_mean_m"] = float(gis.mean())
+        s["fusion_smoothed_runs_over_gnss_imu_smoothed"] = int(np.sum(fs > gis))
     for metric, bound in (("fused_over_gnss_imu", 1.0), ("smoothed_over_best", 1.05)):
         v = [d["value"] for d in compared if d["metric"] == metric and d["value"] is not None]
         if v:
