@@ -201,6 +201,58 @@ def test_heading_states_and_mean_pinning_take_effect_or_are_refused():
         VisualFusionConfig(align_heading=True, yaw_walk_rad_per_sqrt_m=-1.0).to_core()
 
 
+def test_heading_model_chosen_by_bic_runs_the_model_it_names():
+    """`align_heading = "auto"` fits the visual AKF with and without the VO's heading and scale
+    states and keeps the one the run's own innovations favour by BIC; the result is exactly that
+    model's, the smoothed pass keeps the causal run's choice, the report says which and by how
+    much, and a heading measurement (whose innovations would tilt the choice) is refused."""
+    from givnav import gins
+    from givnav.evaluation import evaluate
+    from givnav.gins import GinsConfig
+    from givnav.pipeline import stages
+    from givnav.pipeline.config import FusionSection
+    from givnav.sim.vo import VoErrorModel, simulate_vo
+    from givnav.sim.walk import WalkScenario, simulate_walk
+
+    d = simulate_walk(WalkScenario("field", 52.5, 34.0, laps=1.0), seed=3)
+    gi = gins.run(d.imu, d.fixes, GinsConfig(fading_b=0.97)).trajectory(at=d.spp.t)
+    truth_enu = d.truth.to_enu(tuple(d.truth.pos[0]))
+    drift = simulate_vo(truth_enu, VoErrorModel.xtion_open(), seed=3)  # a yaw-rate bias
+    still = simulate_vo(truth_enu, VoErrorModel(scale_std=0.0, yaw_rate_rw=0.0, yaw_rate_bias_std=0.0), seed=3)
+
+    def run(vo, **kw):
+        res, note = {}, []
+        stages.run_fusion(FusionSection(filter=VisualFusionConfig(**kw), smoothed=True), gi, d.spp, vo, note, res)
+        return {k: evaluate(res[k], d.truth)["rmse_m"]["h"] for k in ("fused", "fused_smoothed")}, " ".join(note)
+
+    # measured: with a drifting VO heading the heading model gains 1.0 and is kept (smoothed
+    # 3.35 m, against 3.80 without it); on a VO whose heading holds it loses 0.4 and the plain
+    # model runs (3.60 m; forced on it would give 3.26: the choice is the likelihood's, not the
+    # truth's)
+    for vo, on, other, gain in ((drift, True, False, 1.0), (still, False, True, 0.4)):
+        auto, note = run(vo, align_heading="auto")
+        chosen, _ = run(vo, align_heading=on)
+        assert auto == chosen, (auto, chosen)
+        assert auto != run(vo, align_heading=other)[0]
+        word = "chosen" if on else "not chosen"
+        m = re.search(rf"VO heading model {word} by BIC \(gain ([+-]\d+\.\d)\)", note)
+        assert m and abs(float(m.group(1))) == pytest.approx(gain, abs=0.15), note
+    assert run(drift, align_heading="auto")[0]["fused_smoothed"] == pytest.approx(3.35, abs=0.02)
+    # the README's caveat: with the heading walk fitted too, the VO whose heading holds keeps the
+    # heading model at the grid's largest walk (measured gain +0.8, smoothed 4.47 m against the
+    # plain model's 3.60): the walk takes in the navigation's correlated error
+    fit, note = run(still, align_heading="auto", yaw_walk_rad_per_sqrt_m=None)
+    assert "VO heading walk 10 mrad/sqrt(m); VO heading model chosen by BIC" in note, note
+    assert fit["fused_smoothed"] == pytest.approx(4.47, abs=0.02)
+    # the heading walk fitted beside it is one parameter more, at ln(n): the gain is the
+    # likelihood's less that; bad values are refused
+    with pytest.raises(ConfigError, match="heading_measurement"):
+        VisualFusionConfig(align_heading="auto", heading_measurement=True)
+    with pytest.raises(ConfigError, match="align_heading must be"):
+        VisualFusionConfig.from_dict({"align_heading": "yes"})
+    assert VisualFusionConfig.from_dict({"align_heading": "auto", "yaw_walk_rad_per_sqrt_m": "fit"}).yaw_walk_rad_per_sqrt_m is None
+
+
 def test_heading_measurement_is_the_camera_against_the_body_relative_to_the_first_epoch():
     """`heading_measurement`: each epoch's z is the aligned VO camera's heading minus the
     navigation body's, less the segment's first such difference (the camera's mounting

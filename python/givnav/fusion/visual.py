@@ -44,8 +44,12 @@ class VisualFusionConfig:
     #: covariance) the extra freedom lets the navigation's correlated error in (causal fused /
     #: GNSS/IMU, mean 0.725 -> 0.756); on a VO without a covariance (the accuracy matrix's
     #: fusion rows) it helps on average (1.091 -> 1.043), and on field walks whose VO heading
-    #: drifts (smoothed 2.81 -> 2.45 m, 1.94 -> 1.85 m with the heading walk by likelihood)
-    align_heading: bool = False
+    #: drifts (smoothed 2.81 -> 2.45 m, 1.94 -> 1.85 m with the heading walk by likelihood).
+    #: "auto": with or without them, whichever the run's own innovations favour by BIC (the
+    #: -2 log-likelihood of each model's best fit, plus ln(n) for the heading walk when it is
+    #: fitted, n the horizontal innovations scored; the states' priors are integrated out, so
+    #: their own cost is in the likelihood already)
+    align_heading: bool | str = False
     #: the VO's heading error walks by this per sqrt(metre) travelled [rad/sqrt(m)] (with
     #: `align_heading`); None (or "fit" in a TOML file): chosen by maximum likelihood over
     #: `fit_yaw_walk`
@@ -119,6 +123,12 @@ class VisualFusionConfig:
     max_gap_s: float = 2.0
 
     def __post_init__(self):
+        if self.align_heading not in (True, False, "auto"):
+            raise ConfigError(f"fusion: align_heading must be true, false or \"auto\", got {self.align_heading!r}")
+        if self.heading_measurement and self.align_heading == "auto":
+            raise ConfigError("fusion: align_heading = \"auto\" chooses the heading states by the position innovations' "
+                              "likelihood, which a heading measurement's own innovations would tilt; set "
+                              "align_heading = true with heading_measurement")
         if not self.align_heading and (self.yaw_walk_rad_per_sqrt_m != 0.0 or self.scale_std != 0.01):
             raise ConfigError("fusion: yaw_walk_rad_per_sqrt_m and scale_std model the VO's heading and scale errors, "
                               "which are states only with align_heading = true")
@@ -210,6 +220,8 @@ class FusionResult:
                 f"{m.get('sigma_h_m', float('nan')):.2f} m over {m.get('tau_s', float('nan')):.0f} s + white {m.get('white_m', float('nan')):.2f} m"
                 f", VO variance x{m.get('vo_cov_scale', float('nan')):g}"
                 f", VO heading walk {1e3 * m.get('yaw_walk_rad_per_sqrt_m', float('nan')):g} mrad/sqrt(m)"
+                + (f"; VO heading model {'chosen' if m['align_heading'] else 'not chosen'} by BIC (gain "
+                   f"{m['heading_bic_gain']:+.1f})" if "heading_bic_gain" in m else "")
                 + "".join(f"; segment {k}: heading {a:+.2f} +- {sa:.2f} deg, scale {100 * b:+.2f} +- {100 * sb:.2f} %"
                           for k, (a, sa, b, sb) in self.heading.items())
                 + "".join(f"; segment {k}: VO heading rate {r:+.2f} +- {sr:.2f} deg/min (against the navigation's heading)"
@@ -354,18 +366,12 @@ def fuse(nav: Trajectory, vo_enu: Trajectory, config: VisualFusionConfig | None 
         raise DataError(f"fuse: VO must be aligned to ENU first (align_segments), got {vo_enu.frame.describe()}")
     check_overlap(nav, vo_enu, "integrated navigation and VO")
     ref = tuple(ref_llh) if ref_llh is not None else vo_enu.frame.ref_llh
-    rows, n_enu = fusion_rows(nav, vo_enu, cfg, ref)
-    sig, tau, white, k = cfg.nav_sigma_h_m, cfg.nav_tau_s, cfg.white_std_m, cfg.vo_cov_scale
-    yw = cfg.yaw_walk_rad_per_sqrt_m if cfg.align_heading else 0.0
-    fitted = sig is None or tau is None or white is None or k is None or yw is None
-    if fitted:
-        has = rows[:, 2] > 0
-        span = float(rows[has, 0][-1] - rows[has, 0][0]) if has.sum() > 1 else 0.0
-        taus = [float(v) for v in cfg.fit_tau_s if v <= span] or [float(min(cfg.fit_tau_s))]
-        grid = lambda given, default: [float(given)] if given is not None else [float(v) for v in default]
-        sig, tau, white, k, yw, _, _ = _core.visual_fit(
-            rows, cfg.to_core(), grid(sig, cfg.fit_sigma_m), [float(tau)] if tau is not None else taus,
-            grid(white, cfg.fit_white_m), grid(k, cfg.fit_vo_cov_scale), grid(yw, cfg.fit_yaw_walk))
+    bic_gain = None
+    if cfg.align_heading == "auto":
+        cfg, rows, n_enu, (sig, tau, white, k, yw), fitted, bic_gain = _heading_by_bic(nav, vo_enu, cfg, ref)
+    else:
+        rows, n_enu = fusion_rows(nav, vo_enu, cfg, ref)
+        (sig, tau, white, k, yw), fitted, _ = _model(rows, cfg)
     out = _core.visual_run(rows, cfg.to_core(sig, tau, white, k, yw))
     std = out.std[:, :3]
     cov = np.zeros((len(n_enu), 3, 3))
@@ -373,7 +379,9 @@ def fuse(nav: Trajectory, vo_enu: Trajectory, config: VisualFusionConfig | None 
         cov[:, ax, ax] = std[:, ax] ** 2
     fused = Trajectory(n_enu.t, out.fused, Frame.enu(ref), cov=cov, extra={"flag": out.flag.astype(float)}, name="fused")
     model = {"sigma_h_m": float(sig), "tau_s": float(tau), "white_m": float(white), "vo_cov_scale": float(k),
-             "yaw_walk_rad_per_sqrt_m": float(yw), "fitted": bool(fitted)}
+             "yaw_walk_rad_per_sqrt_m": float(yw), "fitted": bool(fitted), "align_heading": bool(cfg.align_heading)}
+    if bic_gain is not None:
+        model["heading_bic_gain"] = float(bic_gain)
     heading, heading_rate = {}, {}
     if cfg.align_heading:
         yaw, scale = _core.VISUAL_STATE.index("dpsi_vis"), _core.VISUAL_STATE.index("ds_vis")
@@ -391,6 +399,56 @@ def fuse(nav: Trajectory, vo_enu: Trajectory, config: VisualFusionConfig | None 
                         heading, adaptive, heading_rate)
 
 
+def _model(rows: np.ndarray, cfg: VisualFusionConfig, scored: bool = False) -> tuple:
+    """((sigma_h, tau, white, VO variance scale, heading walk), fitted, -2 log L): the navigation
+    error model, the VO's variance scale and heading walk as given, the rest by maximum
+    likelihood over the `fit_*` grids (the correlation times those up to the VO's span);
+    with `scored` the likelihood is computed even where everything is given (else NaN there)."""
+    sig, tau, white, k = cfg.nav_sigma_h_m, cfg.nav_tau_s, cfg.white_std_m, cfg.vo_cov_scale
+    yw = cfg.yaw_walk_rad_per_sqrt_m if cfg.align_heading else 0.0
+    fitted = sig is None or tau is None or white is None or k is None or yw is None
+    if not (fitted or scored):
+        return (sig, tau, white, k, yw), False, float("nan")
+    has = rows[:, 2] > 0
+    span = float(rows[has, 0][-1] - rows[has, 0][0]) if has.sum() > 1 else 0.0
+    taus = [float(v) for v in cfg.fit_tau_s if v <= span] or [float(min(cfg.fit_tau_s))]
+    grid = lambda given, default: [float(given)] if given is not None else [float(v) for v in default]
+    sig, tau, white, k, yw, neg2ll, _ = _core.visual_fit(
+        rows, cfg.to_core(), grid(sig, cfg.fit_sigma_m), [float(tau)] if tau is not None else taus,
+        grid(white, cfg.fit_white_m), grid(k, cfg.fit_vo_cov_scale), grid(yw, cfg.fit_yaw_walk))
+    return (sig, tau, white, k, yw), fitted, float(neg2ll)
+
+
+def _with_heading(cfg: VisualFusionConfig, on: bool) -> VisualFusionConfig:
+    """`cfg` with the VO's heading and scale errors as states (`on`) or without them."""
+    from dataclasses import replace
+
+    if on:
+        return replace(cfg, align_heading=True)
+    return replace(cfg, align_heading=False, yaw_walk_rad_per_sqrt_m=0.0, scale_std=VisualFusionConfig.scale_std)
+
+
+def _heading_by_bic(nav: Trajectory, vo_enu: Trajectory, cfg: VisualFusionConfig, ref) -> tuple:
+    """`align_heading = "auto"`: the model without the VO's heading and scale states and the one
+    with them, each at its own best fit, compared by BIC on the same position innovations. The
+    heading walk, where it is fitted over more than one value, is the one parameter more, at
+    ln(n) for n scalar innovations. Returns (config chosen, its rows, nav in ENU, its model,
+    fitted, BIC gain of the heading model: > 0 where it was chosen)."""
+    tried = []
+    for on in (False, True):
+        c = _with_heading(cfg, on)
+        rows, n_enu = fusion_rows(nav, vo_enu, c, ref)
+        params, fitted, neg2ll = _model(rows, c, scored=True)
+        tried.append((c, rows, n_enu, params, fitted, neg2ll))
+    n = 2 * int(np.sum(tried[0][1][:, 2] > 0))  # E and N innovations per epoch with VO
+    extra = 1 if (cfg.yaw_walk_rad_per_sqrt_m is None and len(cfg.fit_yaw_walk) > 1) else 0
+    gain = tried[0][5] - (tried[1][5] + extra * np.log(max(n, 1)))
+    if not np.isfinite(gain):
+        raise DataError("fusion: align_heading = \"auto\": no finite likelihood to choose the heading model by")
+    c, rows, n_enu, params, fitted, _ = tried[1] if gain > 0 else tried[0]
+    return c, rows, n_enu, params, fitted, gain
+
+
 def fuse_smoothed(nav_smoothed: Trajectory, vo_enu: Trajectory, config: VisualFusionConfig, causal: FusionResult,
                   ref_llh=None) -> FusionResult:
     """The batch answer (RTS pass) against the RTS-smoothed navigation ``nav_smoothed``, with the
@@ -400,6 +458,8 @@ def fuse_smoothed(nav_smoothed: Trajectory, vo_enu: Trajectory, config: VisualFu
     from dataclasses import replace
 
     m = causal.nav_model
+    if config.align_heading == "auto":  # the heading model the causal run chose
+        config = _with_heading(config, m["align_heading"])
     cfg = replace(config, smooth=True, nav_sigma_h_m=m["sigma_h_m"], nav_tau_s=m["tau_s"], white_std_m=m["white_m"],
                   vo_cov_scale=m["vo_cov_scale"], yaw_walk_rad_per_sqrt_m=m["yaw_walk_rad_per_sqrt_m"])
     return fuse(nav_smoothed, vo_enu, cfg, ref_llh=ref_llh if ref_llh is not None else causal.fused.frame.ref_llh)
