@@ -2,7 +2,7 @@
 integrated navigation and the ENU-aligned VO, joined at the navigation epochs."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -421,8 +421,6 @@ def _model(rows: np.ndarray, cfg: VisualFusionConfig, scored: bool = False) -> t
 
 def _with_heading(cfg: VisualFusionConfig, on: bool) -> VisualFusionConfig:
     """`cfg` with the VO's heading and scale errors as states (`on`) or without them."""
-    from dataclasses import replace
-
     if on:
         return replace(cfg, align_heading=True)
     return replace(cfg, align_heading=False, yaw_walk_rad_per_sqrt_m=0.0, scale_std=VisualFusionConfig.scale_std)
@@ -441,8 +439,8 @@ def _heading_by_bic(nav: Trajectory, vo_enu: Trajectory, cfg: VisualFusionConfig
         params, fitted, neg2ll = _model(rows, c, scored=True)
         tried.append((c, rows, n_enu, params, fitted, neg2ll))
     n = 2 * int(np.sum(tried[0][1][:, 2] > 0))  # E and N innovations per epoch with VO
-    extra = 1 if (cfg.yaw_walk_rad_per_sqrt_m is None and len(cfg.fit_yaw_walk) > 1) else 0
-    gain = tried[0][5] - (tried[1][5] + extra * np.log(max(n, 1)))
+    more_params = 1 if (cfg.yaw_walk_rad_per_sqrt_m is None and len(cfg.fit_yaw_walk) > 1) else 0
+    gain = tried[0][5] - (tried[1][5] + more_params * np.log(max(n, 1)))
     if not np.isfinite(gain):
         raise DataError("fusion: align_heading = \"auto\": no finite likelihood to choose the heading model by")
     c, rows, n_enu, params, fitted, _ = tried[1] if gain > 0 else tried[0]
@@ -455,8 +453,6 @@ def fuse_smoothed(nav_smoothed: Trajectory, vo_enu: Trajectory, config: VisualFu
     navigation error model and VO variance scale the causal run ``causal`` fitted: the smoothed
     navigation's error no longer lags its fixes, so the fused level no longer follows a lag
     (issue #26 item 3). ``ref_llh`` defaults to the causal result's ENU origin."""
-    from dataclasses import replace
-
     m = causal.nav_model
     if config.align_heading == "auto":  # the heading model the causal run chose
         config = _with_heading(config, m["align_heading"])
