@@ -370,8 +370,14 @@ def test_accuracy_matrix_fusion_rows(capsys):
     # on (mean 3.215 against 3.178 m, worse in 24 of the 60 walks)
     assert s["fusion_smoothed_runs_over_gnss_imu_smoothed"] == 24
     assert (s["fusion_fused_smoothed_mean_m"], s["fusion_gnss_imu_smoothed_mean_m"]) == pytest.approx((3.215, 3.178), abs=5e-4)
-    for x, shape, offset in (("fused_smoothed", 1.20, 2.91), ("vo", 2.86, 2.80), ("gnss_imu", 1.98, 3.19)):
+    for x, shape, offset in (("fused_smoothed", 1.20, 2.91), ("vo", 2.86, 2.80), ("gnss_imu", 1.98, 3.19),
+                             ("gnss_imu_smoothed", 1.26, 2.82)):
         assert (s[f"fusion_{x}_shape_mean_m"], s[f"fusion_{x}_offset_mean_m"]) == pytest.approx((shape, offset), abs=5e-3)
+    # the batch answer's level against its two inputs' (the README's): the smaller of the two
+    # levels on each walk would give 2.43 m, which no fusion reaches without knowing which input
+    # is the better on that walk; the smoothed fused level is below both in 8 of the 60
+    assert s["fusion_smaller_input_offset_mean_m"] == pytest.approx(2.426, abs=5e-4)
+    assert s["fusion_smoothed_offset_below_both_inputs"] == 8
     assert main(["bench", "--accuracy", "--json", "--groups", "fusion,walks", "--seeds", "3", "--workers", "2"]) == 0
     rows = [json.loads(l) for l in capsys.readouterr().out.splitlines()]
     by = {(r["case"], r["metric"]): r for r in rows}
@@ -379,8 +385,9 @@ def test_accuracy_matrix_fusion_rows(capsys):
         case = f"fusion.{sc}.s3"
         got = {m: by[(case, m)]["value"] for m in ("fused_rmse_h", "fused_smoothed_rmse_h", "vo_rmse_h", "gnss_imu_rmse_h",
                                                     "gnss_imu_smoothed_rmse_h", "fused_over_gnss_imu", "smoothed_over_best",
-                                                    "fused_smoothed_offset_h", "vo_offset_h", "gnss_imu_offset_h")}
-        assert all(0 <= got[f"{x}_offset_h"] <= got[f"{x}_rmse_h"] for x in ("fused_smoothed", "vo", "gnss_imu"))
+                                                    "fused_smoothed_offset_h", "vo_offset_h", "gnss_imu_offset_h",
+                                                    "gnss_imu_smoothed_offset_h")}
+        assert all(0 <= got[f"{x}_offset_h"] <= got[f"{x}_rmse_h"] for x in ("fused_smoothed", "vo", "gnss_imu", "gnss_imu_smoothed"))
         assert got["fused_over_gnss_imu"] == pytest.approx(got["fused_rmse_h"] / got["gnss_imu_rmse_h"])
         assert got["smoothed_over_best"] == pytest.approx(got["fused_smoothed_rmse_h"] / min(got["vo_rmse_h"], got["gnss_imu_rmse_h"]))
         assert all(abs(by[(case, m)]["change_pct"]) < 0.5 for m in got), [by[(case, m)] for m in got]

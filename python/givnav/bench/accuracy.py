@@ -249,7 +249,7 @@ def _fusion_job(job) -> list:
     # the level of each error apart from its shape: every one of these draws its level from
     # the same GNSS fixes (the alignment's translation, the filter's), and no fusion of them
     # removes what the fixes share over the walk
-    rows += [Row(case, f"{sol}_offset_h", m["offset"][sol]) for sol in ("fused_smoothed", "vo", "gnss_imu")
+    rows += [Row(case, f"{sol}_offset_h", m["offset"][sol]) for sol in ("fused_smoothed", "vo", "gnss_imu", "gnss_imu_smoothed")
              if sol in m["offset"]]
     return rows
 
@@ -392,6 +392,17 @@ def summary(compared: list) -> dict:
         s["fusion_fused_smoothed_mean_m"] = float(fs.mean())
         s["fusion_gnss_imu_smoothed_mean_m"] = float(gis.mean())
         s["fusion_smoothed_runs_over_gnss_imu_smoothed"] = int(np.sum(fs > gis))
+        if all((c, f"{x}_offset_h") in by for c in cases for x in ("fused_smoothed", "vo", "gnss_imu_smoothed")):
+            # the level the batch answer's two inputs give, each from the same fixes: the smaller
+            # of the two on each walk is what a fusion that always knew which was better would
+            # reach; the walks where the smoothed fused level is below both are where the VO and
+            # the smoothed navigation together pin the level better than either
+            off_fs, off_vo, off_gis = (np.array([by[(c, f"{x}_offset_h")] for c in cases])
+                                       for x in ("fused_smoothed", "vo", "gnss_imu_smoothed"))
+            s["fusion_gnss_imu_smoothed_offset_mean_m"] = float(off_gis.mean())
+            s["fusion_gnss_imu_smoothed_shape_mean_m"] = float(_shape(gis, off_gis).mean())
+            s["fusion_smaller_input_offset_mean_m"] = float(np.minimum(off_vo, off_gis).mean())
+            s["fusion_smoothed_offset_below_both_inputs"] = int(np.sum(off_fs < np.minimum(off_vo, off_gis)))
     for metric, bound in (("fused_over_gnss_imu", 1.0), ("smoothed_over_best", 1.05)):
         v = [d["value"] for d in compared if d["metric"] == metric and d["value"] is not None]
         if v:
