@@ -372,11 +372,14 @@ def summary(compared: list) -> dict:
         # the smoothed fused result's squared error that is its offset, and the runs it loses to
         # the better input with a shape (the error about its mean) no worse than that input's:
         # lost on the offset alone
-        rms = {x: np.array([by[(c, f"{x}_rmse_h")] for c in cases]) for x in sols}
-        off = {x: np.array([by[(c, f"{x}_offset_h")] for c in cases]) for x in sols}
-        shape = {x: _shape(rms[x], off[x]) for x in sols}
+        # the RTS-smoothed GNSS/IMU too where its rows are there (baselines before it lack them)
+        split = sols + tuple(x for x in ("gnss_imu_smoothed",)
+                             if all((c, f"{x}_{m}_h") in by for c in cases for m in ("rmse", "offset")))
+        rms = {x: np.array([by[(c, f"{x}_rmse_h")] for c in cases]) for x in split}
+        off = {x: np.array([by[(c, f"{x}_offset_h")] for c in cases]) for x in split}
+        shape = {x: _shape(rms[x], off[x]) for x in split}
         s["fusion_smoothed_offset_share"] = float(np.sum(off["fused_smoothed"] ** 2) / np.sum(rms["fused_smoothed"] ** 2))
-        for x in sols:
+        for x in split:
             s[f"fusion_{x}_offset_mean_m"] = float(off[x].mean())
             s[f"fusion_{x}_shape_mean_m"] = float(shape[x].mean())
         vo_better = rms["vo"] <= rms["gnss_imu"]
@@ -384,6 +387,14 @@ def summary(compared: list) -> dict:
         lost = rms["fused_smoothed"] > np.minimum(rms["vo"], rms["gnss_imu"])
         s["fusion_smoothed_runs_over_best"] = int(lost.sum())
         s["fusion_smoothed_lost_on_offset_alone"] = int(np.sum(lost & (shape["fused_smoothed"] <= best_shape)))
+        if "gnss_imu_smoothed" in off:
+            # the level the batch answer's two inputs give, each from the same fixes: the smaller
+            # of the two on each walk is what a fusion that always knew which was better would
+            # reach; the walks where the smoothed fused level is below both are where the VO and
+            # the smoothed navigation together pin the level better than either
+            smaller = np.minimum(off["vo"], off["gnss_imu_smoothed"])
+            s["fusion_smaller_input_offset_mean_m"] = float(smaller.mean())
+            s["fusion_smoothed_offset_below_both_inputs"] = int(np.sum(off["fused_smoothed"] < smaller))
     if cases and all((c, "gnss_imu_smoothed_rmse_h") in by for c in cases):
         # the smoothed fusion against the input it runs on, the RTS-smoothed GNSS/IMU, which
         # draws on every fix as the smoother does: what the VO adds to the batch answer
@@ -392,17 +403,6 @@ def summary(compared: list) -> dict:
         s["fusion_fused_smoothed_mean_m"] = float(fs.mean())
         s["fusion_gnss_imu_smoothed_mean_m"] = float(gis.mean())
         s["fusion_smoothed_runs_over_gnss_imu_smoothed"] = int(np.sum(fs > gis))
-        if all((c, f"{x}_offset_h") in by for c in cases for x in ("fused_smoothed", "vo", "gnss_imu_smoothed")):
-            # the level the batch answer's two inputs give, each from the same fixes: the smaller
-            # of the two on each walk is what a fusion that always knew which was better would
-            # reach; the walks where the smoothed fused level is below both are where the VO and
-            # the smoothed navigation together pin the level better than either
-            off_fs, off_vo, off_gis = (np.array([by[(c, f"{x}_offset_h")] for c in cases])
-                                       for x in ("fused_smoothed", "vo", "gnss_imu_smoothed"))
-            s["fusion_gnss_imu_smoothed_offset_mean_m"] = float(off_gis.mean())
-            s["fusion_gnss_imu_smoothed_shape_mean_m"] = float(_shape(gis, off_gis).mean())
-            s["fusion_smaller_input_offset_mean_m"] = float(np.minimum(off_vo, off_gis).mean())
-            s["fusion_smoothed_offset_below_both_inputs"] = int(np.sum(off_fs < np.minimum(off_vo, off_gis)))
     for metric, bound in (("fused_over_gnss_imu", 1.0), ("smoothed_over_best", 1.05)):
         v = [d["value"] for d in compared if d["metric"] == metric and d["value"] is not None]
         if v:
