@@ -683,3 +683,26 @@ def test_imu_clock_settings_are_checked_and_taken_everywhere(tmp_path):
     a, b, c = (np.loadtxt(tmp_path / n)[:, 2:4] for n in ("s.nav", "m.nav", "p.nav"))
     assert np.abs(a - b).max() < 1e-8  # deg: the stream moves the time tags as the batch run does
     assert np.abs(a - c).max() > 1e-6  # and they took effect (before, a stream ignored them)
+
+
+def test_a_heading_that_drifted_past_ninety_degrees_is_realigned_at_the_first_stop():
+    """Simulated walk field-obstructed seed 5 with the stated Doppler std (0.05 m/s instead of
+    the assumed 0.3): the velocity fixes hold the filter so tightly that the correlated SPP
+    position errors push its vertical gyro bias the wrong way (+4000 deg/h against the true
+    -965), and the heading drifts 1.5 deg/s while the filter states 15-20 deg. At the walker's
+    first stop, 106 s in, it is 130 deg off: the small-angle update turned it further, to 180,
+    and the filter then stated 2 deg (GNSS/IMU 4.94 m, heading RMSE 119 deg). The heading
+    check re-aligns it there on the velocity increments (`heading_check.rs`): measured 4.05 m
+    (SPP 9.80 m). The same walk with the assumed std never triggers it (the default walks of
+    the accuracy matrix are bit-identical with and without the check)."""
+    from givnav.bench.accuracy import _simulated_run
+
+    spp = {"doppler_sigma_from_data": True}
+    on = _simulated_run("field-obstructed", 5, {}, None, spp)
+    off = _simulated_run("field-obstructed", 5, {"heading_check": False}, None, spp)
+    assert on["gnss_imu"] == pytest.approx(4.053, rel=0.01), on
+    assert off["gnss_imu"] == pytest.approx(4.942, rel=0.01), off
+    assert on["gnss_imu_yaw_rmse_deg"] < 0.5 * off["gnss_imu_yaw_rmse_deg"], (on, off)
+    plain_on = _simulated_run("field-obstructed", 5, {}, None, {})
+    plain_off = _simulated_run("field-obstructed", 5, {"heading_check": False}, None, {})
+    assert plain_on["gnss_imu"] == plain_off["gnss_imu"]

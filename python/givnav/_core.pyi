@@ -135,6 +135,8 @@ class GinsCoreConfig:
         nis_reset: float = 0.0,
         nis_window: int = 20,
         use_velocity: bool = True,
+        heading_check: bool = True,
+        heading_check_min_rad: float = ...,  # pi / 4 (45 deg)
         zupt: bool = False,
         zupt_window_s: float = 0.5,
         zupt_accel_std_mps2: float = 0.3,

@@ -146,6 +146,11 @@ pub struct GinsConfig {
     pub gate: GateConfig,
     /// use GNSS (Doppler) velocity as a second observation where given
     pub use_velocity: bool,
+    /// check the heading against the GNSS velocity increments and re-align it where it is off
+    /// (`heading_check.rs`)
+    pub heading_check: bool,
+    /// the smallest heading error the check re-aligns [rad]
+    pub heading_check_min_rad: f64,
     pub zupt: ZuptConfig,
     pub nhc: NhcConfig,
     /// propagate the covariance once per this interval [s] with the transition of the summed
@@ -176,6 +181,8 @@ impl GinsConfig {
             adaptive_warmup: 30,
             gate: GateConfig { chi2: 16.27, reject_chi2: 162.7, recover_after: 5, nis_reset: 0.0, nis_window: 20 },
             use_velocity: true,
+            heading_check: true,
+            heading_check_min_rad: 45f64.to_radians(),
             zupt: ZuptConfig {
                 enabled: false,
                 window_s: 0.5,
@@ -226,6 +233,9 @@ impl GinsConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return config_err(format!("{name} must be finite and >= 0, got {v}"));
             }
+        }
+        if !(self.heading_check_min_rad.is_finite() && self.heading_check_min_rad >= 0.0 && self.heading_check_min_rad <= std::f64::consts::PI) {
+            return config_err(format!("heading_check_min_deg must be in [0, 180], got {}", self.heading_check_min_rad.to_degrees()));
         }
         let z = &self.zupt;
         if z.enabled {

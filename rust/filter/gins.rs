@@ -9,6 +9,7 @@
 
 use super::adaptive::{AdaptiveCounts, AdaptiveR};
 use super::config::{AdaptiveMode, GinsConfig};
+use super::heading_check::{HeadingCheck, MAX_GAP_S};
 pub use super::transition::{Mat21, Vec21, BA, BG, N, PHI, R, SA, SG, V};
 use super::transition::TransitionRows;
 use crate::error::{CoreError, CoreResult};
@@ -17,7 +18,7 @@ use crate::ins::imu::ImuSample;
 use crate::ins::mechanization;
 use crate::ins::state::NavState;
 use crate::rotation::{quat_from_rotvec, skew};
-use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector2, Vector3};
 use std::collections::VecDeque;
 
 /// Kinds of measurement update (the `kind` column of the update records).
@@ -73,6 +74,8 @@ pub struct Events {
     pub nis_resets: usize,
     /// heading set from the GNSS course once moving
     pub heading_resets: usize,
+    /// heading re-aligned on the GNSS velocity increments (`heading_check`)
+    pub heading_realigned: usize,
 }
 
 /// Rejected fixes in a row, for the lock-out recovery.
@@ -137,6 +140,12 @@ pub struct GinsFilter {
     block: Option<CovBlock>,
     gates: [GateTrack; 2],
     nis_window: VecDeque<f64>,
+    heading: HeadingCheck,
+    /// time and antenna velocity after the last GNSS velocity update
+    last_velocity: Option<(f64, Vector3<f64>)>,
+    /// time and antenna velocity before the first GNSS update at that time (a position fix
+    /// taken first moves the velocity too: the mechanization's increment is the one before)
+    epoch_velocity: Option<(f64, Vector3<f64>)>,
     pub events: Events,
     /// the transition accumulated since it was last reset (smoother nodes), when tracked
     pub phi_acc: Option<Box<[[f64; N]; N]>>,
@@ -203,6 +212,9 @@ impl GinsFilter {
             block: None,
             gates: [GateTrack::default(), GateTrack::default()],
             nis_window: VecDeque::new(),
+            heading: HeadingCheck::default(),
+            last_velocity: None,
+            epoch_velocity: None,
             events: Events::default(),
             phi_acc: None,
             dx_acc: Vec21::zeros(),
@@ -296,6 +308,7 @@ impl GinsFilter {
     /// Position update (eq. 9): z = r_INS(antenna) - r_GNSS in NED metres, `r_ned` its nominal
     /// covariance [m^2]. Returns what happened; the state is corrected and reset if accepted.
     pub fn update_position(&mut self, llh_gnss: &Vector3<f64>, r_ned: &Matrix3<f64>) -> UpdateRecord {
+        self.note_epoch_velocity();
         let lat = self.nav.llh.x;
         let h = self.nav.llh.z;
         let rmh = meridian_radius(lat) + h;
@@ -310,21 +323,99 @@ impl GinsFilter {
         self.update(z, &hm, r_ned, kind::POSITION)
     }
 
-    /// Velocity update: z = v_INS(antenna) - v_GNSS (NED, m/s).
-    pub fn update_velocity(&mut self, v_gnss: &Vector3<f64>, r_ned: &Matrix3<f64>) -> UpdateRecord {
+    /// The antenna's velocity as the INS has it [m/s, NED], and the lever-arm terms of its
+    /// Jacobian (attitude, gyro bias, gyro scale).
+    fn antenna_velocity(&self) -> (Vector3<f64>, Matrix3<f64>, Matrix3<f64>, Matrix3<f64>) {
         let c_nb = self.nav.c_nb();
         let l = self.cfg.lever_arm;
         let lat = self.nav.llh.x;
         let win = crate::geodesy::earth::earth_rate_ned(lat) + crate::geodesy::earth::transport_rate_ned(lat, self.nav.llh.z, &self.nav.v_ned);
         let lever_v = c_nb * self.w_ib.cross(&l) - win.cross(&(c_nb * l));
-        let z = self.nav.v_ned + lever_v - v_gnss;
+        let h_phi = -skew(&win) * skew(&(c_nb * l)) - skew(&(c_nb * l.cross(&self.w_ib)));
+        (self.nav.v_ned + lever_v, h_phi, -c_nb * skew(&l), -c_nb * skew(&l) * Matrix3::from_diagonal(&self.w_ib))
+    }
+
+    /// Velocity update: z = v_INS(antenna) - v_GNSS (NED, m/s). First the heading check
+    /// (`heading_check`): where the velocity increments since the last fixes say the heading
+    /// is off by more than `heading_check_min_rad` and by more than 3 sigma of the check and
+    /// of the filter's own heading uncertainty together, the attitude is turned about the
+    /// vertical by that angle, the heading restarts at the check's uncertainty and the gyro
+    /// bias along the vertical -- what turned it off -- at its prior.
+    pub fn update_velocity(&mut self, v_gnss: &Vector3<f64>, r_ned: &Matrix3<f64>) -> UpdateRecord {
+        self.flush_cov();
+        self.note_epoch_velocity();
+        if self.cfg.heading_check {
+            self.check_heading(v_gnss, r_ned);
+        }
+        let (v_ant, h_phi, h_bg, h_sg) = self.antenna_velocity();
+        let z = v_ant - v_gnss;
         let mut hm = SMatrix::<f64, 3, N>::zeros();
         hm.fixed_view_mut::<3, 3>(0, V).copy_from(&Matrix3::identity());
-        let h_phi = -skew(&win) * skew(&(c_nb * l)) - skew(&(c_nb * l.cross(&self.w_ib)));
         hm.fixed_view_mut::<3, 3>(0, PHI).copy_from(&h_phi);
-        hm.fixed_view_mut::<3, 3>(0, BG).copy_from(&(-c_nb * skew(&l)));
-        hm.fixed_view_mut::<3, 3>(0, SG).copy_from(&(-c_nb * skew(&l) * Matrix3::from_diagonal(&self.w_ib)));
-        self.update(z, &hm, r_ned, kind::VELOCITY)
+        hm.fixed_view_mut::<3, 3>(0, BG).copy_from(&h_bg);
+        hm.fixed_view_mut::<3, 3>(0, SG).copy_from(&h_sg);
+        let rec = self.update(z, &hm, r_ned, kind::VELOCITY);
+        self.last_velocity = Some((self.t, self.antenna_velocity().0));
+        rec
+    }
+
+    fn note_epoch_velocity(&mut self) {
+        if self.epoch_velocity.map_or(true, |(t, _)| t != self.t) {
+            self.epoch_velocity = Some((self.t, self.antenna_velocity().0));
+        }
+    }
+
+    fn check_heading(&mut self, v_gnss: &Vector3<f64>, r_ned: &Matrix3<f64>) {
+        let Some((t_last, v_last)) = self.last_velocity else { return };
+        let dt = self.t - t_last;
+        if !(dt > 0.0 && dt <= MAX_GAP_S) {
+            self.heading.clear();
+            return;
+        }
+        let v_pred = self.epoch_velocity.map_or_else(|| self.antenna_velocity().0, |e| e.1);
+        let a = Vector2::new(v_pred.x - v_last.x, v_pred.y - v_last.y);
+        let b = Vector2::new(v_gnss.x - v_last.x, v_gnss.y - v_last.y);
+        // the two increments differ by the innovation (both start at the last velocity), whose
+        // variance is the predicted velocity's and the fix's: the mechanization's own error
+        // over the interval (tilt, accelerometer bias) is in it, not only the fix's noise
+        let var = (self.p[(V, V)] + r_ned[(0, 0)]).max(self.p[(V + 1, V + 1)] + r_ned[(1, 1)]);
+        self.heading.push(self.t, a, b, var);
+        let Some(fit) = self.heading.fit() else { return };
+        let i = PHI + 2;
+        let limit2 = 9.0 * (fit.std * fit.std + self.p[(i, i)]);
+        if fit.angle.abs() < self.cfg.heading_check_min_rad || fit.angle * fit.angle < limit2 {
+            return;
+        }
+        let rz = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), fit.angle);
+        self.nav.q_nb = rz * self.nav.q_nb;
+        for j in 0..N {
+            self.p[(i, j)] = 0.0;
+            self.p[(j, i)] = 0.0;
+        }
+        self.p[(i, i)] = fit.std * fit.std;
+        // the gyro bias along the vertical, in the body frame, back to its prior
+        let d = self.nav.c_nb().transpose() * Vector3::new(0.0, 0.0, 1.0);
+        let along = d.dot(&(self.bg - self.cfg.init_bg));
+        self.bg -= along * d;
+        let proj = Matrix3::identity() - d * d.transpose();
+        let rows: SMatrix<f64, 3, N> = proj * self.p.fixed_rows::<3>(BG);
+        self.p.fixed_rows_mut::<3>(BG).copy_from(&rows);
+        let cols: SMatrix<f64, N, 3> = self.p.fixed_columns::<3>(BG) * proj;
+        self.p.fixed_columns_mut::<3>(BG).copy_from(&cols);
+        let bg0 = if self.cfg.init_bg_std > 0.0 { self.cfg.init_bg_std } else { self.cfg.noise.gyro_bias_std };
+        let prior = d * d.transpose() * bg0 * bg0;
+        let mut blk = self.p.fixed_view_mut::<3, 3>(BG, BG);
+        blk += prior;
+        // the velocity was integrated through the manoeuvre with the wrong heading: widen it to
+        // what the fix says, as a recovery from a lock-out does
+        let z = self.antenna_velocity().0 - v_gnss;
+        for k in 0..3 {
+            self.p[(V + k, V + k)] += z[k] * z[k];
+            self.p_added[(V + k, V + k)] += z[k] * z[k];
+        }
+        self.p = 0.5 * (self.p + self.p.transpose());
+        self.heading.clear();
+        self.events.heading_realigned += 1;
     }
 
     /// A NED velocity [m/s] from an aiding sensor other than GNSS (VO displacements between
@@ -683,6 +774,53 @@ mod tests {
         assert!((kf.nav.v_ned - Vector3::new(0.0, 1.0, 0.0)).norm() < 1e-12);
         assert_eq!(kf.p[(PHI + 2, V)], 0.0);
         assert!((kf.p[(PHI + 2, PHI + 2)] - 0.04).abs() < 1e-15);
+    }
+
+    /// A body heading `true_heading_deg` (the filter has it at 0, sure to 10 deg), slowing from
+    /// 1.5 m/s to rest along its own forward axis, GNSS velocity every second.
+    fn stop_with_heading(check: bool, true_heading_deg: f64) -> GinsFilter {
+        let mut cfg = GinsConfig::with_noise(noise());
+        cfg.adaptive = AdaptiveMode::Off;
+        cfg.heading_check = check;
+        let mut kf = at_rest(cfg);
+        let psi = true_heading_deg.to_radians();
+        let dir = Vector3::new(psi.cos(), psi.sin(), 0.0);
+        kf.nav.v_ned = 1.5 * dir;
+        kf.p[(PHI + 2, PHI + 2)] = 10f64.to_radians().powi(2);
+        let g = normal_gravity(kf.nav.llh.x, kf.nav.llh.z);
+        let speed = |t: f64| if t < 3.0 { 1.5 } else if t < 5.0 { 1.5 - 0.75 * (t - 3.0) } else { 0.0 };
+        let r = Matrix3::identity() * 0.05f64.powi(2);
+        for k in 1..=800 {
+            let t = k as f64 * 0.01;
+            let a = if (3.0..5.0).contains(&(t - 0.005)) { -0.75 } else { 0.0 };
+            kf.propagate(&ImuSample { t, dt: 0.01, dtheta: Vector3::zeros(), dvel: Vector3::new(a * 0.01, 0.0, -g * 0.01) });
+            if k % 100 == 0 {
+                kf.update_velocity(&(speed(t) * dir), &r);
+            }
+        }
+        kf
+    }
+
+    #[test]
+    fn a_heading_gone_past_ninety_degrees_is_realigned_on_the_velocity_increments() {
+        let kf = stop_with_heading(true, 150.0);
+        let yaw = kf.nav.euler().z;
+        assert!(kf.events.heading_realigned >= 1);
+        // within the small-angle model's reach (measured 7.3 deg: the window also holds the
+        // increments the filter's own wrong-way updates were made on)
+        assert!((yaw - 150f64.to_radians()).abs() < 10f64.to_radians(), "yaw {}", yaw.to_degrees());
+        assert!(kf.nav.v_ned.norm() < 0.1, "{}", kf.nav.v_ned);
+        // without the check the small-angle update cannot turn it back
+        let off = stop_with_heading(false, 150.0);
+        assert_eq!(off.events.heading_realigned, 0);
+        assert!((off.nav.euler().z - 150f64.to_radians()).abs() > 30f64.to_radians(), "yaw {}", off.nav.euler().z.to_degrees());
+    }
+
+    #[test]
+    fn a_right_heading_is_left_alone_through_the_same_stop() {
+        let kf = stop_with_heading(true, 0.0);
+        assert_eq!(kf.events.heading_realigned, 0);
+        assert!(kf.nav.euler().z.abs() < 1f64.to_radians());
     }
 
     #[test]

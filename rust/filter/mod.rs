@@ -7,6 +7,7 @@ pub mod constraints;
 pub mod detector;
 pub mod gins;
 pub mod gins_batch;
+pub mod heading_check;
 pub mod sequencer;
 pub mod smoother;
 pub mod transition;

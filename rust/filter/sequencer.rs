@@ -268,6 +268,7 @@ impl Sequencer {
             }
             // every fix at this instant is one update epoch (one smoother node)
             self.begin_node();
+            let realigned = self.kf.events.heading_realigned;
             while self.pos.front().is_some_and(|f| f.t <= tu) {
                 let f = self.pos.pop_front().expect("front checked");
                 let rec = self.kf.update_position(&f.value, &f.r());
@@ -283,7 +284,9 @@ impl Sequencer {
                 let rec = self.kf.update_aided_velocity(&f.value, &f.r());
                 self.updates.push(rec);
             }
-            self.end_node(false)?;
+            // a heading re-aligned on the velocity increments is a jump the smoother does not
+            // cross, as a heading reset is
+            self.end_node(self.kf.events.heading_realigned != realigned)?;
         }
         if sample.dt > 0.0 {
             self.kf.propagate(&sample);

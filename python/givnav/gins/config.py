@@ -148,6 +148,15 @@ class GinsConfig:
     nis_reset: float = 10.0
     nis_window: int = 20
     use_velocity: bool = True
+    #: check the heading against the GNSS velocity increments (the angle from the
+    #: mechanization's to the fixes' over the last 5 s, `rust/filter/heading_check.rs`) and
+    #: re-align it, with the vertical gyro bias back at its prior, where it is off by more than
+    #: `heading_check_min_deg` and by more than 3 sigma of the check and of the filter's own
+    #: heading uncertainty: an error-state filter cannot bring back a heading that drifted past
+    #: ~90 deg while it was not observable. 45 deg: where its small-angle model (sin x ~ x) is
+    #: 10 % off; below it the filter's own update is left to work
+    heading_check: bool = True
+    heading_check_min_deg: float = 45.0
     #: raise the GNSS velocities' std to their disagreement with the differenced positions
     velocity_consistency: bool = True
     #: rotation of the sensor axes into the body FRD frame as roll, pitch, yaw [deg]
@@ -242,6 +251,9 @@ class GinsConfig:
             v = getattr(self, name)
             if len(v) != 3:
                 raise ConfigError(f"{name}: expected 3 numbers, got {v!r}")
+        if not (isinstance(self.heading_check, bool) and 0.0 <= float(self.heading_check_min_deg) <= 180.0):
+            raise ConfigError(f"heading_check / heading_check_min_deg: expected true or false and 0..180 deg, got "
+                              f"{self.heading_check!r}, {self.heading_check_min_deg!r}")
         if self.cov_interval_s is not None and not 0.0 <= self.cov_interval_s <= 1.0:
             raise ConfigError(f"cov_interval_s: expected 0..1 s, got {self.cov_interval_s}")
         if not (np.isfinite(self.imu_clock_rate_ppm) and abs(self.imu_clock_rate_ppm) <= 1e4):
@@ -294,6 +306,8 @@ class GinsConfig:
             nis_reset=float(self.nis_reset),
             nis_window=int(self.nis_window),
             use_velocity=bool(self.use_velocity),
+            heading_check=bool(self.heading_check),
+            heading_check_min_rad=float(np.radians(self.heading_check_min_deg)),
             zupt=bool(self.zupt),
             zupt_window_s=float(self.zupt_window_s),
             zupt_accel_std_mps2=float(self.zupt_accel_std_mps2 if self.zupt_accel_std_mps2 is not None else s.zupt_accel_std_mps2),

@@ -120,6 +120,8 @@ class GinsResult:
         if len(aided):
             s += f"; aiding velocity {acc(aided)}/{len(aided)} accepted"
         extra = [f"{c[k]} {k.replace('_', ' ')}" for k in ("recoveries", "nis_resets", "zupt", "nhc") if c.get(k)]
+        if c.get("heading_realigned"):
+            extra.append(f"heading re-aligned on the GNSS velocity increments {c['heading_realigned']} time(s)")
         if extra:
             s += "; " + ", ".join(extra)
         if self.config.adaptive:
@@ -376,7 +378,9 @@ def estimate_sensor_priors(imu: ImuLog, gnss: GnssFixes, config: GinsConfig, ali
     figures are the prior; no truth is read."""
     from dataclasses import replace
 
-    body, pos, vel, al, run_cfg, _ = _prepare(imu, gnss, config.with_(smooth=True), alignment, velocity_updates)
+    # without the heading check: a re-alignment is a barrier the smoother does not cross, and
+    # the smoothed start would lose what the log after it says
+    body, pos, vel, al, run_cfg, _ = _prepare(imu, gnss, config.with_(smooth=True, heading_check=False), alignment, velocity_updates)
     res = _result(_core_run(body, pos, vel, al, run_cfg, 1000, True), al, run_cfg, [])
     f, s = res.forward, res.smoothed
     dx = s.sensors[0] - f.sensors[0]
@@ -461,7 +465,7 @@ def estimate_time_offset(imu: ImuLog, gnss: GnssFixes, config: GinsConfig, align
     minimum beyond 3 sigma, and a likelihood-ratio test at 3 sigma on the cost); True always
     applies the offset."""
     base = config.with_(estimate_time_offset=False, sensor_priors_from_data=False, adaptive=False, gate_chi2=0.0,
-                        nis_reset=0.0, smooth=False)
+                        nis_reset=0.0, heading_check=False, smooth=False)
     c0, r0 = float(config.imu_time_offset_s), float(config.imu_clock_rate_ppm)
     half = float(config.time_offset_search_s)
     t_ref = float(imu.t[0])

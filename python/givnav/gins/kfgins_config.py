@@ -137,6 +137,7 @@ def read_config(path) -> KfginsConfig:
         static_start=False,
         noise_from_static=False,
         velocity_consistency=False,
+        heading_check=False,
         use_velocity=bool(d.get("usegnssvel", False)),
     )
     extra = d.get("givnav") or {}
