@@ -166,7 +166,7 @@ impl GinsFilter {
         }
         let n = cfg.noise;
         let mut p = Mat21::zeros();
-        let bg0 = if cfg.init_bg_std > 0.0 { cfg.init_bg_std } else { n.gyro_bias_std };
+        let bg0 = initial_gyro_bias_std(&cfg);
         let ba0 = if cfg.init_ba_std > 0.0 { cfg.init_ba_std } else { n.accel_bias_std };
         for i in 0..3 {
             p[(R + i, R + i)] = cfg.init_pos_std[i].powi(2);
@@ -381,18 +381,23 @@ impl GinsFilter {
         let var = (self.p[(V, V)] + r_ned[(0, 0)]).max(self.p[(V + 1, V + 1)] + r_ned[(1, 1)]);
         self.heading.push(self.t, a, b, var);
         let Some(fit) = self.heading.fit() else { return };
-        let i = PHI + 2;
-        let limit2 = 9.0 * (fit.std * fit.std + self.p[(i, i)]);
-        if fit.angle.abs() < self.cfg.heading_check_min_rad || fit.angle * fit.angle < limit2 {
-            return;
+        let limit2 = 9.0 * (fit.std * fit.std + self.p[(PHI + 2, PHI + 2)]);
+        if fit.angle.abs() >= self.cfg.heading_check_min_rad && fit.angle * fit.angle >= limit2 {
+            self.realign_heading(fit.angle, fit.std, v_gnss);
         }
-        let rz = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), fit.angle);
+    }
+
+    /// Turns the attitude by `angle` [rad] about the vertical and restarts the heading at
+    /// `std` [rad], the vertical gyro bias at its prior and the velocity at the fix `v_gnss`.
+    fn realign_heading(&mut self, angle: f64, std: f64, v_gnss: &Vector3<f64>) {
+        let rz = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle);
         self.nav.q_nb = rz * self.nav.q_nb;
+        let i = PHI + 2;
         for j in 0..N {
             self.p[(i, j)] = 0.0;
             self.p[(j, i)] = 0.0;
         }
-        self.p[(i, i)] = fit.std * fit.std;
+        self.p[(i, i)] = std * std;
         // the gyro bias along the vertical, in the body frame, back to its prior
         let d = self.nav.c_nb().transpose() * Vector3::new(0.0, 0.0, 1.0);
         let along = d.dot(&(self.bg - self.cfg.init_bg));
@@ -402,7 +407,7 @@ impl GinsFilter {
         self.p.fixed_rows_mut::<3>(BG).copy_from(&rows);
         let cols: SMatrix<f64, N, 3> = self.p.fixed_columns::<3>(BG) * proj;
         self.p.fixed_columns_mut::<3>(BG).copy_from(&cols);
-        let bg0 = if self.cfg.init_bg_std > 0.0 { self.cfg.init_bg_std } else { self.cfg.noise.gyro_bias_std };
+        let bg0 = initial_gyro_bias_std(&self.cfg);
         let prior = d * d.transpose() * bg0 * bg0;
         let mut blk = self.p.fixed_view_mut::<3, 3>(BG, BG);
         blk += prior;
@@ -624,6 +629,11 @@ impl GinsFilter {
     pub fn healthy_full(&self) -> bool {
         self.healthy() && self.p.iter().all(|v| v.is_finite())
     }
+}
+
+/// The gyro bias's initial sigma [rad/s]: the configured one, else the IMU's turn-on figure.
+fn initial_gyro_bias_std(cfg: &GinsConfig) -> f64 {
+    if cfg.init_bg_std > 0.0 { cfg.init_bg_std } else { cfg.noise.gyro_bias_std }
 }
 
 /// The navigation state corrected by an error-state estimate (dr, dv, phi of `dx`).
