@@ -401,3 +401,14 @@ def test_accuracy_matrix_fusion_rows(capsys):
     assert "align_heading" in capsys.readouterr().err
     assert main(["bench", "--accuracy", "--groups", "drive", "--fusion", "align_heading=true"]) == 1
     assert "add fusion to --groups" in capsys.readouterr().err
+
+
+def test_stage_keys_change_with_the_code_not_only_the_version(monkeypatch):
+    """A checkout rebuilt or edited under the same version must not be served the results the
+    code before made: the stage key carries a digest of the package's Python files and core."""
+    from givnav.pipeline import cache
+
+    k = cache.stage_key("gins", settings={"fading_b": 0.97})
+    assert k == cache.stage_key("gins", settings={"fading_b": 0.97})
+    monkeypatch.setattr(cache, "code_digest", lambda: "another build")
+    assert cache.stage_key("gins", settings={"fading_b": 0.97}) != k

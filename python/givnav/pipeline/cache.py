@@ -9,6 +9,7 @@ kept outside the cache (``$GIVNAV_CACHE_KEY`` names its file; default
 unpickled: it counts as a miss, with one warning naming it."""
 from __future__ import annotations
 
+import functools
 import hashlib
 import hmac
 import json
@@ -46,12 +47,27 @@ def _plain(v):
     return v
 
 
+@functools.lru_cache(maxsize=1)
+def code_digest() -> str:
+    """sha256 of the code that makes the stage results: the package's Python files and its
+    compiled core. The version alone is not enough: a checkout rebuilt or edited under the same
+    version would otherwise be served the results of the code before."""
+    from givnav import _core
+
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")) + [Path(_core.__file__)]:
+        h.update(str(f.relative_to(root) if f.is_relative_to(root) else f.name).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
 def stage_key(stage: str, **parts) -> str:
-    """The hash of a stage's inputs: file digests, settings, upstream keys."""
+    """The hash of a stage's inputs: file digests, settings, upstream keys, and the code."""
     from givnav import __version__
 
-    doc = json.dumps({"stage": stage, "version": __version__, **{k: _plain(v) for k, v in parts.items()}},
-                     sort_keys=True, default=str)
+    doc = json.dumps({"stage": stage, "version": __version__, "code": code_digest(),
+                      **{k: _plain(v) for k, v in parts.items()}}, sort_keys=True, default=str)
     return hashlib.sha256(doc.encode()).hexdigest()[:24]
 
 
