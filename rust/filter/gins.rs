@@ -390,14 +390,7 @@ impl GinsFilter {
     /// Turns the attitude by `angle` [rad] about the vertical and restarts the heading at
     /// `std` [rad], the vertical gyro bias at its prior and the velocity at the fix `v_gnss`.
     fn realign_heading(&mut self, angle: f64, std: f64, v_gnss: &Vector3<f64>) {
-        let rz = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle);
-        self.nav.q_nb = rz * self.nav.q_nb;
-        let i = PHI + 2;
-        for j in 0..N {
-            self.p[(i, j)] = 0.0;
-            self.p[(j, i)] = 0.0;
-        }
-        self.p[(i, i)] = std * std;
+        self.turn_heading(angle, std);
         // the gyro bias along the vertical, in the body frame, back to its prior
         let d = self.nav.c_nb().transpose() * Vector3::new(0.0, 0.0, 1.0);
         let along = d.dot(&(self.bg - self.cfg.init_bg));
@@ -587,18 +580,23 @@ impl GinsFilter {
     /// with it, and restarts the heading's uncertainty at `std` [rad] with no correlations.
     pub fn reset_heading(&mut self, yaw: f64, std: f64) {
         self.flush_cov();
-        let e = self.nav.euler();
-        let dpsi = yaw - e.z;
-        let rz = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), dpsi);
-        self.nav.q_nb = rz * self.nav.q_nb;
+        let rz = self.turn_heading(yaw - self.nav.euler().z, std);
         self.nav.v_ned = rz * self.nav.v_ned;
+        self.events.heading_resets += 1;
+    }
+
+    /// Turns the attitude by `angle` [rad] about the vertical and restarts the heading's
+    /// uncertainty at `std` [rad] with no correlations; returns the turn.
+    fn turn_heading(&mut self, angle: f64, std: f64) -> UnitQuaternion<f64> {
+        let rz = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle);
+        self.nav.q_nb = rz * self.nav.q_nb;
         let i = PHI + 2;
         for j in 0..N {
             self.p[(i, j)] = 0.0;
             self.p[(j, i)] = 0.0;
         }
         self.p[(i, i)] = std * std;
-        self.events.heading_resets += 1;
+        rz
     }
 
     /// Standard deviations of the 21 error states.
