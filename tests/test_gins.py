@@ -171,7 +171,9 @@ def test_streaming_in_chunks_matches_the_batch_run():
     fixes = GnssFixes.from_trajectory(ub, default_std_m=(2.0, 2.0, 30.0), default_vel_std_mps=0.2)
     # the stream takes the IMU spec's priors as given (refining them needs the whole log)
     base = GinsConfig(sensor_priors_from_data=False)
-    for cfg in (base, base.with_(cov_interval_s=0.0)):
+    # r_floor_rel_vel "auto": the stream resolves it on its first fixes as the batch run does
+    assert fixes.vel_std_assumed
+    for cfg in (base, base.with_(cov_interval_s=0.0), base.with_(r_floor_rel_vel="auto")):
         batch = gins.run(imu, fixes, cfg)
         al = batch.alignment
         s = gins.GinsStream(al, cfg, nominal_dt_s=float(np.median(np.diff(imu.t))))
@@ -706,3 +708,47 @@ def test_a_heading_that_drifted_past_ninety_degrees_is_realigned_at_the_first_st
     plain_on = _simulated_run("field-obstructed", 5, {}, None, {})
     plain_off = _simulated_run("field-obstructed", 5, {"heading_check": False}, None, {})
     assert plain_on["gnss_imu"] == plain_off["gnss_imu"]
+
+
+def test_velocity_floor_relative_to_an_assumed_std_is_opt_in():
+    """Issue #24 item 2: the adaptive velocity R is floored at r_floor_rel_vel x the fixes'
+    stated variance; where the SPP states no velocity std the variance is the assumed 0.3 m/s,
+    and the floor (0.095 m/s) binds above what the simulated Doppler velocity has (~0.03 m/s).
+    `r_floor_rel_vel = "auto"` sets no relative floor for an assumed std. Measured on simulated
+    walk field-open seed 7: 2.221 m with the default, 1.291 m with "auto" (the code before the
+    regression, ba2d124, 1.484 m). Where the std is stated, "auto" is the default floor."""
+    from givnav.bench.accuracy import _simulated_run
+    from givnav.sim.walk import WalkScenario, simulate_walk
+
+    default = _simulated_run("field-open", 7, {}, None, {})
+    auto = _simulated_run("field-open", 7, {"r_floor_rel_vel": "auto"}, None, {})
+    assert default["gnss_imu"] == pytest.approx(2.221, rel=0.01), default
+    assert auto["gnss_imu"] == pytest.approx(1.291, rel=0.01), auto
+    d = simulate_walk(WalkScenario("court", 14.0, 7.5, laps=1.0), seed=3)
+    assert not d.fixes.vel_std_assumed and GnssFixes.from_trajectory(d.spp).vel_std_assumed
+    stated = gins.run(d.imu, d.fixes, GinsConfig(r_floor_rel_vel="auto"))
+    assert np.array_equal(stated.llh, gins.run(d.imu, d.fixes, GinsConfig()).llh)
+    assert stated.config.r_floor_rel_vel == 0.1
+    assumed = gins.run(d.imu, GnssFixes.from_trajectory(d.spp), GinsConfig(r_floor_rel_vel="auto"))
+    assert assumed.config.r_floor_rel_vel == 0.0 and any("assumed" in n for n in assumed.notes), assumed.notes
+    for bad in ("yes", 1.5, -0.1, True):
+        with pytest.raises(givnav.errors.ConfigError, match="r_floor_rel_vel"):
+            GinsConfig(r_floor_rel_vel=bad)
+
+
+def test_the_heading_check_weighs_assumed_velocity_stds_by_the_adaptive_r():
+    """Simulated walk field-obstructed seed 8 with `r_floor_rel_vel = "auto"`: held that tightly
+    the heading drifts 118 deg off before the walker's first stop (106 s). The fixes' nominal R
+    there is the assumed 0.3 m/s, against which the stop's velocity increments are below the
+    check's SNR, so the check never fired and the heading ran on to 180 deg (yaw RMSE 114 deg,
+    GNSS/IMU 2.470 m). Where the std is assumed the check takes the adaptive R the filter
+    learnt (~0.03 m/s): it re-aligns at the stop, yaw RMSE 43 deg (the error before the stop
+    stays), 2.200 m. A stated std keeps the statement (`rust/filter/gins.rs`, the test
+    an_assumed_velocity_std_is_replaced_by_the_adaptive_r_in_the_check)."""
+    from givnav.bench.accuracy import _simulated_run
+
+    on = _simulated_run("field-obstructed", 8, {"r_floor_rel_vel": "auto"}, None, {})
+    off = _simulated_run("field-obstructed", 8, {"r_floor_rel_vel": "auto", "heading_check": False}, None, {})
+    assert on["gnss_imu"] == pytest.approx(2.200, rel=0.01), on
+    assert off["gnss_imu"] == pytest.approx(2.470, rel=0.01), off
+    assert on["gnss_imu_yaw_rmse_deg"] < 0.45 * off["gnss_imu_yaw_rmse_deg"], (on, off)

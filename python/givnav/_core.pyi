@@ -137,6 +137,7 @@ class GinsCoreConfig:
         use_velocity: bool = True,
         heading_check: bool = True,
         heading_check_min_rad: float = ...,  # pi / 4 (45 deg)
+        vel_std_assumed: bool = False,
         zupt: bool = False,
         zupt_window_s: float = 0.5,
         zupt_accel_std_mps2: float = 0.3,

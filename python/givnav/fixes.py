@@ -13,13 +13,16 @@ from givnav.trajectory import Trajectory
 @dataclass
 class GnssFixes:
     """GNSS positions for the filter: t (M,) GPS s, llh (M,3) rad/rad/m, std_ned (M,3) m,
-    optional vel_ned (M,3) m/s and vel_std_ned (M,3) m/s."""
+    optional vel_ned (M,3) m/s and vel_std_ned (M,3) m/s; ``vel_std_assumed``: the velocity
+    std is an assumed default for every fix, not one the source stated or the data measured
+    (the filter then sets no floor relative to it, `GinsConfig.r_floor_rel_vel`)."""
 
     t: np.ndarray
     llh: np.ndarray
     std_ned: np.ndarray
     vel_ned: np.ndarray | None = None
     vel_std_ned: np.ndarray | None = None
+    vel_std_assumed: bool = False
 
     def __len__(self) -> int:
         return int(np.asarray(self.t).size)
@@ -37,14 +40,18 @@ class GnssFixes:
         else:
             std = np.tile(np.asarray(default_std_m, float), (n, 1))
         vel = vstd = None
+        assumed = False
         if llh_tr.vel is not None:
             vel = rotations.enu_to_ned(llh_tr.vel)
             vstd = np.full((n, 3), float(default_vel_std_mps))
             ex = llh_tr.extra
+            stated = np.zeros((n, 3), bool)
             if all(k in ex for k in ("vel_std_e", "vel_std_n", "vel_std_u")):
                 given = np.column_stack([ex["vel_std_n"], ex["vel_std_e"], ex["vel_std_u"]])
-                vstd = np.where(np.isfinite(given) & (given > 0), given, vstd)
-        return GnssFixes(llh_tr.t, llh_tr.pos, std, vel, vstd)
+                stated = np.isfinite(given) & (given > 0)
+                vstd = np.where(stated, given, vstd)
+            assumed = not stated.any()
+        return GnssFixes(llh_tr.t, llh_tr.pos, std, vel, vstd, assumed)
 
     def velocity_consistency(self, max_dt_s: float = 1.0):
         """(RMS [m/s] per NED axis of the velocity fixes minus the velocity of the position fixes
@@ -77,7 +84,8 @@ class GnssFixes:
         if notes is not None:
             notes.append(f"GNSS velocities disagree with the differenced positions by {np.round(rms, 3).tolist()} m/s RMS (N, E, D) "
                          f"against a stated {np.round(stated, 3).tolist()}: their std is raised to that")
-        return GnssFixes(self.t, self.llh, self.std_ned, self.vel_ned, np.maximum(self.vel_std_ned, rms[None, :]))
+        # the raised std is the data's own measure, no longer an assumption
+        return GnssFixes(self.t, self.llh, self.std_ned, self.vel_ned, np.maximum(self.vel_std_ned, rms[None, :]), False)
 
     def core_arrays(self, use_velocity: bool = True) -> tuple:
         """(position rows (M,7) [t, lat, lon, h, std N E D], velocity rows (K,7) [t, vN, vE,
@@ -92,7 +100,7 @@ class GnssFixes:
 
     def select(self, mask) -> "GnssFixes":
         take = lambda a: None if a is None else a[mask]
-        return GnssFixes(self.t[mask], self.llh[mask], self.std_ned[mask], take(self.vel_ned), take(self.vel_std_ned))
+        return GnssFixes(self.t[mask], self.llh[mask], self.std_ned[mask], take(self.vel_ned), take(self.vel_std_ned), self.vel_std_assumed)
 
     def with_outages(self, every_s: float, length_s: float, start_after_s: float = 30.0) -> "GnssFixes":
         """Drops fixes in `length_s` outages every `every_s` seconds (for outage tests)."""

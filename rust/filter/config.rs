@@ -151,6 +151,11 @@ pub struct GinsConfig {
     pub heading_check: bool,
     /// the smallest heading error the check re-aligns [rad]
     pub heading_check_min_rad: f64,
+    /// the velocity fixes' R is an assumed std, not one their source stated: the heading
+    /// check then weighs them by the adaptive R (eq. 10) the filter learnt, not by the
+    /// assumption (a stated std is the better measure where the adaptive R is not yet right,
+    /// e.g. just after an outage)
+    pub vel_std_assumed: bool,
     pub zupt: ZuptConfig,
     pub nhc: NhcConfig,
     /// propagate the covariance once per this interval [s] with the transition of the summed
@@ -183,6 +188,7 @@ impl GinsConfig {
             use_velocity: true,
             heading_check: true,
             heading_check_min_rad: 45f64.to_radians(),
+            vel_std_assumed: false,
             zupt: ZuptConfig {
                 enabled: false,
                 window_s: 0.5,

@@ -143,6 +143,9 @@ pub struct GinsFilter {
     heading: HeadingCheck,
     /// time and antenna velocity after the last GNSS velocity update
     last_velocity: Option<(f64, Vector3<f64>)>,
+    /// the velocity fixes' noise variance as the last velocity update had it [m^2/s^2, NED
+    /// diagonal]: the adaptive estimate (eq. 10) before any gate scaled it
+    velocity_r: Option<Vector3<f64>>,
     /// time and antenna velocity before the first GNSS update at that time (a position fix
     /// taken first moves the velocity too: the mechanization's increment is the one before)
     epoch_velocity: Option<(f64, Vector3<f64>)>,
@@ -214,6 +217,7 @@ impl GinsFilter {
             nis_window: VecDeque::new(),
             heading: HeadingCheck::default(),
             last_velocity: None,
+            velocity_r: None,
             epoch_velocity: None,
             events: Events::default(),
             phi_acc: None,
@@ -377,8 +381,15 @@ impl GinsFilter {
         let b = Vector2::new(v_gnss.x - v_last.x, v_gnss.y - v_last.y);
         // the two increments differ by the innovation (both start at the last velocity), whose
         // variance is the predicted velocity's and the fix's: the mechanization's own error
-        // over the interval (tilt, accelerometer bias) is in it, not only the fix's noise
-        let var = (self.p[(V, V)] + r_ned[(0, 0)]).max(self.p[(V + 1, V + 1)] + r_ned[(1, 1)]);
+        // over the interval (tilt, accelerometer bias) is in it, not only the fix's noise. The
+        // fix's is its stated R, or where that is only an assumed std (0.3 m/s where the SPP
+        // states none, ~10x a phone Doppler velocity's, which hides every manoeuvre below the
+        // check's SNR) the adaptive R the last update used
+        let r = match (self.cfg.vel_std_assumed, self.velocity_r) {
+            (true, Some(r)) => r,
+            _ => r_ned.diagonal(),
+        };
+        let var = (self.p[(V, V)] + r[0]).max(self.p[(V + 1, V + 1)] + r[1]);
         self.heading.push(self.t, a, b, var);
         let Some(fit) = self.heading.fit() else { return };
         let limit2 = 9.0 * (fit.std * fit.std + self.p[(PHI + 2, PHI + 2)]);
@@ -452,6 +463,9 @@ impl GinsFilter {
             kind::POSITION => self.adapt_pos.before_update(&z, &hph, r_nom),
             _ => self.adapt_vel.before_update(&z, &hph, r_nom),
         };
+        if k == kind::VELOCITY {
+            self.velocity_r = Some(r.diagonal());
+        }
         let mut rec = UpdateRecord { t: self.t, kind: k, status: status::REJECTED, nis: f64::NAN, innovation: z, r_diag: r.diagonal() };
         let s = hph + r;
         let Some(s_inv) = s.try_inverse() else { return rec };
@@ -822,6 +836,48 @@ mod tests {
         let off = stop_with_heading(false, 150.0);
         assert_eq!(off.events.heading_realigned, 0);
         assert!((off.nav.euler().z - 150f64.to_radians()).abs() > 30f64.to_radians(), "yaw {}", off.nav.euler().z.to_degrees());
+    }
+
+    /// The stop of `stop_with_heading` (true heading 150 deg) after a minute at constant speed,
+    /// the fixes exact but given with a nominal 0.3 m/s, stated (`assumed` false) or assumed.
+    fn stop_after_a_minute(assumed: bool) -> GinsFilter {
+        let mut cfg = GinsConfig::with_noise(noise());
+        cfg.adaptive = AdaptiveMode::Innovation;
+        cfg.r_floor_rel_vel = 0.0;
+        cfg.vel_std_assumed = assumed;
+        let mut kf = at_rest(cfg);
+        let psi = 150f64.to_radians();
+        let dir = Vector3::new(psi.cos(), psi.sin(), 0.0);
+        kf.nav.v_ned = 1.5 * dir;
+        kf.p[(PHI + 2, PHI + 2)] = 10f64.to_radians().powi(2);
+        let g = normal_gravity(kf.nav.llh.x, kf.nav.llh.z);
+        let r = Matrix3::identity() * 0.3f64.powi(2);
+        let t_stop = 60.0;
+        let speed = |t: f64| if t < t_stop + 3.0 { 1.5 } else if t < t_stop + 5.0 { 1.5 - 0.75 * (t - t_stop - 3.0) } else { 0.0 };
+        for k in 1..=6800 {
+            let t = k as f64 * 0.01;
+            let a = if (t_stop + 3.0..t_stop + 5.0).contains(&(t - 0.005)) { -0.75 } else { 0.0 };
+            kf.propagate(&ImuSample { t, dt: 0.01, dtheta: Vector3::zeros(), dvel: Vector3::new(a * 0.01, 0.0, -g * 0.01) });
+            if k % 100 == 0 {
+                kf.update_velocity(&(speed(t) * dir), &r);
+            }
+        }
+        kf
+    }
+
+    #[test]
+    fn an_assumed_velocity_std_is_replaced_by_the_adaptive_r_in_the_check() {
+        // the adaptive R (eq. 10) learns over the minute that the fixes are exact, and the
+        // check takes the whole stop on it
+        let kf = stop_after_a_minute(true);
+        assert!(kf.velocity_r.unwrap().x < 0.01 * 0.09, "adapted R {:?}", kf.velocity_r);
+        assert!(kf.events.heading_realigned >= 1);
+        // measured 1.8 deg off; on the nominal R the check passes its SNR only at the end of
+        // the stop, on the few increments left in its window: 14.6 deg off
+        let err = |f: &GinsFilter| (f.nav.euler().z - 150f64.to_radians()).abs().to_degrees();
+        assert!(err(&kf) < 3.0, "yaw {}", kf.nav.euler().z.to_degrees());
+        let stated = stop_after_a_minute(false);
+        assert!(err(&stated) > 10.0, "yaw {}", stated.nav.euler().z.to_degrees());
     }
 
     #[test]

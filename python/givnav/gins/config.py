@@ -84,6 +84,9 @@ ADAPTIVE_FORMS = ("residual", "innovation")
 
 #: the covariance propagation interval of a causal run [s] (`GinsConfig.cov_interval_s`)
 DEFAULT_COV_INTERVAL_S = 0.02
+#: the velocity R's floor as a fraction of a stated velocity variance (`r_floor_rel_vel`): a
+#: velocity is not trusted beyond ~3x the accuracy its source states
+VELOCITY_FLOOR_REL = 0.1
 
 
 def imu_spec(imu) -> ImuSpec:
@@ -128,8 +131,13 @@ class GinsConfig:
     #: the adaptive position variance never drops below this fraction of the fix's stated
     #: variance (a fix is not trusted beyond ~3x its stated accuracy)
     r_floor_rel: float = 0.1
-    #: ... and the velocity variance below this fraction of the stated one
-    r_floor_rel_vel: float = 0.1
+    #: ... and the velocity variance below this fraction of the stated one. "auto" (opt-in):
+    #: VELOCITY_FLOOR_REL where the source stated its velocity std, none (only
+    #: r_floor_vel_m2s2) where the std is the assumed `GnssFixes` default: a floor relative to
+    #: an assumption binds at the assumption, not at the data (0.1 x (0.3 m/s)^2 is a 0.095 m/s
+    #: floor above the ~0.03 m/s a phone's Doppler velocity has on the simulated walks). Not
+    #: the default: it moves the visual fusion's model fit (README, "GNSS/IMU without a camera")
+    r_floor_rel_vel: float | str = VELOCITY_FLOOR_REL
     #: ... nor above this multiple of it: a fix is never distrusted beyond 5x its stated
     #: accuracy, so model error the filter fails to predict cannot pass for measurement noise
     r_cap_rel: float = 25.0
@@ -241,6 +249,13 @@ class GinsConfig:
     def with_(self, **kw) -> "GinsConfig":
         return replace(self, **kw)
 
+    def velocity_floor_rel(self, std_assumed: bool) -> float:
+        """The velocity R's floor relative to the fixes' std (`r_floor_rel_vel`) for fixes whose
+        velocity std is stated (`std_assumed` False) or the assumed default (True)."""
+        if self.r_floor_rel_vel == "auto":
+            return 0.0 if std_assumed else VELOCITY_FLOOR_REL
+        return float(self.r_floor_rel_vel)
+
     def validate(self):
         if self.adaptive and not 0.0 < self.fading_b < 1.0:
             raise ConfigError(f"fading_b: expected a value in (0, 1) (paper: 0.9-0.999), got {self.fading_b}")
@@ -273,8 +288,10 @@ class GinsConfig:
             return float(self.cov_interval_s)
         return 0.0 if (self.smooth if smooth is None else smooth) else DEFAULT_COV_INTERVAL_S
 
-    def to_core(self, smooth: bool | None = None) -> "_core.GinsCoreConfig":
-        """The typed SI configuration the Rust filter runs with."""
+    def to_core(self, smooth: bool | None = None, vel_std_assumed: bool = False) -> "_core.GinsCoreConfig":
+        """The typed SI configuration the Rust filter runs with; ``vel_std_assumed``: the
+        velocity fixes' std is an assumed default (`GnssFixes.vel_std_assumed`), which the
+        heading check then replaces by the adaptive R."""
         self.validate()
         s = self.imu
         return _core.GinsCoreConfig(
@@ -297,7 +314,7 @@ class GinsConfig:
             r_floor_pos_m2=float(self.r_floor_pos_m2),
             r_floor_vel_m2s2=float(self.r_floor_vel_m2s2),
             r_floor_rel=float(self.r_floor_rel),
-            r_floor_rel_vel=float(self.r_floor_rel_vel),
+            r_floor_rel_vel=self.velocity_floor_rel(std_assumed=False),
             r_cap_rel=float(self.r_cap_rel),
             adaptive_warmup=int(self.adaptive_warmup),
             gate_chi2=float(self.gate_chi2),
@@ -308,6 +325,7 @@ class GinsConfig:
             use_velocity=bool(self.use_velocity),
             heading_check=bool(self.heading_check),
             heading_check_min_rad=float(np.radians(self.heading_check_min_deg)),
+            vel_std_assumed=bool(vel_std_assumed),
             zupt=bool(self.zupt),
             zupt_window_s=float(self.zupt_window_s),
             zupt_accel_std_mps2=float(self.zupt_accel_std_mps2 if self.zupt_accel_std_mps2 is not None else s.zupt_accel_std_mps2),
@@ -353,6 +371,10 @@ class GinsConfig:
                     raise ConfigError(f"{f.name}: expected {len(default)} numbers, got {v!r}") from None
                 if len(v) != len(default):
                     raise ConfigError(f"{f.name}: expected {len(default)} numbers, got {v!r}")
+            elif f.name == "r_floor_rel_vel":
+                if isinstance(v, (bool, np.bool_)) or not (v == "auto" or (isinstance(v, (int, float, np.integer, np.floating)) and 0.0 <= v <= 1.0)):
+                    raise ConfigError(f"{f.name}: expected a fraction 0..1 or \"auto\", got {v!r}")
+                v = v if isinstance(v, str) else float(v)
             elif f.name in ("estimate_time_offset", "sensor_priors_from_data"):
                 if v not in (True, False, "auto") or not isinstance(v, (bool, np.bool_, str)):
                     raise ConfigError(f"{f.name}: expected true, false or \"auto\", got {v!r}")

@@ -190,6 +190,19 @@ def _bias_wander_config(cfg: GinsConfig, body: ImuLog, gnss: GnssFixes, notes: l
     return cfg.with_(imu=spec, init_gyro_bias_std_deg_per_h=float(init))
 
 
+def _velocity_floor_config(cfg: GinsConfig, gnss: GnssFixes, notes: list) -> GinsConfig:
+    """`r_floor_rel_vel` resolved for these fixes (its "auto" depends on whether their velocity
+    std was stated)."""
+    floor = cfg.velocity_floor_rel(gnss.vel_std_assumed)
+    if gnss.vel_std_assumed:
+        v = float(np.median(gnss.vel_std_ned))
+        how = (f"at {np.sqrt(cfg.r_floor_vel_m2s2):g} m/s, not relative to the assumption" if floor == 0.0 else
+               f"at {floor:g} of its variance ({v * np.sqrt(floor):.3f} m/s; r_floor_rel_vel = \"auto\" drops that)")
+        notes.append(f"velocity std {v:g} m/s assumed (the GNSS source states none; the SPP's doppler_sigma_from_data "
+                     f"states it from the log): the adaptive velocity R is floored {how}")
+    return cfg.with_(r_floor_rel_vel=floor)
+
+
 def _prepare(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None, alignment: Alignment | None,
              velocity_updates: np.ndarray | None):
     cfg = config or GinsConfig()
@@ -199,6 +212,8 @@ def _prepare(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None, alignment:
     notes = imu.check()
     if cfg.use_velocity and cfg.velocity_consistency:
         gnss = gnss.with_consistent_velocity_std(notes)
+    if cfg.use_velocity and gnss.vel_ned is not None:
+        cfg = _velocity_floor_config(cfg, gnss, notes)
     if cfg.imu_time_offset_s or cfg.imu_clock_rate_ppm:
         imu = imu.retimed(cfg.imu_time_offset_s, cfg.imu_clock_rate_ppm * 1e-6, imu.t[0])
     body = imu.rotated(cfg.c_body_sensor) if np.any(cfg.mounting_rpy_deg) else imu
@@ -220,7 +235,8 @@ def _prepare(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None, alignment:
         aided = np.asarray(velocity_updates, dtype=np.float64).reshape(-1, 7)
         aided = aided[np.argsort(aided[:, 0], kind="stable")]
         aided = np.ascontiguousarray(aided[np.concatenate([[True], np.diff(aided[:, 0]) > 0])])
-    return body, pos, (vel, aided), al, run_cfg, notes
+    assumed = bool(run_cfg.use_velocity and gnss.vel_ned is not None and gnss.vel_std_assumed)
+    return body, pos, (vel, aided, assumed), al, run_cfg, notes
 
 
 def _result(out, al: Alignment, cfg: GinsConfig, notes: list) -> GinsResult:
@@ -272,8 +288,8 @@ def _diagnose(res: GinsResult):
 
 
 def _core_run(body: ImuLog, pos, vel, al: Alignment, cfg: GinsConfig, output_stride: int, smooth: bool):
-    gnss_vel, aided = vel
-    return _core.gins_run(body.as_array(), pos, gnss_vel, float(al.t0), al.as_init(), cfg.to_core(smooth), int(output_stride),
+    gnss_vel, aided, assumed = vel
+    return _core.gins_run(body.as_array(), pos, gnss_vel, float(al.t0), al.as_init(), cfg.to_core(smooth, assumed), int(output_stride),
                           heading_reset=al.heading_reset, smooth=bool(smooth), aided_vel=aided)
 
 
@@ -565,7 +581,7 @@ def run_many(jobs, output_stride: int = 1, threads: int | None = None, alignment
     prepared = [_prepare(imu, gnss, cfg, alignment, None) for imu, gnss, cfg, _, _ in resolved]
     outs = _core.gins_run_many([p[0].as_array() for p in prepared], [p[1] for p in prepared], [p[2][0] for p in prepared],
                                [float(p[3].t0) for p in prepared], [p[3].as_init() for p in prepared],
-                               [p[4].to_core(smooth=False) for p in prepared], int(output_stride), threads,
+                               [p[4].to_core(smooth=False, vel_std_assumed=p[2][2]) for p in prepared], int(output_stride), threads,
                                [p[3].heading_reset for p in prepared])
     results = [_result(o, p[3], p[4], p[5]) for o, p in zip(outs, prepared)]
     for r, (_, _, _, offset, learnt) in zip(results, resolved):

@@ -43,7 +43,10 @@ class GinsStream:
         """A stream takes the IMU clock as given (`imu_time_offset_s`, `imu_clock_rate_ppm`):
         estimating it needs the whole log, so `estimate_time_offset` = True is refused and
         "auto" (the default) does nothing here; so do `sensor_priors_from_data` (the preset's
-        priors as given) and `smooth` = True (refused)."""
+        priors as given) and `smooth` = True (refused). Whether the fixes' velocity std is
+        stated or assumed (`GnssFixes.vel_std_assumed`: `r_floor_rel_vel` = "auto", the
+        heading check's R) is taken from the first fixes pushed, as `run` takes it; IMU data
+        pushed before any fix runs as for a stated std."""
         self.config = config or GinsConfig()
         from givnav.errors import ConfigError
 
@@ -60,7 +63,19 @@ class GinsStream:
         self._c_bs = (rotations.euler_to_dcm(np.radians([self.config.mounting_rpy_deg]))[0]
                       if np.any(self.config.mounting_rpy_deg) else None)
         self.alignment = alignment
-        self._core = _core.GinsStream(float(alignment.t0), alignment.as_init(), self.config.to_core(), nominal_dt_s)
+        self._nominal_dt_s = nominal_dt_s
+        self._core_stream = None
+
+    def _started(self, fixes: GnssFixes | None = None):
+        """The Rust stream, made on first use with the velocity floor these fixes call for."""
+        if self._core_stream is None:
+            cfg, assumed = self.config, False
+            if fixes is not None and fixes.vel_ned is not None and cfg.use_velocity:
+                assumed = fixes.vel_std_assumed
+                cfg = cfg.with_(r_floor_rel_vel=cfg.velocity_floor_rel(assumed))
+            al = self.alignment
+            self._core_stream = _core.GinsStream(float(al.t0), al.as_init(), cfg.to_core(vel_std_assumed=assumed), self._nominal_dt_s)
+        return self._core_stream
 
     def push_imu(self, imu: ImuLog) -> np.ndarray:
         """Processes IMU increments (sensor frame; the config's mounting takes them to body)
@@ -71,31 +86,32 @@ class GinsStream:
                 self._t_ref = float(imu.t[0])
             imu = imu.retimed(c.imu_time_offset_s, c.imu_clock_rate_ppm * 1e-6, self._t_ref)
         body = imu.rotated(self._c_bs) if self._c_bs is not None else imu
-        return self._core.push_imu(body.as_array())
+        return self._started().push_imu(body.as_array())
 
     def push_fixes(self, fixes: GnssFixes):
         """Queues position fixes and, where present and enabled, their velocities."""
         pos, vel = fixes.core_arrays(self.config.use_velocity)
-        self._core.push_gnss(pos)
+        core = self._started(fixes)
+        core.push_gnss(pos)
         if len(vel):
-            self._core.push_gnss_vel(vel)
+            core.push_gnss_vel(vel)
 
     def push_velocity(self, rows: np.ndarray):
         """NED velocity observations (K,7) [t, vN, vE, vD, std N, E, D] from another sensor
         (e.g. VO): their own R, kept apart from the GNSS adaptive R."""
-        self._core.push_aided_vel(np.ascontiguousarray(np.asarray(rows, dtype=float).reshape(-1, 7)))
+        self._started().push_aided_vel(np.ascontiguousarray(np.asarray(rows, dtype=float).reshape(-1, 7)))
 
     def state(self) -> StreamState:
-        d = self._core.state()
+        d = self._started().state()
         return StreamState(d["t"], np.array(d["llh"]), np.array(d["v_ned"]), np.array(d["rpy"]), np.array(d["std"]),
                            np.array(d["sensors"]), d["cov"])
 
     def take_updates(self) -> np.ndarray:
         """Update records since the last call (K, len(_core.UPDATE_COLUMNS)): t, kind (index
         into _core.UPDATE_KINDS), status (into _core.UPDATE_STATUS), NIS, innovation, R diagonal."""
-        return self._core.take_updates()
+        return self._started().take_updates()
 
     @property
     def counters(self) -> dict:
         """imu_used, gaps, late, pending_gnss, pending_vel and the run counters."""
-        return self._core.counters()
+        return self._started().counters()

@@ -7,7 +7,7 @@ it exercises the GNSS/IMU filter with the sensor figures the paper states.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -115,5 +115,6 @@ def simulate_walk(s: WalkScenario, seed: int = 0, t0_gps: float = 1.3e9) -> Walk
     cov = np.zeros((tg.size, 3, 3))
     cov[:, [0, 1, 2], [0, 1, 2]] = std**2
     spp = Trajectory(t0_gps + tg, llh_g, Frame.llh(), vel=vel_enu, cov=cov, name="spp")
-    fixes = GnssFixes.from_trajectory(spp, default_vel_std_mps=s.vel_std_mps)
+    # the simulator's own velocity noise: a stated std, as a receiver's would be
+    fixes = replace(GnssFixes.from_trajectory(spp, default_vel_std_mps=s.vel_std_mps), vel_std_assumed=False)
     return WalkData(truth, imu, fixes, spp)

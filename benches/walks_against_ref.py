@@ -1,0 +1,168 @@
+"""GNSS/IMU on simulated walks against another commit's filter, each fed the same inputs (#24
+item 2: "never worse than the old code by > 5 % on any walk").
+
+This checkout simulates each walk and runs `givnav run` on it (no camera); the filter's inputs
+(IMU increments, GNSS fixes with their stds, the run's [gins] table) are captured and handed to
+the reference checkout's `gins.run` in a subprocess. Both trajectories are scored here by one
+function: horizontal RMSE at the fix epochs against the simulator's truth.
+
+    git worktree add ../ref ba2d124 && (cd ../ref && cargo build --release --features python,pyo3/extension-module \\
+        && cp target/release/libgivnav_core.so python/givnav/_core.abi3.so)
+    python benches/walks_against_ref.py --ref ../ref --seeds 13-24 [--spp K=V] [--gins K=V] [--ref-given-vel-std]
+
+The reference takes the [gins] table the simulator wrote (the candidate's --gins overrides are
+not passed on) and, unless --ref-given-vel-std, the velocity std its own reader assumed for an
+SPP without one (0.3 m/s) -- the reference as it ran.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+SCENARIOS = ("open", "obstructed", "field-open", "field-obstructed")
+GROUPS = {"open": ("open", "field-open"), "obstructed": ("obstructed", "field-obstructed")}
+REF_ASSUMED_VEL_STD_MPS = 0.3
+
+
+def horizontal_rmse(t, llh, truth_t, truth_llh) -> float:
+    """Horizontal RMSE [m] of llh (rad, rad, m) at t against the truth interpolated there."""
+    import pymap3d as pm
+
+    deg = np.degrees
+    ref = truth_llh[0]
+    at = [np.interp(t, truth_t, truth_llh[:, i]) for i in range(3)]
+    e, n, _ = pm.geodetic2enu(deg(llh[:, 0]), deg(llh[:, 1]), llh[:, 2], deg(ref[0]), deg(ref[1]), ref[2])
+    e0, n0, _ = pm.geodetic2enu(deg(at[0]), deg(at[1]), at[2], deg(ref[0]), deg(ref[1]), ref[2])
+    inside = (t >= truth_t[0]) & (t <= truth_t[-1])
+    return float(np.sqrt(np.mean((e - e0)[inside] ** 2 + (n - n0)[inside] ** 2)))
+
+
+def _candidate(job) -> str:
+    """Runs one walk through this checkout's pipeline; saves the filter's inputs and output."""
+    key, seed, out, gins_over, spp_over = job
+    from givnav import gins
+    from givnav.io import load
+    from givnav.pipeline import load_config, run_chain
+    from givnav.sim import scenario as sc
+
+    captured = {}
+    run = gins.run
+
+    def capture(imu, fixes, cfg, **kw):
+        res = run(imu, fixes, cfg, **kw)
+        if not cfg.smooth and "fixes" not in captured:
+            captured.update(imu=imu, fixes=fixes)
+        return res
+
+    gins.run = capture
+    with tempfile.TemporaryDirectory(prefix="givnav-ref-") as tmp:
+        toml = sc.write(sc.build(sc.SCENARIOS[key](), seed=seed), Path(tmp), frames=False)
+        cfg, base = load_config(toml)
+        for section in ("vo", "fusion"):
+            cfg.pop(section, None)
+        ref_gins = dict(cfg.get("gins", {}))
+        cfg.setdefault("gins", {}).update(gins_over)
+        cfg["gnss"].update(spp_over)
+        cfg.setdefault("run", {})["cache"] = ""
+        res = run_chain(cfg, base, Path(tmp) / "out", plots=False)
+        truth = load(Path(tmp) / "truth.csv").to_llh()
+    gins.run = run
+    f, imu, gi = captured["fixes"], captured["imu"], res.trajectories["gnss_imu"].to_llh()
+    stem = f"{key}.s{seed}"
+    none = np.zeros((0, 3))
+    np.savez(Path(out) / f"{stem}.npz", t=f.t, llh=f.llh, std=f.std_ned,
+             vel=none if f.vel_ned is None else f.vel_ned, vstd=none if f.vel_std_ned is None else f.vel_std_ned,
+             imu_t=imu.t, dtheta=imu.dtheta, dvel=imu.dvel, truth_t=truth.t, truth_llh=truth.pos,
+             candidate=horizontal_rmse(gi.t, gi.pos, truth.t, truth.pos))
+    (Path(out) / f"{stem}.json").write_text(json.dumps({"gins": ref_gins}))
+    return stem
+
+
+def _reference_side(folder: Path, given_vel_std: bool) -> None:
+    """Runs in the reference checkout's interpreter: its filter on each captured walk."""
+    from givnav import gins
+    from givnav.gins import GinsConfig, GnssFixes, ImuLog
+
+    scores = {}
+    for f in sorted(folder.glob("*.npz")):
+        z = np.load(f, allow_pickle=False)
+        vel = z["vel"] if len(z["vel"]) else None
+        vstd = None if vel is None else (z["vstd"] if given_vel_std else np.full_like(vel, REF_ASSUMED_VEL_STD_MPS))
+        fixes = GnssFixes(z["t"], z["llh"], z["std"], vel, vstd)
+        cfg = GinsConfig.from_dict(json.loads(f.with_suffix(".json").read_text())["gins"])
+        tr = gins.run(ImuLog(z["imu_t"], z["dtheta"], z["dvel"]), fixes, cfg).trajectory(at=z["t"]).to_llh()
+        scores[f.stem] = horizontal_rmse(tr.t, tr.pos, z["truth_t"], z["truth_llh"])
+    (folder / "reference.json").write_text(json.dumps(scores))
+
+
+def _kv(items) -> dict:
+    from givnav.batch import parse_value
+
+    out = {}
+    for kv in items:
+        k, sep, v = kv.partition("=")
+        if not sep:
+            raise SystemExit(f"expected KEY=VALUE, got {kv!r}")
+        out[k] = parse_value(v)
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--ref", type=Path, help="the reference checkout (its python/ tree with _core built)")
+    ap.add_argument("--seeds", default="13-24", help="A-B or a comma list (default 13-24, held out)")
+    ap.add_argument("--scenarios", default=",".join(SCENARIOS))
+    ap.add_argument("--gins", action="append", default=[], help="KEY=VALUE on the candidate's [gins]")
+    ap.add_argument("--spp", action="append", default=[], help="KEY=VALUE on [gnss] (both get its fixes)")
+    ap.add_argument("--ref-given-vel-std", action="store_true", help="hand the reference the candidate's velocity stds")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--json", action="store_true", help="one JSON row per walk")
+    ap.add_argument("--reference-side", type=Path, help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    if a.reference_side is not None:
+        _reference_side(a.reference_side, a.ref_given_vel_std)
+        return 0
+    if a.ref is None or not (a.ref / "python" / "givnav").is_dir():
+        raise SystemExit("--ref: expected a givnav checkout with python/givnav (and its _core built)")
+    lo, _, hi = a.seeds.partition("-")
+    seeds = range(int(lo), int(hi or lo) + 1) if "," not in a.seeds else [int(s) for s in a.seeds.split(",")]
+    gins_over, spp_over = _kv(a.gins), _kv(a.spp)
+    with tempfile.TemporaryDirectory(prefix="givnav-ref-cmp-") as tmp:
+        jobs = [(k, int(s), tmp, gins_over, spp_over) for k in a.scenarios.split(",") for s in seeds]
+        with ProcessPoolExecutor(a.workers) as ex:
+            for i, stem in enumerate(ex.map(_candidate, jobs), 1):
+                print(f"[{i}/{len(jobs)}] {stem}", file=sys.stderr, flush=True)
+        env = {**os.environ, "PYTHONPATH": str((a.ref / "python").resolve())}
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--reference-side", tmp] + (["--ref-given-vel-std"] if a.ref_given_vel_std else [])
+        subprocess.run(cmd, env=env, check=True, cwd=tmp)
+        ref = json.loads((Path(tmp) / "reference.json").read_text())
+        cand = {s: float(np.load(Path(tmp) / f"{s}.npz")["candidate"]) for s in ref}
+    rows = [{"walk": s, "reference_rmse_h": ref[s], "candidate_rmse_h": cand[s], "ratio": cand[s] / ref[s]} for s in sorted(ref)]
+    if a.json:
+        for r in rows:
+            print(json.dumps(r))
+        return 0
+    print(f"{'walk':26s} {'reference':>10s} {'candidate':>10s} {'ratio':>7s}")
+    for r in rows:
+        flag = "  > 5 % worse" if r["ratio"] > 1.05 else ""
+        print(f"{r['walk']:26s} {r['reference_rmse_h']:10.3f} {r['candidate_rmse_h']:10.3f} {r['ratio']:7.3f}{flag}")
+    for name, keys in GROUPS.items():
+        g = [r for r in rows if r["walk"].rsplit(".", 1)[0] in keys]
+        if g:
+            worse = sum(r["ratio"] > 1.05 for r in g)
+            print(f"{name}: {len(g)} walks, mean reference {np.mean([r['reference_rmse_h'] for r in g]):.3f} m, "
+                  f"candidate {np.mean([r['candidate_rmse_h'] for r in g]):.3f} m; {worse} more than 5 % worse "
+                  f"(worst {max(r['ratio'] for r in g):.3f})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
