@@ -15,7 +15,8 @@ class GnssFixes:
     """GNSS positions for the filter: t (M,) GPS s, llh (M,3) rad/rad/m, std_ned (M,3) m,
     optional vel_ned (M,3) m/s and vel_std_ned (M,3) m/s; ``vel_std_assumed``: the velocity
     std is an assumed default for every fix, not one the source stated or the data measured
-    (the filter then sets no floor relative to it, `GinsConfig.r_floor_rel_vel`)."""
+    (the heading check then weighs the fixes by the filter's adaptive R instead, and
+    `GinsConfig.r_floor_rel_vel` = "auto" sets no floor relative to it)."""
 
     t: np.ndarray
     llh: np.ndarray
@@ -30,7 +31,8 @@ class GnssFixes:
     @staticmethod
     def from_trajectory(tr: Trajectory, default_std_m=(3.0, 3.0, 6.0), default_vel_std_mps=0.3) -> "GnssFixes":
         """From an SPP (or any global) trajectory; its ENU covariance/velocity become NED, the
-        velocity std comes from `extra` columns vel_std_e/n/u where the file gave them."""
+        velocity std comes from `extra` columns vel_std_e/n/u where the file gave them, else it
+        is `default_vel_std_mps`, marked as assumed where no fix has a stated one."""
         llh_tr = tr.to_llh()
         n = len(tr)
         if llh_tr.cov is not None:
