@@ -249,12 +249,14 @@ class GinsConfig:
     def with_(self, **kw) -> "GinsConfig":
         return replace(self, **kw)
 
-    def velocity_floor_rel(self, std_assumed: bool) -> float:
-        """The velocity R's floor relative to the fixes' std (`r_floor_rel_vel`) for fixes whose
-        velocity std is stated (`std_assumed` False) or the assumed default (True)."""
-        if self.r_floor_rel_vel == "auto":
-            return 0.0 if std_assumed else VELOCITY_FLOOR_REL
-        return float(self.r_floor_rel_vel)
+    def for_velocity_fixes(self, fixes) -> tuple["GinsConfig", bool]:
+        """(this config with `r_floor_rel_vel` resolved for these `GnssFixes`, whether the run
+        takes velocities whose std is only assumed (`GnssFixes.vel_std_assumed`))."""
+        assumed = bool(self.use_velocity and fixes.vel_ned is not None and fixes.vel_std_assumed)
+        floor = self.r_floor_rel_vel
+        if floor == "auto":
+            floor = 0.0 if assumed else VELOCITY_FLOOR_REL
+        return self.with_(r_floor_rel_vel=float(floor)), assumed
 
     def validate(self):
         if self.adaptive and not 0.0 < self.fading_b < 1.0:
@@ -314,7 +316,8 @@ class GinsConfig:
             r_floor_pos_m2=float(self.r_floor_pos_m2),
             r_floor_vel_m2s2=float(self.r_floor_vel_m2s2),
             r_floor_rel=float(self.r_floor_rel),
-            r_floor_rel_vel=self.velocity_floor_rel(std_assumed=False),
+            # "auto" is resolved per fixes (`for_velocity_fixes`); without them, as for a stated std
+            r_floor_rel_vel=VELOCITY_FLOOR_REL if self.r_floor_rel_vel == "auto" else float(self.r_floor_rel_vel),
             r_cap_rel=float(self.r_cap_rel),
             adaptive_warmup=int(self.adaptive_warmup),
             gate_chi2=float(self.gate_chi2),

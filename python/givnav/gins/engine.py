@@ -190,17 +190,14 @@ def _bias_wander_config(cfg: GinsConfig, body: ImuLog, gnss: GnssFixes, notes: l
     return cfg.with_(imu=spec, init_gyro_bias_std_deg_per_h=float(init))
 
 
-def _velocity_floor_config(cfg: GinsConfig, gnss: GnssFixes, notes: list) -> GinsConfig:
-    """`r_floor_rel_vel` resolved for these fixes (its "auto" depends on whether their velocity
-    std was stated)."""
-    floor = cfg.velocity_floor_rel(gnss.vel_std_assumed)
-    if gnss.vel_std_assumed:
-        v = float(np.median(gnss.vel_std_ned))
-        how = (f"at {np.sqrt(cfg.r_floor_vel_m2s2):g} m/s, not relative to the assumption" if floor == 0.0 else
-               f"at {floor:g} of its variance ({v * np.sqrt(floor):.3f} m/s; r_floor_rel_vel = \"auto\" drops that)")
-        notes.append(f"velocity std {v:g} m/s assumed (the GNSS source states none; the SPP's doppler_sigma_from_data "
-                     f"states it from the log): the adaptive velocity R is floored {how}")
-    return cfg.with_(r_floor_rel_vel=floor)
+def _velocity_std_note(cfg: GinsConfig, gnss: GnssFixes, notes: list) -> None:
+    """Says where the velocity std is only assumed, and what floor the run puts under it."""
+    v = float(np.median(gnss.vel_std_ned))
+    floor = cfg.r_floor_rel_vel
+    how = (f"at {np.sqrt(cfg.r_floor_vel_m2s2):g} m/s, not relative to the assumption" if floor == 0.0 else
+           f"at {floor:g} of its variance ({v * np.sqrt(floor):.3f} m/s; r_floor_rel_vel = \"auto\" drops that)")
+    notes.append(f"velocity std {v:g} m/s assumed (the GNSS source states none; the SPP's doppler_sigma_from_data "
+                 f"states it from the log): the adaptive velocity R is floored {how}")
 
 
 def _prepare(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None, alignment: Alignment | None,
@@ -212,8 +209,9 @@ def _prepare(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None, alignment:
     notes = imu.check()
     if cfg.use_velocity and cfg.velocity_consistency:
         gnss = gnss.with_consistent_velocity_std(notes)
-    if cfg.use_velocity and gnss.vel_ned is not None:
-        cfg = _velocity_floor_config(cfg, gnss, notes)
+    cfg, vel_std_assumed = cfg.for_velocity_fixes(gnss)
+    if vel_std_assumed:
+        _velocity_std_note(cfg, gnss, notes)
     if cfg.imu_time_offset_s or cfg.imu_clock_rate_ppm:
         imu = imu.retimed(cfg.imu_time_offset_s, cfg.imu_clock_rate_ppm * 1e-6, imu.t[0])
     body = imu.rotated(cfg.c_body_sensor) if np.any(cfg.mounting_rpy_deg) else imu
@@ -235,8 +233,7 @@ def _prepare(imu: ImuLog, gnss: GnssFixes, config: GinsConfig | None, alignment:
         aided = np.asarray(velocity_updates, dtype=np.float64).reshape(-1, 7)
         aided = aided[np.argsort(aided[:, 0], kind="stable")]
         aided = np.ascontiguousarray(aided[np.concatenate([[True], np.diff(aided[:, 0]) > 0])])
-    assumed = bool(run_cfg.use_velocity and gnss.vel_ned is not None and gnss.vel_std_assumed)
-    return body, pos, (vel, aided, assumed), al, run_cfg, notes
+    return body, pos, (vel, aided, vel_std_assumed), al, run_cfg, notes
 
 
 def _result(out, al: Alignment, cfg: GinsConfig, notes: list) -> GinsResult:

@@ -69,10 +69,7 @@ class GinsStream:
     def _started(self, fixes: GnssFixes | None = None):
         """The Rust stream, made on first use with the velocity floor these fixes call for."""
         if self._core_stream is None:
-            cfg, assumed = self.config, False
-            if fixes is not None and fixes.vel_ned is not None and cfg.use_velocity:
-                assumed = fixes.vel_std_assumed
-                cfg = cfg.with_(r_floor_rel_vel=cfg.velocity_floor_rel(assumed))
+            cfg, assumed = self.config.for_velocity_fixes(fixes) if fixes is not None else (self.config, False)
             al = self.alignment
             self._core_stream = _core.GinsStream(float(al.t0), al.as_init(), cfg.to_core(vel_std_assumed=assumed), self._nominal_dt_s)
         return self._core_stream
