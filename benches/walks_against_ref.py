@@ -4,7 +4,8 @@ item 2: "never worse than the old code by > 5 % on any walk").
 This checkout simulates each walk and runs `givnav run` on it (no camera); the filter's inputs
 (IMU increments, GNSS fixes with their stds, the run's [gins] table) are captured and handed to
 the reference checkout's `gins.run` in a subprocess. Both trajectories are scored here by one
-function: horizontal RMSE at the fix epochs against the simulator's truth.
+function: horizontal RMSE at the fix epochs against the simulator's truth, and the
+heading's RMSE at the filter's output epochs.
 
     git worktree add ../ref ba2d124 && (cd ../ref && cargo build --release --features python,pyo3/extension-module \\
         && cp target/release/libgivnav_core.so python/givnav/_core.abi3.so)
@@ -45,6 +46,13 @@ def horizontal_rmse(t, llh, truth_t, truth_llh) -> float:
     return float(np.sqrt(np.mean((e - e0)[inside] ** 2 + (n - n0)[inside] ** 2)))
 
 
+def yaw_rmse_deg(t, yaw, truth_t, truth_yaw) -> float:
+    """RMSE [deg] of the heading `yaw` [rad] at t against the truth's (unwrapped) there."""
+    inside = (t >= truth_t[0]) & (t <= truth_t[-1])
+    d = yaw[inside] - np.interp(t[inside], truth_t, np.unwrap(truth_yaw))
+    return float(np.degrees(np.sqrt(np.mean(np.angle(np.exp(1j * d)) ** 2))))
+
+
 def _candidate(job) -> str:
     """Runs one walk through this checkout's pipeline; saves the filter's inputs and output."""
     key, seed, out, gins_over, spp_over = job
@@ -59,7 +67,7 @@ def _candidate(job) -> str:
     def capture(imu, fixes, cfg, **kw):
         res = run(imu, fixes, cfg, **kw)
         if not cfg.smooth and "fixes" not in captured:
-            captured.update(imu=imu, fixes=fixes)
+            captured.update(imu=imu, fixes=fixes, t=res.t, yaw=res.rpy[:, 2])
         return res
 
     gins.run = capture
@@ -74,6 +82,9 @@ def _candidate(job) -> str:
         cfg.setdefault("run", {})["cache"] = ""
         res = run_chain(cfg, base, Path(tmp) / "out", plots=False)
         truth = load(Path(tmp) / "truth.csv").to_llh()
+    from givnav.rotations import ned_euler_from_enu_quat
+
+    truth_yaw = ned_euler_from_enu_quat(truth.quat)[:, 2]
     gins.run = run
     f, imu, gi = captured["fixes"], captured["imu"], res.trajectories["gnss_imu"].to_llh()
     stem = f"{key}.s{seed}"
@@ -81,7 +92,8 @@ def _candidate(job) -> str:
     np.savez(Path(out) / f"{stem}.npz", t=f.t, llh=f.llh, std=f.std_ned,
              vel=none if f.vel_ned is None else f.vel_ned, vstd=none if f.vel_std_ned is None else f.vel_std_ned,
              imu_t=imu.t, dtheta=imu.dtheta, dvel=imu.dvel, truth_t=truth.t, truth_llh=truth.pos,
-             candidate=horizontal_rmse(gi.t, gi.pos, truth.t, truth.pos))
+             truth_yaw=truth_yaw, candidate=horizontal_rmse(gi.t, gi.pos, truth.t, truth.pos),
+             candidate_yaw=yaw_rmse_deg(captured["t"], captured["yaw"], truth.t, truth_yaw))
     (Path(out) / f"{stem}.json").write_text(json.dumps({"gins": ref_gins}))
     return stem
 
@@ -98,8 +110,10 @@ def _reference_side(folder: Path, given_vel_std: bool) -> None:
         vstd = None if vel is None else (z["vstd"] if given_vel_std else np.full_like(vel, REF_ASSUMED_VEL_STD_MPS))
         fixes = GnssFixes(z["t"], z["llh"], z["std"], vel, vstd)
         cfg = GinsConfig.from_dict(json.loads(f.with_suffix(".json").read_text())["gins"])
-        tr = gins.run(ImuLog(z["imu_t"], z["dtheta"], z["dvel"]), fixes, cfg).trajectory(at=z["t"]).to_llh()
-        scores[f.stem] = horizontal_rmse(tr.t, tr.pos, z["truth_t"], z["truth_llh"])
+        res = gins.run(ImuLog(z["imu_t"], z["dtheta"], z["dvel"]), fixes, cfg)
+        tr = res.trajectory(at=z["t"]).to_llh()
+        scores[f.stem] = (horizontal_rmse(tr.t, tr.pos, z["truth_t"], z["truth_llh"]),
+                          yaw_rmse_deg(res.t, res.rpy[:, 2], z["truth_t"], z["truth_yaw"]))
     (folder / "reference.json").write_text(json.dumps(scores))
 
 
@@ -144,23 +158,28 @@ def main(argv=None) -> int:
         cmd = [sys.executable, str(Path(__file__).resolve()), "--reference-side", tmp] + (["--ref-given-vel-std"] if a.ref_given_vel_std else [])
         subprocess.run(cmd, env=env, check=True, cwd=tmp)
         ref = json.loads((Path(tmp) / "reference.json").read_text())
-        cand = {s: float(np.load(Path(tmp) / f"{s}.npz")["candidate"]) for s in ref}
-    rows = [{"walk": s, "reference_rmse_h": ref[s], "candidate_rmse_h": cand[s], "ratio": cand[s] / ref[s]} for s in sorted(ref)]
+        cand = {s: (float(np.load(Path(tmp) / f"{s}.npz")["candidate"]), float(np.load(Path(tmp) / f"{s}.npz")["candidate_yaw"]))
+                for s in ref}
+    rows = [{"walk": s, "reference_rmse_h": ref[s][0], "candidate_rmse_h": cand[s][0], "ratio": cand[s][0] / ref[s][0],
+             "reference_yaw_rmse_deg": ref[s][1], "candidate_yaw_rmse_deg": cand[s][1]} for s in sorted(ref)]
     if a.json:
         for r in rows:
             print(json.dumps(r))
         return 0
-    print(f"{'walk':26s} {'reference':>10s} {'candidate':>10s} {'ratio':>7s}")
+    print(f"{'walk':26s} {'reference':>10s} {'candidate':>10s} {'ratio':>7s} {'yaw ref':>8s} {'yaw cand':>8s}")
     for r in rows:
         flag = "  > 5 % worse" if r["ratio"] > 1.05 else ""
-        print(f"{r['walk']:26s} {r['reference_rmse_h']:10.3f} {r['candidate_rmse_h']:10.3f} {r['ratio']:7.3f}{flag}")
+        print(f"{r['walk']:26s} {r['reference_rmse_h']:10.3f} {r['candidate_rmse_h']:10.3f} {r['ratio']:7.3f} "
+              f"{r['reference_yaw_rmse_deg']:8.2f} {r['candidate_yaw_rmse_deg']:8.2f}{flag}")
     for name, keys in GROUPS.items():
         g = [r for r in rows if r["walk"].rsplit(".", 1)[0] in keys]
         if g:
             worse = sum(r["ratio"] > 1.05 for r in g)
             print(f"{name}: {len(g)} walks, mean reference {np.mean([r['reference_rmse_h'] for r in g]):.3f} m, "
                   f"candidate {np.mean([r['candidate_rmse_h'] for r in g]):.3f} m; {worse} more than 5 % worse "
-                  f"(worst {max(r['ratio'] for r in g):.3f})")
+                  f"(worst {max(r['ratio'] for r in g):.3f}); yaw RMSE mean {np.mean([r['reference_yaw_rmse_deg'] for r in g]):.2f} / "
+                  f"{np.mean([r['candidate_yaw_rmse_deg'] for r in g]):.2f} deg, over 30 deg "
+                  f"{sum(r['reference_yaw_rmse_deg'] > 30 for r in g)} / {sum(r['candidate_yaw_rmse_deg'] > 30 for r in g)}")
     return 0
 
 

@@ -713,31 +713,59 @@ def test_a_heading_that_drifted_past_ninety_degrees_is_realigned_at_the_first_st
 def test_velocity_floor_relative_to_an_assumed_std_is_opt_in():
     """Issue #24 item 2: the adaptive velocity R is floored at r_floor_rel_vel x the fixes'
     stated variance; where the SPP states no velocity std the variance is the assumed 0.3 m/s,
-    and the floor (0.095 m/s) binds above what the simulated Doppler velocity has (~0.03 m/s).
-    `r_floor_rel_vel = "auto"` sets no relative floor for an assumed std. Measured on simulated
-    walk field-open seed 7: 2.221 m with the default, 1.291 m with "auto" (the code before the
-    regression, ba2d124, 1.484 m). Where the std is stated, "auto" is the default floor."""
+    and the floor (0.095 m/s) binds above what the simulated Doppler velocity has (~0.05 m/s).
+    `r_floor_rel_vel = "auto"` floors an assumed std from the data instead: half the faded
+    innovation variance (`r_floor_innov_vel`). Measured on simulated walk field-open seed 7:
+    2.221 m with the default, 1.346 m with "auto", 1.291 m with no relative floor at all
+    (r_floor_rel_vel = 0; the code before the regression, ba2d124, 1.484 m). Where the std is
+    stated, "auto" is the default floor."""
     from givnav.bench.accuracy import _simulated_run
     from givnav.sim.walk import WalkScenario, simulate_walk
 
     default = _simulated_run("field-open", 7, {}, None, {})
     auto = _simulated_run("field-open", 7, {"r_floor_rel_vel": "auto"}, None, {})
+    none = _simulated_run("field-open", 7, {"r_floor_rel_vel": 0.0}, None, {})
     assert default["gnss_imu"] == pytest.approx(2.221, rel=0.01), default
-    assert auto["gnss_imu"] == pytest.approx(1.291, rel=0.01), auto
+    assert auto["gnss_imu"] == pytest.approx(1.346, rel=0.01), auto
+    assert none["gnss_imu"] == pytest.approx(1.291, rel=0.01), none
     d = simulate_walk(WalkScenario("court", 14.0, 7.5, laps=1.0), seed=3)
     assert not d.fixes.vel_std_assumed and GnssFixes.from_trajectory(d.spp).vel_std_assumed
     stated = gins.run(d.imu, d.fixes, GinsConfig(r_floor_rel_vel="auto"))
     assert np.array_equal(stated.llh, gins.run(d.imu, d.fixes, GinsConfig()).llh)
-    assert stated.config.r_floor_rel_vel == 0.1
+    assert stated.config.r_floor_rel_vel == 0.1 and stated.config.r_floor_innov_vel == 0.0
     assumed = gins.run(d.imu, GnssFixes.from_trajectory(d.spp), GinsConfig(r_floor_rel_vel="auto"))
-    assert assumed.config.r_floor_rel_vel == 0.0 and any("assumed" in n for n in assumed.notes), assumed.notes
+    assert assumed.config.r_floor_rel_vel == 0.0 and assumed.config.r_floor_innov_vel == 0.5
+    assert any("assumed" in n and "innovations" in n for n in assumed.notes), assumed.notes
+    # an explicit data floor is taken as given, "auto" or not
+    given = GinsConfig(r_floor_rel_vel="auto", r_floor_innov_vel=0.3)
+    assert gins.run(d.imu, GnssFixes.from_trajectory(d.spp), given).config.r_floor_innov_vel == 0.3
     for bad in ("yes", 1.5, -0.1, True):
         with pytest.raises(givnav.errors.ConfigError, match="r_floor_rel_vel"):
             GinsConfig(r_floor_rel_vel=bad)
+    for bad in ("yes", 1.0, -0.1, True):
+        with pytest.raises(givnav.errors.ConfigError, match="r_floor_innov_vel"):
+            GinsConfig(r_floor_innov_vel=bad)
+
+
+def test_the_data_floor_on_an_assumed_velocity_std_holds_the_heading():
+    """Simulated walk field-obstructed seed 8. With no floor under the adaptive velocity R the
+    printed eq. (10) subtracts the filter's H P- H^T from the innovations and leaves R below
+    the fixes' own noise; velocity innovations of 2 sigma then turn the weakly observable
+    heading by several degrees each, and it runs off (yaw RMSE 43.2 deg, largest 118 deg, 2.200 m).
+    "auto" keeps R at or above half the faded innovation variance -- the data's own figure,
+    no assumption -- and the heading holds: yaw RMSE 5.70 deg (the default's 7.2), 2.283 m."""
+    from givnav.bench.accuracy import _simulated_run
+
+    auto = _simulated_run("field-obstructed", 8, {"r_floor_rel_vel": "auto"}, None, {})
+    none = _simulated_run("field-obstructed", 8, {"r_floor_rel_vel": 0.0}, None, {})
+    assert auto["gnss_imu"] == pytest.approx(2.283, rel=0.01), auto
+    assert auto["gnss_imu_yaw_rmse_deg"] == pytest.approx(5.70, abs=0.3), auto
+    assert none["gnss_imu_yaw_rmse_deg"] == pytest.approx(43.2, abs=1.0), none
 
 
 def test_the_heading_check_weighs_assumed_velocity_stds_by_the_adaptive_r():
-    """Simulated walk field-obstructed seed 8 with `r_floor_rel_vel = "auto"`: held that tightly
+    """Simulated walk field-obstructed seed 8 with no relative velocity floor
+    (`r_floor_rel_vel = 0`, what "auto" did before it floored from the data): held that tightly
     the heading drifts 118 deg off before the walker's first stop (106 s). The fixes' nominal R
     there is the assumed 0.3 m/s, against which the stop's velocity increments are below the
     check's SNR, so the check never fired and the heading ran on to 180 deg (yaw RMSE 114 deg,
@@ -747,8 +775,8 @@ def test_the_heading_check_weighs_assumed_velocity_stds_by_the_adaptive_r():
     an_assumed_velocity_std_is_replaced_by_the_adaptive_r_in_the_check)."""
     from givnav.bench.accuracy import _simulated_run
 
-    on = _simulated_run("field-obstructed", 8, {"r_floor_rel_vel": "auto"}, None, {})
-    off = _simulated_run("field-obstructed", 8, {"r_floor_rel_vel": "auto", "heading_check": False}, None, {})
+    on = _simulated_run("field-obstructed", 8, {"r_floor_rel_vel": 0.0}, None, {})
+    off = _simulated_run("field-obstructed", 8, {"r_floor_rel_vel": 0.0, "heading_check": False}, None, {})
     assert on["gnss_imu"] == pytest.approx(2.200, rel=0.01), on
     assert off["gnss_imu"] == pytest.approx(2.470, rel=0.01), off
     assert on["gnss_imu_yaw_rmse_deg"] < 0.45 * off["gnss_imu_yaw_rmse_deg"], (on, off)

@@ -127,6 +127,7 @@ class GinsCoreConfig:
         r_floor_vel_m2s2: float = 1e-4,
         r_floor_rel: float = 0.1,
         r_floor_rel_vel: float = 0.1,
+        r_floor_innov_vel: float = 0.0,
         r_cap_rel: float = 25.0,
         adaptive_warmup: int = 30,
         gate_chi2: float = 16.27,

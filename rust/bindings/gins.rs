@@ -32,7 +32,7 @@ impl PyGinsConfig {
     #[pyo3(signature = (*, arw_rad_per_sqrt_s, vrw_mps_per_sqrt_s, gyro_bias_std_rad_s, accel_bias_std_mps2, gyro_scale_std, accel_scale_std,
         corr_time_s=3600.0, init_pos_std_m=[5.0, 5.0, 10.0], init_vel_std_mps=[0.5, 0.5, 0.5], init_att_std_rad=[0.0349, 0.0349, 0.1745],
         init_gyro_bias_rad_s=[0.0, 0.0, 0.0], init_accel_bias_mps2=[0.0, 0.0, 0.0], init_gyro_bias_std_rad_s=0.0, init_accel_bias_std_mps2=0.0,
-        lever_arm_m=[0.0, 0.0, 0.0], adaptive="residual", fading_b=0.97, r_floor_pos_m2=1e-4, r_floor_vel_m2s2=1e-4, r_floor_rel=0.1, r_floor_rel_vel=0.1, r_cap_rel=25.0,
+        lever_arm_m=[0.0, 0.0, 0.0], adaptive="residual", fading_b=0.97, r_floor_pos_m2=1e-4, r_floor_vel_m2s2=1e-4, r_floor_rel=0.1, r_floor_rel_vel=0.1, r_floor_innov_vel=0.0, r_cap_rel=25.0,
         adaptive_warmup=30, gate_chi2=16.27, gate_reject_chi2=162.7, gate_recover_after=5, nis_reset=0.0, nis_window=20, use_velocity=true, heading_check=true, heading_check_min_rad=std::f64::consts::FRAC_PI_4, vel_std_assumed=false,
         zupt=false, zupt_window_s=0.5, zupt_accel_std_mps2=0.3, zupt_gyro_rate_rad_s=0.02, zupt_accel_horizontal_mps2=0.2, zupt_speed_max_mps=0.3, zupt_min_duration_s=1.0, zupt_vel_std_mps=0.02, zaru_rate_std_rad_s=0.002,
         zupt_interval_s=0.1, zaru=true, nhc=false, nhc_mounting_rpy_rad=[0.0, 0.0, 0.0], nhc_std_mps=0.1, nhc_min_speed_mps=2.0,
@@ -42,7 +42,7 @@ impl PyGinsConfig {
         arw_rad_per_sqrt_s: f64, vrw_mps_per_sqrt_s: f64, gyro_bias_std_rad_s: f64, accel_bias_std_mps2: f64, gyro_scale_std: f64, accel_scale_std: f64,
         corr_time_s: f64, init_pos_std_m: [f64; 3], init_vel_std_mps: [f64; 3], init_att_std_rad: [f64; 3],
         init_gyro_bias_rad_s: [f64; 3], init_accel_bias_mps2: [f64; 3], init_gyro_bias_std_rad_s: f64, init_accel_bias_std_mps2: f64,
-        lever_arm_m: [f64; 3], adaptive: &str, fading_b: f64, r_floor_pos_m2: f64, r_floor_vel_m2s2: f64, r_floor_rel: f64, r_floor_rel_vel: f64, r_cap_rel: f64,
+        lever_arm_m: [f64; 3], adaptive: &str, fading_b: f64, r_floor_pos_m2: f64, r_floor_vel_m2s2: f64, r_floor_rel: f64, r_floor_rel_vel: f64, r_floor_innov_vel: f64, r_cap_rel: f64,
         adaptive_warmup: usize, gate_chi2: f64, gate_reject_chi2: f64, gate_recover_after: usize, nis_reset: f64, nis_window: usize, use_velocity: bool, heading_check: bool, heading_check_min_rad: f64, vel_std_assumed: bool,
         zupt: bool, zupt_window_s: f64, zupt_accel_std_mps2: f64, zupt_gyro_rate_rad_s: f64, zupt_accel_horizontal_mps2: f64, zupt_speed_max_mps: f64, zupt_min_duration_s: f64, zupt_vel_std_mps: f64, zaru_rate_std_rad_s: f64,
         zupt_interval_s: f64, zaru: bool, nhc: bool, nhc_mounting_rpy_rad: [f64; 3], nhc_std_mps: f64, nhc_min_speed_mps: f64,
@@ -77,6 +77,7 @@ impl PyGinsConfig {
             r_floor_vel: r_floor_vel_m2s2,
             r_floor_rel,
             r_floor_rel_vel,
+            r_floor_innov_vel,
             r_cap_rel,
             adaptive_warmup,
             gate: GateConfig { chi2: gate_chi2, reject_chi2: gate_reject_chi2, recover_after: gate_recover_after, nis_reset, nis_window },
@@ -156,6 +157,7 @@ impl PyGinsConfig {
         d.set_item("r_floor_vel_m2s2", c.r_floor_vel)?;
         d.set_item("r_floor_rel", c.r_floor_rel)?;
         d.set_item("r_floor_rel_vel", c.r_floor_rel_vel)?;
+        d.set_item("r_floor_innov_vel", c.r_floor_innov_vel)?;
         d.set_item("r_cap_rel", c.r_cap_rel)?;
         d.set_item("adaptive_warmup", c.adaptive_warmup)?;
         d.set_item("gate_chi2", c.gate.chi2)?;

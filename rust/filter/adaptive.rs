@@ -18,6 +18,11 @@
 //! Both keep every variance above an absolute floor (model error the fixes' own sigma does
 //! not contain) and a fraction of the nominal variance (a fix is never trusted beyond
 //! 1/sqrt(floor_rel) times its stated accuracy); raising a variance to its floor is counted.
+//! Where the nominal variance is only an assumed default, a fraction of it says nothing; the
+//! floor can then come from the data instead: a fraction of the innovations' own variance,
+//! faded as eq. (10) fades (`with_innovation_floor`). In the printed form that bounds what is
+//! subtracted as H P- H^T -- the filter's model, not the data -- to the rest of the innovation
+//! variance: an overstated P cannot drive R below what the fixes show.
 
 use super::config::AdaptiveMode;
 use nalgebra::SMatrix;
@@ -63,6 +68,12 @@ pub struct AdaptiveR<const M: usize> {
     /// updates at the start that use the nominal R and do not feed the estimate: the first
     /// innovations measure the initial state error, not the measurement noise
     pub warmup: usize,
+    /// smallest variance as a fraction of the faded innovation variance (0: none)
+    pub floor_innov: f64,
+    /// the faded innovation second moment, z z^T with eq. (11)'s weights [unit^2]
+    zz_hat: SMatrix<f64, M, M>,
+    zz_beta: f64,
+    zz_started: bool,
     seen: usize,
     last_identifiable: bool,
 }
@@ -84,6 +95,10 @@ impl<const M: usize> AdaptiveR<M> {
             capped: 0,
             not_identifiable: 0,
             warmup: 0,
+            floor_innov: 0.0,
+            zz_hat: SMatrix::zeros(),
+            zz_beta: 1.0,
+            zz_started: false,
             seen: 0,
             last_identifiable: true,
         }
@@ -96,6 +111,11 @@ impl<const M: usize> AdaptiveR<M> {
 
     pub fn with_relative_floor(mut self, floor_rel: f64) -> Self {
         self.floor_rel = floor_rel;
+        self
+    }
+
+    pub fn with_innovation_floor(mut self, floor_innov: f64) -> Self {
+        self.floor_innov = floor_innov;
         self
     }
 
@@ -136,7 +156,7 @@ impl<const M: usize> AdaptiveR<M> {
         }
         let mut raised = false;
         for i in 0..M {
-            let f = self.floor.max(self.floor_rel * r_nominal[(i, i)]);
+            let f = self.floor.max(self.floor_rel * r_nominal[(i, i)]).max(self.floor_innov * self.zz_hat[(i, i)]);
             if out[(i, i)] < f {
                 out[(i, i)] = f;
                 raised = true;
@@ -156,6 +176,21 @@ impl<const M: usize> AdaptiveR<M> {
         false
     }
 
+    /// Feeds the faded innovation moment of the data floor (the first one replaces the
+    /// nominal variance it starts from, as eq. (11)'s first beta does).
+    fn note_innovation(&mut self, z: &SMatrix<f64, M, 1>, r_nominal: &SMatrix<f64, M, M>) {
+        let zz = z * z.transpose();
+        if !zz.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        if !self.zz_started {
+            self.zz_hat = *r_nominal;
+            self.zz_started = true;
+        }
+        self.zz_beta = self.zz_beta / (self.zz_beta + self.b);
+        self.zz_hat = (1.0 - self.zz_beta) * self.zz_hat + self.zz_beta * zz;
+    }
+
     pub fn counts(&self) -> AdaptiveCounts {
         AdaptiveCounts { adapted: self.adapted, fallbacks: self.fallbacks, floored: self.floored, capped: self.capped, not_identifiable: self.not_identifiable }
     }
@@ -172,6 +207,9 @@ impl<const M: usize> AdaptiveR<M> {
         self.last_identifiable = self.identifiable(hph, r_nominal);
         if !self.last_identifiable && self.seen >= self.warmup {
             self.not_identifiable += 1;
+        }
+        if self.floor_innov > 0.0 && self.last_identifiable && self.seen >= self.warmup {
+            self.note_innovation(z, r_nominal);
         }
         match self.mode {
             AdaptiveMode::Off => *r_nominal,
@@ -278,6 +316,27 @@ mod tests {
         let r = a.before_update(&Vector2::zeros(), &Matrix2::zeros(), &r0);
         assert!((r[(0, 0)] - 4.0).abs() < 0.9 && (r[(1, 1)] - 4.0).abs() < 0.9, "{r}");
         assert_eq!(a.fallbacks, 0);
+    }
+
+    #[test]
+    fn the_innovation_floor_bounds_what_an_overstated_prediction_takes_from_r() {
+        // innovations of variance 4 of which the filter claims 3.9 as its prediction's: the
+        // printed form leaves R ~0.1; the data floor keeps half the innovation variance
+        let run = |frac: f64| {
+            let mut a = AdaptiveR::<2>::new(AdaptiveMode::Innovation, 0.99, 1e-6).with_innovation_floor(frac);
+            let mut gauss = gauss_source(5);
+            let (hph, r0) = (Matrix2::identity() * 3.9, Matrix2::identity() * 9.0);
+            let mut r = r0;
+            for _ in 0..20000 {
+                r = a.before_update(&Vector2::new(2.0 * gauss(), 2.0 * gauss()), &hph, &r0);
+            }
+            (r, a.floored)
+        };
+        let (free, _) = run(0.0);
+        assert!(free[(0, 0)] < 0.5 && free[(1, 1)] < 0.5, "{free}");
+        let (held, floored) = run(0.5);
+        assert!((held[(0, 0)] - 2.0).abs() < 0.5 && (held[(1, 1)] - 2.0).abs() < 0.5, "{held}");
+        assert!(floored > 10000, "{floored}");
     }
 
     #[test]

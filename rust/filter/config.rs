@@ -139,6 +139,9 @@ pub struct GinsConfig {
     pub r_floor_rel: f64,
     /// the same for the velocity variance
     pub r_floor_rel_vel: f64,
+    /// smallest adaptive velocity variance as a fraction of the faded innovation variance
+    /// (`AdaptiveR::with_innovation_floor`; 0: none)
+    pub r_floor_innov_vel: f64,
     /// largest adaptive variance as a multiple of the nominal (0: none)
     pub r_cap_rel: f64,
     /// position/velocity updates with the nominal R before the adaptation starts
@@ -182,6 +185,7 @@ impl GinsConfig {
             r_floor_vel: 1e-4,
             r_floor_rel: 0.1,
             r_floor_rel_vel: 0.1,
+            r_floor_innov_vel: 0.0,
             r_cap_rel: 25.0,
             adaptive_warmup: 30,
             gate: GateConfig { chi2: 16.27, reject_chi2: 162.7, recover_after: 5, nis_reset: 0.0, nis_window: 20 },
@@ -239,6 +243,9 @@ impl GinsConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return config_err(format!("{name} must be finite and >= 0, got {v}"));
             }
+        }
+        if !(self.r_floor_innov_vel.is_finite() && (0.0..1.0).contains(&self.r_floor_innov_vel)) {
+            return config_err(format!("r_floor_innov_vel must be in [0, 1) (a fraction of the innovation variance), got {}", self.r_floor_innov_vel));
         }
         if !(self.heading_check_min_rad.is_finite() && self.heading_check_min_rad >= 0.0 && self.heading_check_min_rad <= std::f64::consts::PI) {
             return config_err(format!("heading_check_min_deg must be in [0, 180], got {}", self.heading_check_min_rad.to_degrees()));

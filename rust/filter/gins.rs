@@ -198,6 +198,7 @@ impl GinsFilter {
                 .with_warmup(cfg.adaptive_warmup),
             adapt_vel: AdaptiveR::new(cfg.adaptive, cfg.fading_b, cfg.r_floor_vel)
                 .with_relative_floor(cfg.r_floor_rel_vel)
+                .with_innovation_floor(cfg.r_floor_innov_vel)
                 .with_relative_cap(cfg.r_cap_rel)
                 .with_warmup(cfg.adaptive_warmup),
             cfg,

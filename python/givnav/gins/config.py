@@ -87,6 +87,12 @@ DEFAULT_COV_INTERVAL_S = 0.02
 #: the velocity R's floor as a fraction of a stated velocity variance (`r_floor_rel_vel`): a
 #: velocity is not trusted beyond ~3x the accuracy its source states
 VELOCITY_FLOOR_REL = 0.1
+#: the velocity R's floor as a fraction of the innovations' own variance where the std is only
+#: assumed (`r_floor_rel_vel` = "auto"): an innovation is a fix's error plus the prediction's
+#: from the last update, so the fix's variance is at least about half of it where the filter's
+#: velocity is as good as a fix, and the floor stays below the noise wherever the filter's
+#: velocity is better than that. It bounds what the printed eq. (10) subtracts as H P- H^T
+VELOCITY_FLOOR_INNOVATION = 0.5
 
 
 def imu_spec(imu) -> ImuSpec:
@@ -132,12 +138,16 @@ class GinsConfig:
     #: variance (a fix is not trusted beyond ~3x its stated accuracy)
     r_floor_rel: float = 0.1
     #: ... and the velocity variance below this fraction of the stated one. "auto" (opt-in):
-    #: VELOCITY_FLOOR_REL where the source stated its velocity std, none (only
-    #: r_floor_vel_m2s2) where the std is the assumed `GnssFixes` default: a floor relative to
-    #: an assumption binds at the assumption, not at the data (0.1 x (0.3 m/s)^2 is a 0.095 m/s
-    #: floor above the ~0.03 m/s a phone's Doppler velocity has on the simulated walks). Not
-    #: the default: it moves the visual fusion's model fit (README, "GNSS/IMU without a camera")
+    #: VELOCITY_FLOOR_REL where the source stated its velocity std; where the std is the
+    #: assumed `GnssFixes` default, a floor from the data instead (r_floor_innov_vel, default
+    #: VELOCITY_FLOOR_INNOVATION): a floor relative to an assumption binds at the assumption,
+    #: not at the data (0.1 x (0.3 m/s)^2 is a 0.095 m/s floor above the ~0.05 m/s a phone's
+    #: Doppler velocity has on the simulated walks). Not the default: it moves the visual
+    #: fusion's model fit (README, "GNSS/IMU without a camera")
     r_floor_rel_vel: float | str = VELOCITY_FLOOR_REL
+    #: the velocity variance never below this fraction of the innovations' variance, faded as
+    #: eq. (10) is (0..1; None: VELOCITY_FLOOR_INNOVATION where "auto" applies it, else none)
+    r_floor_innov_vel: float | None = None
     #: ... nor above this multiple of it: a fix is never distrusted beyond 5x its stated
     #: accuracy, so model error the filter fails to predict cannot pass for measurement noise
     r_cap_rel: float = 25.0
@@ -253,10 +263,12 @@ class GinsConfig:
         """(this config with `r_floor_rel_vel` resolved for these `GnssFixes`, whether the run
         takes velocities whose std is only assumed (`GnssFixes.vel_std_assumed`))."""
         assumed = bool(self.use_velocity and fixes.vel_ned is not None and fixes.vel_std_assumed)
-        floor = self.r_floor_rel_vel
+        floor, innov = self.r_floor_rel_vel, self.r_floor_innov_vel
         if floor == "auto":
             floor = 0.0 if assumed else VELOCITY_FLOOR_REL
-        return self.with_(r_floor_rel_vel=float(floor)), assumed
+            if innov is None and assumed:
+                innov = VELOCITY_FLOOR_INNOVATION
+        return self.with_(r_floor_rel_vel=float(floor), r_floor_innov_vel=float(innov or 0.0)), assumed
 
     def validate(self):
         if self.adaptive and not 0.0 < self.fading_b < 1.0:
@@ -318,6 +330,7 @@ class GinsConfig:
             r_floor_rel=float(self.r_floor_rel),
             # "auto" is resolved per fixes (`for_velocity_fixes`); without them, as for a stated std
             r_floor_rel_vel=VELOCITY_FLOOR_REL if self.r_floor_rel_vel == "auto" else float(self.r_floor_rel_vel),
+            r_floor_innov_vel=float(self.r_floor_innov_vel or 0.0),
             r_cap_rel=float(self.r_cap_rel),
             adaptive_warmup=int(self.adaptive_warmup),
             gate_chi2=float(self.gate_chi2),
@@ -374,6 +387,11 @@ class GinsConfig:
                     raise ConfigError(f"{f.name}: expected {len(default)} numbers, got {v!r}") from None
                 if len(v) != len(default):
                     raise ConfigError(f"{f.name}: expected {len(default)} numbers, got {v!r}")
+            elif f.name == "r_floor_innov_vel":
+                number = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+                if v is not None and not (number and 0.0 <= v < 1.0):
+                    raise ConfigError(f"{f.name}: expected a fraction 0..1 of the innovation variance, got {v!r}")
+                v = None if v is None else float(v)
             elif f.name == "r_floor_rel_vel":
                 if isinstance(v, (bool, np.bool_)) or not (v == "auto" or (isinstance(v, (int, float, np.integer, np.floating)) and 0.0 <= v <= 1.0)):
                     raise ConfigError(f"{f.name}: expected a fraction 0..1 or \"auto\", got {v!r}")

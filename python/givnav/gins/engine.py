@@ -193,9 +193,14 @@ def _bias_wander_config(cfg: GinsConfig, body: ImuLog, gnss: GnssFixes, notes: l
 def _velocity_std_note(cfg: GinsConfig, gnss: GnssFixes, notes: list) -> None:
     """Says where the velocity std is only assumed, and what floor the run puts under it."""
     v = float(np.median(gnss.vel_std_ned))
-    floor = cfg.r_floor_rel_vel
-    how = (f"at {np.sqrt(cfg.r_floor_vel_m2s2):g} m/s, not relative to the assumption" if floor == 0.0 else
-           f"at {floor:g} of its variance ({v * np.sqrt(floor):.3f} m/s; r_floor_rel_vel = \"auto\" drops that)")
+    floor, innov = cfg.r_floor_rel_vel, cfg.r_floor_innov_vel or 0.0
+    if floor == 0.0:
+        how = f"at {np.sqrt(cfg.r_floor_vel_m2s2):g} m/s, not relative to the assumption"
+        if innov > 0.0:
+            how += f", and at {innov:g} of the innovations' own variance (r_floor_innov_vel), faded as eq. (10)"
+    else:
+        how = (f"at {floor:g} of its variance ({v * np.sqrt(floor):.3f} m/s; r_floor_rel_vel = \"auto\" floors it "
+               f"from the innovations instead)")
     notes.append(f"velocity std {v:g} m/s assumed (the GNSS source states none; the SPP's doppler_sigma_from_data "
                  f"states it from the log): the adaptive velocity R is floored {how}")
 
