@@ -780,3 +780,26 @@ def test_the_heading_check_weighs_assumed_velocity_stds_by_the_adaptive_r():
     assert on["gnss_imu"] == pytest.approx(2.200, rel=0.01), on
     assert off["gnss_imu"] == pytest.approx(2.470, rel=0.01), off
     assert on["gnss_imu_yaw_rmse_deg"] < 0.45 * off["gnss_imu_yaw_rmse_deg"], (on, off)
+
+
+def test_the_walk_bench_replays_a_filter_as_the_pipeline_ran_it(tmp_path):
+    """`benches/walks_against_ref.py` against this very package: the reference side re-runs the
+    captured inputs (IMU, fixes, the [gins] table) in a subprocess, so every ratio is exactly 1
+    and both yaw RMSEs agree -- a capture that dropped or changed an input would not be."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    # the reference checkout is the package under test (installed or in-tree, with its _core)
+    (tmp_path / "python").mkdir()
+    (tmp_path / "python" / "givnav").symlink_to(Path(givnav.__file__).parent, target_is_directory=True)
+    cmd = [sys.executable, str(root / "benches" / "walks_against_ref.py"), "--ref", str(tmp_path), "--seeds", "1",
+           "--scenarios", "open,field-open", "--workers", "1", "--json"]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    rows = [json.loads(line) for line in out.stdout.splitlines() if line.startswith("{")]
+    assert [r["walk"] for r in rows] == ["field-open.s1", "open.s1"]
+    for r in rows:
+        assert r["ratio"] == 1.0 and r["reference_yaw_rmse_deg"] == r["candidate_yaw_rmse_deg"], r
