@@ -158,8 +158,10 @@ def main(argv=None) -> int:
         cmd = [sys.executable, str(Path(__file__).resolve()), "--reference-side", tmp] + (["--ref-given-vel-std"] if a.ref_given_vel_std else [])
         subprocess.run(cmd, env=env, check=True, cwd=tmp)
         ref = json.loads((Path(tmp) / "reference.json").read_text())
-        cand = {s: (float(np.load(Path(tmp) / f"{s}.npz")["candidate"]), float(np.load(Path(tmp) / f"{s}.npz")["candidate_yaw"]))
-                for s in ref}
+        cand = {}
+        for s in ref:
+            z = np.load(Path(tmp) / f"{s}.npz")
+            cand[s] = (float(z["candidate"]), float(z["candidate_yaw"]))
     rows = [{"walk": s, "reference_rmse_h": ref[s][0], "candidate_rmse_h": cand[s][0], "ratio": cand[s][0] / ref[s][0],
              "reference_yaw_rmse_deg": ref[s][1], "candidate_yaw_rmse_deg": cand[s][1]} for s in sorted(ref)]
     if a.json:

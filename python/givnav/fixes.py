@@ -16,7 +16,8 @@ class GnssFixes:
     optional vel_ned (M,3) m/s and vel_std_ned (M,3) m/s; ``vel_std_assumed``: the velocity
     std is an assumed default for every fix, not one the source stated or the data measured
     (the heading check then weighs the fixes by the filter's adaptive R instead, and
-    `GinsConfig.r_floor_rel_vel` = "auto" sets no floor relative to it)."""
+    `GinsConfig.r_floor_rel_vel` = "auto" floors that R from the innovations, not relative to
+    the assumption)."""
 
     t: np.ndarray
     llh: np.ndarray

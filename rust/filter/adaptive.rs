@@ -27,6 +27,12 @@
 use super::config::AdaptiveMode;
 use nalgebra::SMatrix;
 
+/// The next weight of eq. (11), beta_k = beta_{k-1} / (beta_{k-1} + b): below 1 from the first
+/// step on for any fading factor b in (0, 1).
+fn faded_weight(beta_prev: f64, b: f64) -> f64 {
+    beta_prev / (beta_prev + b)
+}
+
 /// What an adaptive-R estimator did over a run.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct AdaptiveCounts {
@@ -72,8 +78,8 @@ pub struct AdaptiveR<const M: usize> {
     pub floor_innov: f64,
     /// the faded innovation second moment, z z^T with eq. (11)'s weights [unit^2]
     zz_hat: SMatrix<f64, M, M>,
+    /// eq. (11)'s weight of the moment's last term; 1 until the first innovation is taken
     zz_beta: f64,
-    zz_started: bool,
     seen: usize,
     last_identifiable: bool,
 }
@@ -98,7 +104,6 @@ impl<const M: usize> AdaptiveR<M> {
             floor_innov: 0.0,
             zz_hat: SMatrix::zeros(),
             zz_beta: 1.0,
-            zz_started: false,
             seen: 0,
             last_identifiable: true,
         }
@@ -125,9 +130,8 @@ impl<const M: usize> AdaptiveR<M> {
     }
 
     fn next_beta(&mut self) -> f64 {
-        let beta = self.beta / (self.beta + self.b); // eq. (11)
-        self.beta = beta;
-        beta
+        self.beta = faded_weight(self.beta, self.b);
+        self.beta
     }
 
     /// `r` with its variances kept between the floors and the cap: a variance below its floor
@@ -183,11 +187,10 @@ impl<const M: usize> AdaptiveR<M> {
         if !zz.iter().all(|v| v.is_finite()) {
             return;
         }
-        if !self.zz_started {
+        if self.zz_beta >= 1.0 {
             self.zz_hat = *r_nominal;
-            self.zz_started = true;
         }
-        self.zz_beta = self.zz_beta / (self.zz_beta + self.b);
+        self.zz_beta = faded_weight(self.zz_beta, self.b);
         self.zz_hat = (1.0 - self.zz_beta) * self.zz_hat + self.zz_beta * zz;
     }
 
