@@ -2,10 +2,12 @@
 (issue #25, item 2): ATE (evo's SE(3) alignment) with and without `--local-ba` on each
 window of LENGTH frames starting every STEP frames, default settings otherwise.
 
-    python benches/vo_ba_segments.py [SEQUENCE] [--lengths 100,50] [--step N]
-        [--set KEY=VALUE ...] [--ensemble] [--workers 2]
+    python benches/vo_ba_segments.py [SEQUENCE | --simulate SCENARIO:SEED] [--lengths 100,50]
+        [--step N] [--set KEY=VALUE ...] [--ensemble] [--workers 2]
     (default: ../shared/data/vo/tum_fr1_rpy_000_199 with its TUM1.yaml, 100 and 50 frames,
-    every 10 frames for 100, every 25 for 50; about 70 s on 2 cores)
+    every 10 frames for 100, every 25 for 50; about 70 s on 2 cores. `--simulate open:3`: the
+    rendered frames of that walk, whose camera model is exact, in segments of 100 frames one
+    after the other; about 60 s)
 
 `--set` puts a VoConfig key on every run (e.g. point_uncertainty=true). `--ensemble` runs
 every segment also under settings no one would tell apart -- 1 % more or fewer ORB features,
@@ -43,10 +45,21 @@ def segments(n_frames: int, lengths: list[int], step: int | None) -> list[tuple[
     return out
 
 
+def _sequence(source):
+    """(sequence, camera) of a TUM folder with its camera .yaml, or of a simulated walk's
+    rendered frames: ("simulate", scenario, seed)."""
+    if source[0] == "simulate":
+        from givnav.sim import scenario as sc
+
+        seq = sc.build(sc.SCENARIOS[source[1]](), seed=source[2]).camera
+        return seq, seq.camera
+    return open_sequence(source[0]), load_camera(source[1])
+
+
 def _ate_cm(job) -> float:
-    seq_dir, yaml, a, b, kw = job
-    seq = open_sequence(seq_dir)
-    res = run_vo(seq, load_camera(yaml), VoConfig(**kw), start=a, stop=b)
+    source, a, b, kw = job
+    seq, cam = _sequence(source)
+    res = run_vo(seq, cam, VoConfig(**kw), start=a, stop=b)
     return ate(res.trajectory(), seq.truth()).rmse_m * 100
 
 
@@ -59,12 +72,26 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--ensemble", action="store_true")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--simulate", metavar="SCENARIO:SEED",
+                    help="instead of a sequence, the rendered frames of a simulated walk (`givnav simulate`), "
+                         "whose camera model is exact: segments of --lengths (default 100) every LENGTH frames")
     args = ap.parse_args(argv)
-    seq_dir = Path(args.sequence)
-    yaml = next(iter(sorted(seq_dir.glob("*.yaml"))), None)
-    if yaml is None:
-        print(f"{seq_dir}: no camera .yaml beside the sequence", file=sys.stderr)
-        return 2
+    if args.simulate:
+        from givnav.sim import scenario as sc
+
+        key, sep, seed = args.simulate.partition(":")
+        if key not in sc.SCENARIOS or not sep or not seed.strip().isdigit():
+            print(f"--simulate {args.simulate}: expected SCENARIO:SEED with SCENARIO one of {sorted(sc.SCENARIOS)}",
+                  file=sys.stderr)
+            return 2
+        source = ("simulate", key, int(seed))
+    else:
+        seq_dir = Path(args.sequence)
+        yaml = next(iter(sorted(seq_dir.glob("*.yaml"))), None)
+        if yaml is None:
+            print(f"{seq_dir}: no camera .yaml beside the sequence", file=sys.stderr)
+            return 2
+        source = (str(seq_dir), str(yaml))
     base = {}
     for kv in args.set:
         key, sep, val = kv.partition("=")
@@ -77,9 +104,16 @@ def main(argv: list[str]) -> int:
     except GivnavError as e:
         print(f"--set: {e}", file=sys.stderr)
         return 2
-    segs = segments(len(open_sequence(seq_dir)), [int(x) for x in args.lengths.split(",")], args.step)
+    lengths = [int(x) for x in args.lengths.split(",")]
+    if args.simulate:
+        if args.lengths == ap.get_default("lengths"):
+            lengths = [100]
+        n_frames = len(_sequence(source)[0])
+        segs = segments(n_frames, lengths, args.step or lengths[0])
+    else:
+        segs = segments(len(open_sequence(source[0])), lengths, args.step)
     members = ENSEMBLE if args.ensemble else ({},)
-    jobs = [(seq_dir, yaml, a, b, {**base, **m, "local_ba": ba}) for m in members for a, b in segs for ba in (False, True)]
+    jobs = [(source, a, b, {**base, **m, "local_ba": ba}) for m in members for a, b in segs for ba in (False, True)]
     with ProcessPoolExecutor(max(1, args.workers)) as ex:
         r = np.array(list(ex.map(_ate_cm, jobs, chunksize=2))).reshape(len(members), len(segs), 2)
     print(f"{'frames':>10} {'tracking [cm]':>14} {'local BA [cm]':>14} {'ratio':>6}"

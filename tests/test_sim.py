@@ -171,6 +171,16 @@ def test_quick_demo_writes_tables_and_metrics(tmp_path):
     first = next(r for r in m["runs"] if r["name"] == "First")
     for sol in ("spp", "gnss_imu", "fused", "fused_vo_velocity"):
         assert alone[sol]["rmse_m"]["h"] == pytest.approx(first[sol]["rmse_m"]["h"], rel=1e-9, abs=1e-9), sol
+    # --vo-set reaches the run's tracker (here the opt-in ORB pyramid correction), and a key
+    # the tracker does not have is refused before any work
+    from givnav.pipeline.demo import simulate_and_process
+
+    r = simulate_and_process(("First", "open", 1, str(tmp_path / "vo_set"), 0.97, False, 1.0, False, False,
+                              {"orb_pyramid_correction": True}))
+    assert r["gnss_imu"]["rmse_m"]["h"] == pytest.approx(first["gnss_imu"]["rmse_m"]["h"], rel=1e-12)
+    assert r["fused"]["rmse_m"]["h"] != pytest.approx(first["fused"]["rmse_m"]["h"], rel=1e-6)
+    assert main(["demo", "--quick", "--vo-set", "no_such_key=1", "-o", str(tmp_path / "bad")]) != 0
+    assert not (tmp_path / "bad" / "first").exists()
 
 
 def test_a_poor_camera_does_not_pull_the_fusion_below_gnss_imu(tmp_path):

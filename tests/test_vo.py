@@ -337,3 +337,99 @@ def test_a_keyframes_disparity_sigma_comes_from_its_own_depth_residuals():
     z_read[5] = np.nan
     assert np.isnan(disparity_sigma_px(z_read[:20], z[:20], bf))
 
+
+
+def _orb_offsets(ex, img: np.ndarray, corrected: bool) -> dict:
+    """{level: (median x, median y) of (keypoint + its mirror image's keypoint - (size - 1)) / 2}:
+    zero where keypoints sit at their true image position (mirroring maps pixel x to W-1-x)."""
+    h, w = img.shape
+
+    def detect(im):
+        kps = ex.orb.detect(im, None)
+        uv, octave = np.array([k.pt for k in kps]), np.array([k.octave for k in kps])
+        return (ex.true_position(uv, octave, im.shape) if corrected else uv), octave
+
+    a, oa = detect(img)
+    out = {}
+    for axis, flip, n in ((0, 1, w), (1, 0, h)):
+        b, ob = detect(cv2.flip(img, flip))
+        b = b.copy()
+        b[:, axis] = n - 1 - b[:, axis]
+        for level in range(ex.n_levels):
+            pa, pb = a[oa == level], b[ob == level]
+            if len(pa) < 20 or len(pb) < 20:
+                continue
+            d = np.linalg.norm(pa[:, None] - pb[None], axis=2)
+            j = d.argmin(axis=1)
+            ok = d[np.arange(len(pa)), j] < 2.0 + 0.5 * 1.2 ** level
+            mirror = pb[j[ok], axis]
+            mirror = n - 1 - mirror  # back to the flipped image's own coordinate
+            out.setdefault(level, [np.nan, np.nan])[axis] = float(np.median((pa[ok, axis] + mirror - (n - 1)) / 2))
+    return out
+
+
+def test_orb_pyramid_correction_puts_keypoints_where_their_pixels_are():
+    """Issue #25: OpenCV's ORB reports a keypoint found on pyramid level L at its level
+    coordinate x 1.2^L, but each level is resized from the one below to round(size / 1.2^L)
+    pixels with pixel centres aligned, so the reported position is off by a different amount at
+    every level. A keypoint and its mirror image's must sit symmetrically about the centre:
+    measured as reported, level 1 is -0.30 / -0.10 px off (x / y, 640 x 480) and level 6
+    -1.49 / -0.62 px; `OrbExtractor.true_position` takes every level to 0 within 0.02 px, on
+    three image sizes (its level sizes are OpenCV's)."""
+    from givnav.vo.features import OrbExtractor
+
+    rng = np.random.default_rng(7)
+    base = cv2.GaussianBlur((rng.random((480, 752)) * 255).astype(np.uint8), (0, 0), 2.0)
+    base = cv2.normalize(base, None, 0, 255, cv2.NORM_MINMAX)
+    ex = OrbExtractor(SEVEN_SCENES, pyramid_correction=True)
+    ex.orb.setMaxFeatures(4000)
+    ex.orb.setFastThreshold(10)
+    for w, h in ((640, 480), (320, 240), (752, 480)):
+        img = np.ascontiguousarray(base[:h, :w])
+        raw = _orb_offsets(ex, img, corrected=False)
+        fixed = _orb_offsets(ex, img, corrected=True)
+        assert len(fixed) >= 6
+        assert max(abs(x) for v in fixed.values() for x in v if np.isfinite(x)) < 0.02, (w, h, fixed)
+        assert max(abs(x) for v in raw.values() for x in v if np.isfinite(x)) > 0.3, (w, h, raw)
+        if (w, h) == (640, 480):
+            assert raw[1] == pytest.approx([-0.30, -0.10], abs=0.01)
+            assert raw[6] == pytest.approx([-1.493, -0.621], abs=0.01)
+    assert OrbExtractor(SEVEN_SCENES).pyramid_correction is False  # off unless asked for
+
+
+def test_orb_pyramid_correction_on_exact_frames_removes_the_scale_error_that_made_local_ba_worse():
+    """Issue #25, item 2, where the camera model is exact (the simulator's rendered frames of
+    the open walk, seed 3, frames 900-999): with the keypoints as OpenCV reports them
+    `local_ba` scores ATE 1.329 cm against tracking alone 0.819 -- the VO is 0.24 % short (Sim3
+    scale 1.0024), a scale error SE(3) alignment cannot take out; with each keypoint at its
+    pyramid pixel's position BA gives 0.492 cm (tracking 0.842) and the scale error is 0.05 %.
+    A consistency check on simulated frames (`benches/vo_ba_segments.py --simulate open:3`)."""
+    from givnav.sim import scenario as sc
+    from givnav.vo.tracker import VoConfig
+
+    seq = sc.build(sc.SCENARIOS["open"](), seed=3).camera
+    truth = seq.truth()
+    got = {}
+    for fix in (False, True):
+        res = run_vo(seq, seq.camera, VoConfig(local_ba=True, orb_pyramid_correction=fix), start=900, stop=1000)
+        got[fix] = (ate(res.trajectory(), truth).rmse_m, ate(res.trajectory(), truth, align="sim3").alignment.s)
+    assert got[False][0] == pytest.approx(0.01329, abs=3e-4)
+    assert got[True][0] == pytest.approx(0.00492, abs=3e-4)
+    assert abs(got[False][1] - 1.0) > 0.002 and abs(got[True][1] - 1.0) < 0.0008, got
+
+
+def test_vo_command_takes_the_orb_pyramid_correction(tmp_path):
+    """`givnav vo --orb-pyramid-correction` reaches the tracker: the poses move (TUM fr1_rpy
+    frames 0-39), every frame tracked either way."""
+    from givnav.cli import main
+    from givnav.io.tum import read_tum
+
+    d = data_path("vo", "tum_fr1_rpy_000_199")
+    runs = {}
+    for flag in ([], ["--orb-pyramid-correction"]):
+        out = tmp_path / f"vo{len(flag)}.tum"
+        assert main(["vo", str(d), "--intrinsics", str(d / "TUM1.yaml"), "--stop", "40", "-o", str(out), "--quiet", *flag]) == 0
+        runs[len(flag)] = read_tum(out)
+    assert len(runs[0]) == len(runs[1]) == 40
+    moved_mm = np.linalg.norm(runs[0].pos - runs[1].pos, axis=1).max() * 1e3
+    assert moved_mm > 0.5, moved_mm

@@ -34,11 +34,31 @@ def configure(p):
     p.add_argument("--phone-log", action="store_true",
                    help="write each run's GNSS and IMU as one GnssLogger log and process that")
     p.add_argument("--smoothed", action="store_true", help="also write the RTS-smoothed fusion (post-processing) of each run")
+    p.add_argument("--vo-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a VO tracker setting (a [vo] key of run.toml, e.g. orb_pyramid_correction=true) on every run")
+
+
+def _vo_settings(items: list) -> dict:
+    """{VoConfig key: value} from --vo-set KEY=VALUE items, refused before any work when a key
+    or value is not the tracker's."""
+    from givnav.batch import parse_value
+    from givnav.errors import ConfigError
+    from givnav.vo import VoConfig
+
+    out = {}
+    for kv in items:
+        key, sep, val = kv.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--vo-set {kv!r}: expected KEY=VALUE")
+        out[key.strip()] = parse_value(val)
+    VoConfig.from_dict(out)
+    return out
 
 
 def run(args) -> int:
     from givnav.evaluation import group_summary, table_markdown, write_tables
 
+    vo_set = _vo_settings(args.vo_set)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     runs_def = QUICK if args.quick else RUNS
@@ -49,8 +69,8 @@ def run(args) -> int:
     print("stages: RINEX -> SPP -> adaptive GNSS/IMU filter (eq. 7-11) -> ORB VO on the frames -> alignment "
           "-> visual AKF (eq. 12-13) -> eq. (14) vs truth\n")
     t_start = time.perf_counter()
-    jobs = [(name, key, seed + args.seed_offset, str(out), args.fading_b, not args.no_plots, laps, args.smoothed, args.phone_log)
-            for name, key, seed in runs_def]
+    jobs = [(name, key, seed + args.seed_offset, str(out), args.fading_b, not args.no_plots, laps, args.smoothed, args.phone_log,
+             vo_set) for name, key, seed in runs_def]
     recs = {}
     if workers == 1:
         for i, j in enumerate(jobs):

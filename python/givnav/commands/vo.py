@@ -39,6 +39,9 @@ def configure(p):
     p.add_argument("--point-uncertainty", action="store_true",
                    help="each map point carries its keyframe's pose error, and tracking weighs it by that: steadier on "
                         "blurred turns (TUM fr1_rpy), but the demo's fusion is not better with it; off by default, see README")
+    p.add_argument("--orb-pyramid-correction", action="store_true",
+                   help="each ORB keypoint at the image position of the pyramid pixel it was found at (OpenCV reports "
+                        "level L's as its level coordinate x 1.2^L, up to 1.5 px off); off by default, see README")
     p.add_argument("--rolling-shutter-ms", type=_readout_ms, default=None, metavar="MS|auto|frame|off",
                    help="colour camera's rolling shutter. Default: each frame's rolling-shutter rotation is estimated "
                         "beside its pose (as 'frame'), unless the camera file says Camera.globalShutter: 1 or the depth "
@@ -82,7 +85,7 @@ def run(args) -> int:
     print(f"vo: {len(seq)} frames, fx={cam.fx:g} fy={cam.fy:g} cx={cam.cx:g} cy={cam.cy:g}, depth {cam.depth_factor:g}/m",
           file=sys.stderr)
     vcfg = VoConfig(n_features=args.features, local_ba=args.local_ba, point_uncertainty=args.point_uncertainty,
-                    **_shutter_config(args.rolling_shutter_ms))
+                    orb_pyramid_correction=args.orb_pyramid_correction, **_shutter_config(args.rolling_shutter_ms))
     res = run_vo(seq, cam, vcfg, progress=Progress("vo", enabled=not args.quiet),
                  start=args.start, stop=args.stop)
     print(f"vo: {res.summary()}", file=sys.stderr)

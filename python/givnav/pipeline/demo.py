@@ -15,11 +15,13 @@ PAPER_RMSE = {"open": {"spp": 5.8128, "gnss_imu": 3.8178, "fused": 2.8853},
 
 def simulate_and_process(args) -> dict:
     """One demo run (in a worker process): (name, scenario key, seed, out, fading_b, plots,
-    laps or None to keep the scenario's, smoothed, phone_log). Returns its Table 2/3 record."""
+    laps or None to keep the scenario's, smoothed, phone_log, {VoConfig key: value} set on the
+    run's [vo]). Returns its Table 2/3 record."""
     name, key, seed, out, fading_b, plots, laps = args[:7]
     smoothed = args[7] if len(args) > 7 else False
     phone_log = args[8] if len(args) > 8 else False
-    from givnav.pipeline import run_file
+    vo_set = args[9] if len(args) > 9 else {}
+    from givnav.pipeline import load_config, run_chain
     from givnav.sim import scenario as sc
 
     t0 = time.perf_counter()
@@ -30,7 +32,9 @@ def simulate_and_process(args) -> dict:
     run_dir = Path(out) / name.lower()
     toml = sc.write(sim, run_dir, frames=False, name=name, fading_b=fading_b, smoothed=smoothed, phone_log=phone_log)
     t_sim = time.perf_counter() - t0
-    res = run_file(toml, out_dir=run_dir, plots=plots, sources={"vo.sequence": sim.camera})
+    table, base = load_config(toml)
+    table["vo"].update(vo_set)
+    res = run_chain(table, base, run_dir, plots=plots, sources={"vo.sequence": sim.camera}, source=toml)
     rec = dict(res.record or {})
     rec["scenario"] = sim.scenario.name
     rec["seed"] = seed

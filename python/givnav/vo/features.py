@@ -47,14 +47,52 @@ class OrbExtractor:
     every cell gets its share, topping up with the strongest leftovers."""
 
     def __init__(self, camera: Camera, n_features: int = 1000, scale_factor: float = 1.2, n_levels: int = 8,
-                 grid: tuple = (8, 6), fast_threshold: int = 20):
+                 grid: tuple = (8, 6), fast_threshold: int = 20, pyramid_correction: bool = False):
         self.camera = camera
+        #: report each keypoint where its pyramid level's pixel is in the image (`true_position`)
+        self.pyramid_correction = pyramid_correction
         self.n = n_features
         self.scale_factor = scale_factor
         self.grid = grid
         self.orb = cv2.ORB_create(nfeatures=2 * n_features, scaleFactor=scale_factor, nlevels=n_levels,
                                   edgeThreshold=19, patchSize=31, fastThreshold=fast_threshold)
         self.inv_sigma2 = 1.0 / scale_factor ** (2 * np.arange(n_levels))
+        self.n_levels = n_levels
+        self._maps: dict = {}
+
+    def pyramid_maps(self, shape: tuple) -> np.ndarray:
+        """(n_levels, 2, 2) [level, (gain, offset), (u, v)]: OpenCV's ORB reports a keypoint found
+        at pixel x_L of pyramid level L as x_L s^L, but each level is resized from the one below
+        to round(size / s^L) pixels with pixel centres aligned (INTER_LINEAR), so x_L sits at
+        gain x_L + offset of the image; reported and true differ by up to 1.5 px at the image
+        centre and more at its edges, different at every level -- a systematic error in the
+        geometry every feature feeds (on rendered frames it shrinks the VO's scale by 0.1-0.3 %).
+        The sizes follow OpenCV's ORB (each level round(size / s^L), resized from the level
+        below); `tests/test_vo.py` checks the result against OpenCV itself by mirror symmetry."""
+        key = tuple(shape[:2])
+        if key not in self._maps:
+            h, w = key
+            out = np.zeros((self.n_levels, 2, 2))
+            for axis, n in enumerate((w, h)):
+                sizes = [n]
+                for level in range(1, self.n_levels):
+                    # OpenCV: float scale = pow(scaleFactor, level); Size(cvRound(n * (1.f / scale)))
+                    inv = np.float32(1.0) / np.float32(self.scale_factor ** level)
+                    sizes.append(int(np.rint(np.float32(n) * inv)))
+                for level in range(self.n_levels):
+                    gain, offset = 1.0, 0.0
+                    for lv in range(level, 0, -1):  # x_{l-1} = (x_l + 0.5) n_{l-1} / n_l - 0.5
+                        r = sizes[lv - 1] / sizes[lv]
+                        gain, offset = gain * r, offset * r + 0.5 * r - 0.5
+                    out[level, 0, axis], out[level, 1, axis] = gain, offset
+            self._maps[key] = out
+        return self._maps[key]
+
+    def true_position(self, reported_uv: np.ndarray, octave: np.ndarray, shape: tuple) -> np.ndarray:
+        """Image pixel (N,2) of keypoints OpenCV reported at `reported_uv` on pyramid levels `octave`."""
+        maps = self.pyramid_maps(shape)[np.clip(octave, 0, self.n_levels - 1)]
+        level_uv = reported_uv / (self.scale_factor ** octave.astype(np.float64))[:, None]
+        return maps[:, 0] * level_uv + maps[:, 1]
 
     def __call__(self, gray: np.ndarray) -> Features:
         kps = self.orb.detect(gray, None)
@@ -64,8 +102,10 @@ class OrbExtractor:
         if desc is None or len(kps) == 0:
             e = np.zeros((0, 2))
             return Features(e, e, np.zeros(0, int), np.zeros((0, 32), np.uint8))
-        kp_uv = np.array([k.pt for k in kps], dtype=np.float64)
         octave = np.array([k.octave for k in kps], dtype=np.int64)
+        kp_uv = np.array([k.pt for k in kps], dtype=np.float64)
+        if self.pyramid_correction:
+            kp_uv = self.true_position(kp_uv, octave, gray.shape)
         return Features(kp_uv, self.camera.undistort(kp_uv), octave, desc)
 
     def _distribute(self, kps, shape):

@@ -78,6 +78,20 @@ class VoConfig:
     #: 7-Scenes 0-99 it is 0.730 -> 0.738 cm, and the demo's fused result is worse in 4 of 6
     #: (obstructed gain 29.2 -> 28.3 %) (#25)
     point_uncertainty: bool = False
+    #: each ORB keypoint at the image position of the pyramid-level pixel it was found at
+    #: (`OrbExtractor.true_position`): OpenCV reports a level-L keypoint as its level coordinate
+    #: times 1.2^L, up to 1.5 px off at the image centre and more at the edges, a different
+    #: systematic error at every level (ORB-SLAM2's extractor does the same). Where the camera
+    #: model is exact (the simulator's rendered walks) that error is most of what is left: it
+    #: shrinks the VO's scale by 0.1-0.3 % and makes `local_ba` worse than tracking alone on a
+    #: third of the segments (`benches/vo_ba_segments.py --simulate open:3`: tracking 1.152 ->
+    #: 0.791 cm, local BA 1.098 -> 0.588, BA below tracking 8 -> 9 of 12 segments, worst ratio
+    #: 1.62 -> 1.08). Off by default: on the real sequences the change is inside the spread of
+    #: their figures and moves them both ways (TUM fr1_rpy 18 segments x 4 settings: tracking
+    #: 1.366 -> 1.352 cm, local BA 1.262 -> 1.247, but 0-199 1.527 -> 1.787; 7-Scenes 0-99
+    #: 0.730 -> 0.739, 0-299 2.382 -> 2.464: its depth is not registered to the colour, and read
+    #: at the true position it scores worse) (#25)
+    orb_pyramid_correction: bool = False
     #: keyframes refined by it (older ones that see their points are held fixed)
     ba_window: int = 10
     #: at most this many fixed keyframes
@@ -114,6 +128,8 @@ class VoConfig:
             raise ConfigError(f"vo: rolling_shutter_readout_s must be in [0, 0.2) s, got {v!r}")
         if not isinstance(self.rolling_shutter_estimate, bool):
             raise ConfigError(f"vo: rolling_shutter_estimate must be true or false, got {self.rolling_shutter_estimate!r}")
+        if not isinstance(self.orb_pyramid_correction, bool):
+            raise ConfigError(f"vo: orb_pyramid_correction must be true or false, got {self.orb_pyramid_correction!r}")
         if self.rolling_shutter_per_frame not in (None, True, False):
             raise ConfigError(f"vo: rolling_shutter_per_frame must be true, false or unset, got {self.rolling_shutter_per_frame!r}")
         if self.rolling_shutter_per_frame and self.rolling_shutter_estimate:
@@ -208,7 +224,7 @@ class Tracker:
     def __init__(self, camera: Camera, config: VoConfig | None = None):
         self.camera = camera
         self.cfg = config or VoConfig()
-        self.extract = OrbExtractor(camera, self.cfg.n_features)
+        self.extract = OrbExtractor(camera, self.cfg.n_features, pyramid_correction=self.cfg.orb_pyramid_correction)
         self.map = PointMap()
         self.keyframes: list[Keyframe] = []
         self.last_pose: np.ndarray | None = None
