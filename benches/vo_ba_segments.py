@@ -23,11 +23,12 @@ from __future__ import annotations
 import argparse
 import sys
 from concurrent.futures import ProcessPoolExecutor
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
-from givnav.batch import parse_value
+from givnav.batch import parse_overrides
 from givnav.errors import GivnavError
 from givnav.evaluation.ate import ate
 from givnav.vo import load_camera, open_sequence, run_vo
@@ -45,6 +46,7 @@ def segments(n_frames: int, lengths: list[int], step: int | None) -> list[tuple[
     return out
 
 
+@lru_cache(maxsize=2)
 def _sequence(source):
     """(sequence, camera) of a TUM folder with its camera .yaml, or of a simulated walk's
     rendered frames: ("simulate", scenario, seed)."""
@@ -92,17 +94,11 @@ def main(argv: list[str]) -> int:
             print(f"{seq_dir}: no camera .yaml beside the sequence", file=sys.stderr)
             return 2
         source = (str(seq_dir), str(yaml))
-    base = {}
-    for kv in args.set:
-        key, sep, val = kv.partition("=")
-        if not sep:
-            print(f"--set {kv}: expected KEY=VALUE", file=sys.stderr)
-            return 2
-        base[key.strip()] = parse_value(val)
     try:
+        base = parse_overrides(args.set, "set")
         VoConfig.from_dict(base)  # a bad key or value is refused before any work
     except GivnavError as e:
-        print(f"--set: {e}", file=sys.stderr)
+        print(e if str(e).startswith("--set") else f"--set: {e}", file=sys.stderr)
         return 2
     lengths = [int(x) for x in args.lengths.split(",")]
     if args.simulate:

@@ -40,6 +40,18 @@ def parse_sweep(specs) -> list:
     return [dict(c) for c in itertools.product(*axes)] if axes else [{}]
 
 
+def parse_overrides(items, flag: str) -> dict:
+    """{KEY: value} from a repeated --FLAG KEY=VALUE option (values as `parse_value` reads them);
+    ConfigError naming the flag on an item without '='."""
+    out = {}
+    for kv in items or []:
+        key, sep, val = kv.partition("=")
+        if not sep:
+            raise ConfigError(f"--{flag} {kv!r}: expected KEY=VALUE")
+        out[key.strip()] = parse_value(val)
+    return out
+
+
 def parse_value(text: str):
     """A sweep or override value as TOML would read it: bool, int, float, else the string."""
     t = text.strip()

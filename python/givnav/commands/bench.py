@@ -85,18 +85,14 @@ def _accuracy(args, root) -> int:
     from givnav.errors import ConfigError
 
     groups = args.groups.split(",") if args.groups else None
-    from givnav.batch import parse_value
+    from givnav.batch import parse_overrides
     from givnav.gins import GinsConfig
 
     for flag, target, check in (("gins", acc.OVERRIDES, GinsConfig.from_dict),
                                 ("fusion", acc.FUSION_OVERRIDES, _check_fusion),
                                 ("spp", acc.SPP_OVERRIDES, _check_spp)):
         target.clear()
-        for kv in getattr(args, flag):
-            k, sep, v = kv.partition("=")
-            if not sep:
-                raise ConfigError(f"--{flag} {kv!r}: expected KEY=VALUE")
-            target[k.strip()] = parse_value(v)
+        target.update(parse_overrides(getattr(args, flag), flag))
         if target:
             check(dict(target))  # a bad key or value is refused before any work
     if acc.FUSION_OVERRIDES and groups is not None and "fusion" not in groups:

@@ -41,16 +41,10 @@ def configure(p):
 def _vo_settings(items: list) -> dict:
     """{VoConfig key: value} from --vo-set KEY=VALUE items, refused before any work when a key
     or value is not the tracker's."""
-    from givnav.batch import parse_value
-    from givnav.errors import ConfigError
+    from givnav.batch import parse_overrides
     from givnav.vo import VoConfig
 
-    out = {}
-    for kv in items:
-        key, sep, val = kv.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError(f"--vo-set {kv!r}: expected KEY=VALUE")
-        out[key.strip()] = parse_value(val)
+    out = parse_overrides(items, "vo-set")
     VoConfig.from_dict(out)
     return out
 
