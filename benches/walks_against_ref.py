@@ -10,10 +10,18 @@ heading's RMSE at the filter's output epochs.
     git worktree add ../ref ba2d124 && (cd ../ref && cargo build --release --features python,pyo3/extension-module \\
         && cp target/release/libgivnav_core.so python/givnav/_core.abi3.so)
     python benches/walks_against_ref.py --ref ../ref --seeds 13-24 [--spp K=V] [--gins K=V] [--ref-given-vel-std]
+        [--draws 5 --perturb-m 0.3]
 
 The reference takes the [gins] table the simulator wrote (the candidate's --gins overrides are
 not passed on) and, unless --ref-given-vel-std, the velocity std its own reader assumed for an
 SPP without one (0.3 m/s) -- the reference as it ran.
+
+One walk's figure is one draw of its inputs. `--draws D` reruns both filters D more times on the
+same walk with white noise of `--perturb-m` [m] (default 0.3) added to each fix's horizontal
+position -- the same noise for both filters, a few per mille of the fixes' own error variance --
+and reports each filter's range over the draws and the ratio of their medians: a per-walk
+ratio that a 0.3 m perturbation of the inputs moves by more than 5 % measures the filter's
+sensitivity, not its accuracy.
 """
 from __future__ import annotations
 
@@ -23,6 +31,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import zlib
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -78,6 +87,7 @@ def _candidate(job) -> str:
             cfg.pop(section, None)
         ref_gins = dict(cfg.get("gins", {}))
         cfg.setdefault("gins", {}).update(gins_over)
+        cand_gins = dict(cfg["gins"])
         cfg["gnss"].update(spp_over)
         cfg.setdefault("run", {})["cache"] = ""
         res = run_chain(cfg, base, Path(tmp) / "out", plots=False)
@@ -94,12 +104,55 @@ def _candidate(job) -> str:
              imu_t=imu.t, dtheta=imu.dtheta, dvel=imu.dvel, truth_t=truth.t, truth_llh=truth.pos,
              truth_yaw=truth_yaw, candidate=horizontal_rmse(gi.t, gi.pos, truth.t, truth.pos),
              candidate_yaw=yaw_rmse_deg(captured["t"], captured["yaw"], truth.t, truth_yaw))
-    (Path(out) / f"{stem}.json").write_text(json.dumps({"gins": ref_gins}))
+    (Path(out) / f"{stem}.json").write_text(json.dumps({"gins": ref_gins, "candidate_gins": cand_gins,
+                                                         "vel_std_assumed": bool(f.vel_std_assumed)}))
     return stem
 
 
-def _reference_side(folder: Path, given_vel_std: bool) -> None:
-    """Runs in the reference checkout's interpreter: its filter on each captured walk."""
+def perturbed_llh(z, stem: str, draw: int, sigma_m: float) -> np.ndarray:
+    """The captured fixes' llh (rad, rad, m) with white horizontal noise of `sigma_m` [m] per
+    axis, the same for every checkout (seeded by the walk's name and the draw)."""
+    llh = np.array(z["llh"], dtype=float)
+    if draw == 0:
+        return llh
+    rng = np.random.default_rng([zlib.crc32(stem.encode()), draw])
+    d = rng.normal(0.0, sigma_m, (len(llh), 2)) / 6_371_000.0
+    llh[:, 0] += d[:, 0]
+    llh[:, 1] += d[:, 1] / np.cos(llh[:, 0])
+    return llh
+
+
+def _score(z, res) -> tuple:
+    tr = res.trajectory(at=z["t"]).to_llh()
+    return (horizontal_rmse(tr.t, tr.pos, z["truth_t"], z["truth_llh"]),
+            yaw_rmse_deg(res.t, res.rpy[:, 2], z["truth_t"], z["truth_yaw"]))
+
+
+def _candidate_draws(job) -> tuple:
+    """This checkout's filter on one captured walk: the exact inputs, then each draw."""
+    path, draws, sigma_m = job
+    from dataclasses import replace
+
+    from givnav import gins
+    from givnav.gins import GinsConfig, GnssFixes, ImuLog
+
+    f = Path(path)
+    z = np.load(f, allow_pickle=False)
+    meta = json.loads(f.with_suffix(".json").read_text())
+    cfg = GinsConfig.from_dict(meta["candidate_gins"])
+    imu = ImuLog(z["imu_t"], z["dtheta"], z["dvel"])
+    vel = z["vel"] if len(z["vel"]) else None
+    out = []
+    for d in range(draws + 1):
+        fixes = replace(GnssFixes(z["t"], perturbed_llh(z, f.stem, d, sigma_m), z["std"], vel, z["vstd"] if vel is not None else None),
+                        vel_std_assumed=meta["vel_std_assumed"])
+        out.append(_score(z, gins.run(imu, fixes, cfg)))
+    return f.stem, out
+
+
+def _reference_side(folder: Path, given_vel_std: bool, draws: int = 0, sigma_m: float = 0.0) -> None:
+    """Runs in the reference checkout's interpreter: its filter on each captured walk (and on
+    each draw of perturbed fixes)."""
     from givnav import gins
     from givnav.gins import GinsConfig, GnssFixes, ImuLog
 
@@ -108,12 +161,11 @@ def _reference_side(folder: Path, given_vel_std: bool) -> None:
         z = np.load(f, allow_pickle=False)
         vel = z["vel"] if len(z["vel"]) else None
         vstd = None if vel is None else (z["vstd"] if given_vel_std else np.full_like(vel, REF_ASSUMED_VEL_STD_MPS))
-        fixes = GnssFixes(z["t"], z["llh"], z["std"], vel, vstd)
         cfg = GinsConfig.from_dict(json.loads(f.with_suffix(".json").read_text())["gins"])
-        res = gins.run(ImuLog(z["imu_t"], z["dtheta"], z["dvel"]), fixes, cfg)
-        tr = res.trajectory(at=z["t"]).to_llh()
-        scores[f.stem] = (horizontal_rmse(tr.t, tr.pos, z["truth_t"], z["truth_llh"]),
-                          yaw_rmse_deg(res.t, res.rpy[:, 2], z["truth_t"], z["truth_yaw"]))
+        imu = ImuLog(z["imu_t"], z["dtheta"], z["dvel"])
+        runs = [_score(z, gins.run(imu, GnssFixes(z["t"], perturbed_llh(z, f.stem, d, sigma_m), z["std"], vel, vstd), cfg))
+                for d in range(draws + 1)]
+        scores[f.stem] = runs[0] if not draws else runs
     (folder / "reference.json").write_text(json.dumps(scores))
 
 
@@ -138,12 +190,16 @@ def main(argv=None) -> int:
     ap.add_argument("--spp", action="append", default=[], help="KEY=VALUE on [gnss] (both get its fixes)")
     ap.add_argument("--ref-given-vel-std", action="store_true", help="hand the reference the candidate's velocity stds")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--draws", type=int, default=0, help="reruns of both filters on perturbed fixes (see above)")
+    ap.add_argument("--perturb-m", type=float, default=0.3, help="std [m] of each draw's horizontal noise per fix")
     ap.add_argument("--json", action="store_true", help="one JSON row per walk")
     ap.add_argument("--reference-side", type=Path, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.reference_side is not None:
-        _reference_side(a.reference_side, a.ref_given_vel_std)
+        _reference_side(a.reference_side, a.ref_given_vel_std, a.draws, a.perturb_m)
         return 0
+    if a.draws < 0 or not (a.perturb_m > 0.0 and np.isfinite(a.perturb_m)):
+        raise SystemExit("--draws: expected a count >= 0; --perturb-m: expected a std > 0 [m]")
     if a.ref is None or not (a.ref / "python" / "givnav").is_dir():
         raise SystemExit("--ref: expected a givnav checkout with python/givnav (and its _core built)")
     lo, _, hi = a.seeds.partition("-")
@@ -156,23 +212,41 @@ def main(argv=None) -> int:
                 print(f"[{i}/{len(jobs)}] {stem}", file=sys.stderr, flush=True)
         env = {**os.environ, "PYTHONPATH": str((a.ref / "python").resolve())}
         cmd = [sys.executable, str(Path(__file__).resolve()), "--reference-side", tmp] + (["--ref-given-vel-std"] if a.ref_given_vel_std else [])
+        if a.draws:
+            cmd += ["--draws", str(a.draws), "--perturb-m", repr(a.perturb_m)]
         subprocess.run(cmd, env=env, check=True, cwd=tmp)
         ref = json.loads((Path(tmp) / "reference.json").read_text())
-        cand = {}
+        cand, drawn = {}, {}
         for s in ref:
             z = np.load(Path(tmp) / f"{s}.npz")
             cand[s] = (float(z["candidate"]), float(z["candidate_yaw"]))
+        if a.draws:
+            with ProcessPoolExecutor(a.workers) as ex:
+                drawn = dict(ex.map(_candidate_draws, [(str(Path(tmp) / f"{s}.npz"), a.draws, a.perturb_m) for s in sorted(ref)]))
+            for s in ref:
+                # the rerun on the exact inputs must be the pipeline's own run
+                if abs(drawn[s][0][0] - cand[s][0]) > 1e-6 * max(1.0, cand[s][0]):
+                    raise SystemExit(f"{s}: the candidate's rerun gives {drawn[s][0][0]:.6f} m, its pipeline run {cand[s][0]:.6f} m")
+            ref_draws = {s: [r[0] for r in ref[s][1:]] for s in ref}
+            ref = {s: tuple(ref[s][0]) for s in ref}
     rows = [{"walk": s, "reference_rmse_h": ref[s][0], "candidate_rmse_h": cand[s][0], "ratio": cand[s][0] / ref[s][0],
              "reference_yaw_rmse_deg": ref[s][1], "candidate_yaw_rmse_deg": cand[s][1]} for s in sorted(ref)]
+    for r in rows if a.draws else ():
+        rd, cd = ref_draws[r["walk"]], [x[0] for x in drawn[r["walk"]][1:]]
+        r.update(reference_draws_rmse_h=rd, candidate_draws_rmse_h=cd, median_ratio=float(np.median(cd) / np.median(rd)))
     if a.json:
         for r in rows:
             print(json.dumps(r))
         return 0
-    print(f"{'walk':26s} {'reference':>10s} {'candidate':>10s} {'ratio':>7s} {'yaw ref':>8s} {'yaw cand':>8s}")
+    drawn_head = f" {'ref draws':>13s} {'cand draws':>13s} {'median':>7s}" if a.draws else ""
+    print(f"{'walk':26s} {'reference':>10s} {'candidate':>10s} {'ratio':>7s} {'yaw ref':>8s} {'yaw cand':>8s}{drawn_head}")
+    span = lambda v: f"{min(v):6.2f}-{max(v):<6.2f}"
     for r in rows:
         flag = "  > 5 % worse" if r["ratio"] > 1.05 else ""
+        more = (f" {span(r['reference_draws_rmse_h'])} {span(r['candidate_draws_rmse_h'])} {r['median_ratio']:7.3f}"
+                if a.draws else "")
         print(f"{r['walk']:26s} {r['reference_rmse_h']:10.3f} {r['candidate_rmse_h']:10.3f} {r['ratio']:7.3f} "
-              f"{r['reference_yaw_rmse_deg']:8.2f} {r['candidate_yaw_rmse_deg']:8.2f}{flag}")
+              f"{r['reference_yaw_rmse_deg']:8.2f} {r['candidate_yaw_rmse_deg']:8.2f}{more}{flag}")
     for name, keys in GROUPS.items():
         g = [r for r in rows if r["walk"].rsplit(".", 1)[0] in keys]
         if g:
@@ -182,6 +256,12 @@ def main(argv=None) -> int:
                   f"(worst {max(r['ratio'] for r in g):.3f}); yaw RMSE mean {np.mean([r['reference_yaw_rmse_deg'] for r in g]):.2f} / "
                   f"{np.mean([r['candidate_yaw_rmse_deg'] for r in g]):.2f} deg, over 30 deg "
                   f"{sum(r['reference_yaw_rmse_deg'] > 30 for r in g)} / {sum(r['candidate_yaw_rmse_deg'] > 30 for r in g)}")
+            if a.draws:
+                rel = lambda v: (max(v) - min(v)) / float(np.median(v))
+                spread = {side: [rel(r[f"{side}_draws_rmse_h"]) for r in g] for side in ("reference", "candidate")}
+                print(f"  over {a.draws} draws (+{a.perturb_m:g} m per fix): {sum(r['median_ratio'] > 1.05 for r in g)} more than 5 % "
+                      f"worse on the medians (worst {max(r['median_ratio'] for r in g):.3f}); walks whose draws span > 10 %: "
+                      + ", ".join(f"{side} {sum(v > 0.1 for v in spread[side])} (widest {max(spread[side]):.2f})" for side in spread))
     return 0
 
 

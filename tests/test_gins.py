@@ -785,7 +785,8 @@ def test_the_heading_check_weighs_assumed_velocity_stds_by_the_adaptive_r():
 def test_the_walk_bench_replays_a_filter_as_the_pipeline_ran_it(tmp_path):
     """`benches/walks_against_ref.py` against this very package: the reference side re-runs the
     captured inputs (IMU, fixes, the [gins] table) in a subprocess, so every ratio is exactly 1
-    and both yaw RMSEs agree -- a capture that dropped or changed an input would not be."""
+    and both yaw RMSEs agree -- a capture that dropped or changed an input would not be; a draw
+    of perturbed fixes (`--draws`) reaches both filters alike."""
     import json
     import subprocess
     import sys
@@ -796,10 +797,15 @@ def test_the_walk_bench_replays_a_filter_as_the_pipeline_ran_it(tmp_path):
     (tmp_path / "python").mkdir()
     (tmp_path / "python" / "givnav").symlink_to(Path(givnav.__file__).parent, target_is_directory=True)
     cmd = [sys.executable, str(root / "benches" / "walks_against_ref.py"), "--ref", str(tmp_path), "--seeds", "1",
-           "--scenarios", "open,field-open", "--workers", "1", "--json"]
+           "--scenarios", "open,field-open", "--workers", "1", "--json", "--draws", "1"]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     rows = [json.loads(line) for line in out.stdout.splitlines() if line.startswith("{")]
     assert [r["walk"] for r in rows] == ["field-open.s1", "open.s1"]
     for r in rows:
         assert r["ratio"] == 1.0 and r["reference_yaw_rmse_deg"] == r["candidate_yaw_rmse_deg"], r
+        # a draw perturbs both filters' fixes alike (0.3 m per fix): the same figure on both
+        # sides, and not the exact inputs' figure (the perturbation reached the filter)
+        assert r["reference_draws_rmse_h"] == r["candidate_draws_rmse_h"] and r["median_ratio"] == 1.0, r
+        assert r["candidate_draws_rmse_h"][0] != r["candidate_rmse_h"], r
+        assert abs(r["candidate_draws_rmse_h"][0] / r["candidate_rmse_h"] - 1.0) < 0.1, r
