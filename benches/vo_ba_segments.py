@@ -13,8 +13,9 @@ window of LENGTH frames starting every STEP frames, default settings otherwise.
 every segment also under settings no one would tell apart -- 1 % more or fewer ORB features,
 the outlier gate at chi2 6.0 instead of 5.991 -- because one setting's figure on one segment
 is one draw: on fr1_rpy 0-199 tracking alone gives 1.53, 1.60, 1.57 and 1.81 cm under them.
-It then reports the distribution (mean, 90th percentile, max) over segments x settings, about
-4x the time.
+It then reports the distribution (mean, 90th percentile, max) over segments x settings, and
+each segment's sign: BA below tracking under every setting, under none, or flipping between
+them (a draw, not a loss); about 4x the time.
 
 Prints one line per segment (the default setting) and a summary: mean ATE each way, the
 segments where BA is below tracking alone, and the worst ratio."""
@@ -128,6 +129,18 @@ def main(argv: list[str]) -> int:
             print(f"ensemble ({len(members)} settings x {len(segs)} segments), {name}: mean {x.mean():.3f} cm, "
                   f"90th percentile {np.percentile(x, 90):.3f}, max {x.max():.3f}, spread over settings {x.std(axis=0).mean():.3f}")
         print(f"ensemble: BA below tracking in {100 * (ba < t).mean():.0f} % of the runs; worst ratio {(ba / t).max():.2f}")
+        # a segment whose sign flips between settings no one would tell apart is a draw, not
+        # a loss: the ones BA loses under every setting are what is left to explain
+        below = (ba < t).sum(axis=0)
+        name = lambda j: f"{segs[j][0]}-{segs[j][1] - 1}"
+        med = np.median(ba, axis=0) / np.median(t, axis=0)
+        flips = (below > 0) & (below < len(members))
+        print(f"ensemble per segment: BA below tracking under every setting on {int((below == len(members)).sum())} "
+              f"of {len(segs)}, under none on {int((below == 0).sum())}"
+              + "".join(f"{', ' if k else ' ('}{name(j)} median ratio {med[j]:.2f}"
+                        for k, j in enumerate(np.flatnonzero(below == 0)))
+              + (")" if (below == 0).any() else "") + f", the sign flips between settings on {int(flips.sum())}"
+              + (f" (median ratio {med[flips].min():.2f}-{med[flips].max():.2f})" if flips.any() else ""))
     return 0
 
 

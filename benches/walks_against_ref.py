@@ -21,7 +21,8 @@ same walk with white noise of `--perturb-m` [m] (default 0.3) added to each fix'
 position -- the same noise for both filters, a few per mille of the fixes' own error variance --
 and reports each filter's range over the draws and the ratio of their medians: a per-walk
 ratio that a 0.3 m perturbation of the inputs moves by more than 5 % measures the filter's
-sensitivity, not its accuracy.
+sensitivity, not its accuracy. It also holds each filter to its own exact run: the walks where
+one of its draws is more than 5 % worse than its figure on the unperturbed fixes.
 """
 from __future__ import annotations
 
@@ -262,6 +263,11 @@ def main(argv=None) -> int:
                 print(f"  over {a.draws} draws (+{a.perturb_m:g} m per fix): {sum(r['median_ratio'] > 1.05 for r in g)} more than 5 % "
                       f"worse on the medians (worst {max(r['median_ratio'] for r in g):.3f}); walks whose draws span > 10 %: "
                       + ", ".join(f"{side} {sum(v > 0.1 for v in spread[side])} (widest {max(spread[side]):.2f})" for side in spread))
+                # the per-walk clause held against each filter itself: its own perturbed draws
+                # against its own exact run
+                own = {side: [max(r[f"{side}_draws_rmse_h"]) / r[f"{side}_rmse_h"] for r in g] for side in spread}
+                print("  each against its own exact run, walks with a draw more than 5 % worse: "
+                      + ", ".join(f"{side} {sum(x > 1.05 for x in v)} (worst {max(v):.3f})" for side, v in own.items()))
     return 0
 
 
