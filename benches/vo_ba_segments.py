@@ -135,11 +135,10 @@ def main(argv: list[str]) -> int:
         name = lambda j: f"{segs[j][0]}-{segs[j][1] - 1}"
         med = np.median(ba, axis=0) / np.median(t, axis=0)
         flips = (below > 0) & (below < len(members))
+        losses = ", ".join(f"{name(j)} median ratio {med[j]:.2f}" for j in np.flatnonzero(below == 0))
         print(f"ensemble per segment: BA below tracking under every setting on {int((below == len(members)).sum())} "
-              f"of {len(segs)}, under none on {int((below == 0).sum())}"
-              + "".join(f"{', ' if k else ' ('}{name(j)} median ratio {med[j]:.2f}"
-                        for k, j in enumerate(np.flatnonzero(below == 0)))
-              + (")" if (below == 0).any() else "") + f", the sign flips between settings on {int(flips.sum())}"
+              f"of {len(segs)}, under none on {int((below == 0).sum())}" + (f" ({losses})" if losses else "")
+              + f", the sign flips between settings on {int(flips.sum())}"
               + (f" (median ratio {med[flips].min():.2f}-{med[flips].max():.2f})" if flips.any() else ""))
     return 0
 

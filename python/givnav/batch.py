@@ -42,11 +42,11 @@ def parse_sweep(specs) -> list:
 
 def parse_overrides(items, flag: str) -> dict:
     """{KEY: value} from a repeated --FLAG KEY=VALUE option (values as `parse_value` reads them);
-    ConfigError naming the flag on an item without '='."""
+    ConfigError naming the flag on an item without '=' or without a key."""
     out = {}
     for kv in items or []:
         key, sep, val = kv.partition("=")
-        if not sep:
+        if not sep or not key.strip():
             raise ConfigError(f"--{flag} {kv!r}: expected KEY=VALUE")
         out[key.strip()] = parse_value(val)
     return out
