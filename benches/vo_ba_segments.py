@@ -17,6 +17,11 @@ It then reports the distribution (mean, 90th percentile, max) over segments x se
 each segment's sign: BA below tracking under every setting, under none, or flipping between
 them (a draw, not a loss); about 4x the time.
 
+`--rpe 1,15,40` adds the relative pose error (evo_rpe, translation and rotation) over those
+frame gaps: per segment BA's ratio to tracking, and the means. On TUM the truth is matched to
+its nearest 100 Hz sample (+-5 ms: half a degree in a 100 deg/s turn), which floors the
+rotation RPE; on a simulated walk it is exact.
+
 Prints one line per segment (the default setting) and a summary: mean ATE each way, the
 segments where BA is below tracking alone, and the worst ratio."""
 from __future__ import annotations
@@ -31,7 +36,7 @@ import numpy as np
 
 from givnav.batch import parse_overrides
 from givnav.errors import GivnavError
-from givnav.evaluation.ate import ate
+from givnav.evaluation.ate import ate, rpe
 from givnav.vo import load_camera, open_sequence, run_vo
 from givnav.vo.tracker import VoConfig
 
@@ -59,11 +64,17 @@ def _sequence(source):
     return open_sequence(source[0]), load_camera(source[1])
 
 
-def _ate_cm(job) -> float:
-    source, a, b, kw = job
+def _score(job) -> list[float]:
+    """[ATE cm, then per RPE delta: its translation cm, its rotation deg] of one run."""
+    source, a, b, kw, deltas = job
     seq, cam = _sequence(source)
     res = run_vo(seq, cam, VoConfig(**kw), start=a, stop=b)
-    return ate(res.trajectory(), seq.truth()).rmse_m * 100
+    est, truth = res.trajectory(), seq.truth()
+    out = [ate(est, truth).rmse_m * 100]
+    for d in deltas:
+        r = rpe(est, truth, delta=d)
+        out += [r["rpe_rmse_m"] * 100, r["rpe_rot_rmse_deg"]]
+    return out
 
 
 def main(argv: list[str]) -> int:
@@ -75,6 +86,9 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--ensemble", action="store_true")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--rpe", default="", metavar="DELTAS",
+                    help="also the relative pose error over these frame gaps (e.g. 1,15,40): per segment BA's "
+                         "ratio to tracking in translation and in rotation, and where each is below")
     ap.add_argument("--simulate", metavar="SCENARIO:SEED",
                     help="instead of a sequence, the rendered frames of a simulated walk (`givnav simulate`), "
                          "whose camera model is exact: segments of --lengths (default 100) every LENGTH frames")
@@ -102,6 +116,14 @@ def main(argv: list[str]) -> int:
         print(e if str(e).startswith("--set") else f"--set: {e}", file=sys.stderr)
         return 2
     lengths = [int(x) for x in args.lengths.split(",")]
+    try:
+        deltas = [int(x) for x in args.rpe.split(",") if x.strip()]
+    except ValueError:
+        deltas = [0]
+    if any(d < 1 for d in deltas) or any(d >= min(lengths) for d in deltas):
+        print(f"--rpe {args.rpe}: expected frame gaps from 1 to below the shortest length ({min(lengths)}), "
+              "separated by commas", file=sys.stderr)
+        return 2
     if args.simulate:
         if args.lengths == ap.get_default("lengths"):
             lengths = [100]
@@ -110,9 +132,10 @@ def main(argv: list[str]) -> int:
     else:
         segs = segments(len(open_sequence(source[0])), lengths, args.step)
     members = ENSEMBLE if args.ensemble else ({},)
-    jobs = [(source, a, b, {**base, **m, "local_ba": ba}) for m in members for a, b in segs for ba in (False, True)]
+    jobs = [(source, a, b, {**base, **m, "local_ba": ba}, deltas) for m in members for a, b in segs for ba in (False, True)]
     with ProcessPoolExecutor(max(1, args.workers)) as ex:
-        r = np.array(list(ex.map(_ate_cm, jobs, chunksize=2))).reshape(len(members), len(segs), 2)
+        scores = np.array(list(ex.map(_score, jobs, chunksize=2))).reshape(len(members), len(segs), 2, -1)
+    r = scores[..., 0]
     print(f"{'frames':>10} {'tracking [cm]':>14} {'local BA [cm]':>14} {'ratio':>6}"
           + ("   under the other settings: tracking | local BA" if len(members) > 1 else ""))
     for j, ((a, b), (t, ba)) in enumerate(zip(segs, r[0])):
@@ -123,6 +146,8 @@ def main(argv: list[str]) -> int:
     d = r[0]
     print(f"mean ATE: tracking {d[:, 0].mean():.3f} cm, local BA {d[:, 1].mean():.3f} cm; "
           f"BA below tracking in {int((d[:, 1] < d[:, 0]).sum())} of {len(d)}; worst ratio {(d[:, 1] / d[:, 0]).max():.2f}")
+    if deltas:
+        _print_rpe(segs, scores, deltas)
     if args.ensemble:
         t, ba = r[..., 0], r[..., 1]
         for name, x in (("tracking", t), ("local BA", ba)):
@@ -141,6 +166,25 @@ def main(argv: list[str]) -> int:
               + f", the sign flips between settings on {int(flips.sum())}"
               + (f" (median ratio {med[flips].min():.2f}-{med[flips].max():.2f})" if flips.any() else ""))
     return 0
+
+
+def _print_rpe(segs: list[tuple[int, int]], scores: np.ndarray, deltas: list[int]) -> None:
+    """Per segment, BA's RPE over tracking's at each gap (translation / rotation, the default
+    setting), then where each is below, and the means over every setting run: ATE mixes the
+    two, and one setting's figure on one stretch is a draw."""
+    print(f"{'frames':>10}   RPE, local BA / tracking, translation / rotation, at gaps of "
+          + ", ".join(str(d) for d in deltas) + " frames")
+    first = scores[0]  # (segments, 2, 1 + 2 x deltas)
+    ratio = first[:, 1, 1:] / first[:, 0, 1:]
+    for (a, b), q in zip(segs, ratio):
+        print(f"{a:4d}-{b - 1:<5d}   " + "   ".join(f"{q[2 * i]:.2f} / {q[2 * i + 1]:.2f}" for i in range(len(deltas))))
+    mean = scores.reshape(-1, 2, scores.shape[-1]).mean(axis=0)
+    over = f"{len(scores)} settings x {len(segs)} segments" if len(scores) > 1 else f"{len(segs)} segments"
+    for i, d in enumerate(deltas):
+        t, r = 1 + 2 * i, 2 + 2 * i
+        print(f"RPE at {d} frames: BA below tracking in translation on {int((ratio[:, 2 * i] < 1).sum())} of {len(segs)}, "
+              f"in rotation on {int((ratio[:, 2 * i + 1] < 1).sum())}; mean over {over}: translation "
+              f"{mean[0, t]:.3f} -> {mean[1, t]:.3f} cm, rotation {mean[0, r]:.3f} -> {mean[1, r]:.3f} deg")
 
 
 if __name__ == "__main__":

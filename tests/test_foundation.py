@@ -171,3 +171,39 @@ def test_bench_json_lines():
     for k in ("name", "n", "seconds", "rate", "peer", "ratio"):
         assert k in rec
     assert rec["ratio"] > 0
+
+
+def test_rpe_splits_a_known_error_into_translation_and_rotation():
+    """`evaluation.rpe` (evo_rpe over `delta` poses): an estimate whose every step carries one
+    extra turn of 0.5 deg about z and an extra 1 cm along its own x has, at delta 1, a rotation
+    RPE of 0.5 deg and a translation RPE of 1 cm; at delta 2 the angle of the two extra turns
+    composed through the step between them, s^T E s E."""
+    from givnav.evaluation import rpe
+
+    n = 40
+    rng = np.random.default_rng(3)
+    steps = [rotations.euler_to_dcm(rng.normal(0, 0.2, 3)) for _ in range(n - 1)]
+    moves = rng.normal(0, 0.05, (n - 1, 3))
+    extra = rotations.euler_to_dcm(np.array([0.0, 0.0, np.radians(0.5)]))
+    dx = np.array([0.01, 0.0, 0.0])
+
+    def chain(turn, shift):
+        r, p = [np.eye(3)], [np.zeros(3)]
+        for s, m in zip(steps, moves):
+            p.append(p[-1] + r[-1] @ (m + shift))
+            r.append(r[-1] @ s @ turn)
+        return np.array(r), np.array(p)
+
+    rr, pr = chain(np.eye(3), np.zeros(3))
+    re_, pe = chain(extra, dx)
+    t = np.arange(n) * 0.1
+    ref = Trajectory(t, pr, Frame.local("truth"), quat=rotations.dcm_to_quat(rr))
+    est = Trajectory(t, pe, Frame.local("camera"), quat=rotations.dcm_to_quat(re_))
+    one = rpe(est, ref, delta=1)
+    assert one["rpe_rot_rmse_deg"] == pytest.approx(0.5, abs=1e-6)
+    assert one["rpe_rmse_m"] == pytest.approx(0.01, abs=1e-9) and one["n_pairs"] == n - 1
+    two = rpe(est, ref, delta=2)
+    ang = [np.degrees(np.arccos((np.trace(s.T @ extra @ s @ extra) - 1) / 2)) for s in steps[1:]]
+    assert two["rpe_rot_rmse_deg"] == pytest.approx(np.sqrt(np.mean(np.square(ang))), abs=1e-6)
+    assert 0.9 < two["rpe_rot_rmse_deg"] <= 1.0
+    assert rpe(ref, ref, delta=3)["rpe_rot_rmse_deg"] == pytest.approx(0.0, abs=1e-5)

@@ -182,9 +182,12 @@ def test_frame_rotation_recovers_a_turning_cameras_shear():
 def test_fr1_rpy_by_default_estimates_each_frames_rolling_shutter(tmp_path, capsys):
     """The default on fr1_rpy 0-199 (issue #25's target: <= 2.3 cm, below ORB-SLAM3's best 2.37
     cm; global shutter 4.16 cm): each frame's rolling-shutter rotation estimated beside its pose,
-    under a readout learnt from the frames; no readout given and no truth read. Measured 1.53
-    cm, readout 22.1 +- 0.7 ms (the ATE of a given readout is lowest at 20-25 ms); the
-    rotations are written per frame to the frames CSV."""
+    under a readout learnt from the frames; no readout given and no truth read. Measured 1.247
+    cm, readout 24.1 +- 0.5 ms (the ATE of a given readout is lowest at 20-25 ms); the
+    rotations are written per frame to the frames CSV. Before the map's first keyframe was
+    unrolled too (`Tracker._unroll_first_keyframe`) 1.527 cm and 22.1 ms; the segments 0-99,
+    50-149, 100-199 1.455, 1.496, 1.103 cm, now 1.132, 1.520, 2.052 (100-199 is a draw: 1.25-2.05
+    cm under the four settings of `benches/vo_ba_segments.py --ensemble`, before 1.10-1.76)."""
     import re
 
     from givnav.cli import main
@@ -196,11 +199,11 @@ def test_fr1_rpy_by_default_estimates_each_frames_rolling_shutter(tmp_path, caps
     assert main(["vo", str(seq_dir), "--intrinsics", str(seq_dir / "TUM1.yaml"), "-o", str(out), "--quiet"]) == 0
     m = re.search(r"rolling shutter estimated per frame: readout ([0-9.]+) \+- ([0-9.]+) ms learnt from the frames, "
                   r"rotation RMS ([0-9.]+) mrad", capsys.readouterr().err)
-    assert m and float(m.group(1)) == pytest.approx(22.1, abs=0.2) and float(m.group(2)) < 1.0, m
+    assert m and float(m.group(1)) == pytest.approx(24.1, abs=0.2) and float(m.group(2)) < 1.0, m
     assert 20.0 <= float(m.group(3)) <= 35.0, m
     gt = read_tum(seq_dir / "groundtruth.txt")
     ate = evaluate(read_tum(out), gt)["ate_rmse_m"] * 100
-    assert ate == pytest.approx(1.53, abs=0.02), ate  # the README's figure
+    assert ate == pytest.approx(1.25, abs=0.02), ate  # the README's figure
     rows = (tmp_path / "pf.tum.frames.csv").read_text().splitlines()
     assert rows[0].endswith(",rs_theta_x_mrad,rs_theta_y_mrad,rs_theta_z_mrad")
     assert sum(1 for r in rows[1:] if r.split(",")[-1] != "") >= 195
@@ -210,7 +213,7 @@ def test_fr1_rpy_by_default_estimates_each_frames_rolling_shutter(tmp_path, caps
     assert "rolling shutter" not in capsys.readouterr().err
     assert evaluate(read_tum(off), gt)["ate_rmse_m"] * 100 == pytest.approx(4.16, abs=0.02)
     # the README's segments (each tracked on its own, the readout learnt afresh)
-    for (a, b), want in {(0, 100): 1.45, (50, 150): 1.50, (100, 200): 1.10}.items():
+    for (a, b), want in {(0, 100): 1.13, (50, 150): 1.52, (100, 200): 2.05}.items():
         seg = tmp_path / f"seg{a}.tum"
         assert main(["vo", str(seq_dir), "--intrinsics", str(seq_dir / "TUM1.yaml"), "--start", str(a), "--stop", str(b),
                      "-o", str(seg), "--quiet"]) == 0
@@ -218,9 +221,9 @@ def test_fr1_rpy_by_default_estimates_each_frames_rolling_shutter(tmp_path, caps
 
 
 def test_fr1_rpy_with_the_readout_compensated(tmp_path):
-    """TUM fr1_rpy frames 0-99 (Kinect v1, fast turns): 3.50 cm ATE as a global shutter, 1.30 cm
-    with a 20 ms readout, each frame unrolled again at its own tracked rate (1.67 cm with the
-    motion model's rate alone; 15 ms: 1.84). 20 ms is a trial value here, so the figure checks
+    """TUM fr1_rpy frames 0-99 (Kinect v1, fast turns): 3.50 cm ATE as a global shutter, 1.24 cm
+    with a 20 ms readout (1.30 before the first keyframe was unrolled too), each frame unrolled
+    again at its own tracked rate (1.67 cm with the motion model's rate alone; 15 ms: 1.85). 20 ms is a trial value here, so the figure checks
     that the option does what it says, not what the camera's readout is."""
     from givnav.cli import main
     from givnav.evaluation import evaluate
@@ -235,13 +238,14 @@ def test_fr1_rpy_with_the_readout_compensated(tmp_path):
                      "--rolling-shutter-ms", str(ms), "-o", str(out), "--quiet"]) == 0
         ates[ms] = evaluate(read_tum(out), gt)["ate_rmse_m"] * 100
     assert ates[0] == pytest.approx(3.50, abs=0.02), ates
-    assert ates[20] < 1.5, ates
+    assert ates[20] == pytest.approx(1.24, abs=0.02), ates
 
 
 def test_fr1_rpy_readout_estimated_while_tracking(tmp_path, capsys):
     """`--rolling-shutter-ms auto` on fr1_rpy 0-199: the readout estimated online from the
-    frames (no truth read), starting from a global shutter. Measured 7.6 +- 0.1 ms and ATE
-    2.95 cm against 4.16 cm without compensation (at 0-99 3.14 against 3.50). The ATE is
+    frames (no truth read), starting from a global shutter. Measured 8.5 +- 0.1 ms and ATE
+    2.93 cm against 4.16 cm without compensation (at 0-99 3.14 against 3.50; before the first
+    keyframe was unrolled too 7.6 ms and 2.95 cm). The ATE is
     lowest near 20-25 ms, above what the images point to; see the README."""
     import re
 
@@ -254,9 +258,9 @@ def test_fr1_rpy_readout_estimated_while_tracking(tmp_path, capsys):
     assert main(["vo", str(seq_dir), "--intrinsics", str(seq_dir / "TUM1.yaml"), "--rolling-shutter-ms", "auto",
                  "-o", str(out), "--quiet"]) == 0
     m = re.search(r"rolling-shutter readout estimated ([0-9.]+) \+- ([0-9.]+) ms", capsys.readouterr().err)
-    assert m and 6.0 <= float(m.group(1)) <= 9.0 and float(m.group(2)) < 1.0, m
+    assert m and float(m.group(1)) == pytest.approx(8.5, abs=0.3) and float(m.group(2)) < 1.0, m
     ate = evaluate(read_tum(out), read_tum(seq_dir / "groundtruth.txt"))["ate_rmse_m"] * 100
-    assert ate < 3.1, ate
+    assert ate == pytest.approx(2.93, abs=0.05), ate
 
 
 def test_readout_option_refuses_what_it_cannot_read(capsys):
@@ -291,3 +295,42 @@ def test_per_frame_estimate_on_a_global_shutter_learns_no_readout():
     readout, sigma, _ = out[True][1]
     assert readout < 0.015 and readout < 3.0 * sigma, out
     assert out[True][0] <= 1.0 * out[False][0], out
+
+
+def test_the_maps_first_keyframe_is_unrolled_once_a_rate_is_known():
+    """The first keyframe of a map is taken as exposed (no rotation rate yet). After the first
+    tracked frame its observations are unrolled by the prior's rotation (readout x rate) and
+    every point it placed moves onto its unrolled ray at the same depth, so the map no longer
+    carries its rolling-shutter warp. On fr1_rpy frame 0 (a 101 deg/s turn) that is 31 mrad
+    between the top and bottom rows, up to ~8 px at the image edges. On 7-Scenes (depth not
+    registered to the colour: no rolling shutter estimated) nothing moves."""
+    from givnav.vo import load_camera, open_sequence
+    from givnav.vo.camera import SEVEN_SCENES
+    from givnav.vo.tracker import Tracker
+
+    d = data_path("vo", "tum_fr1_rpy_000_199")
+    seq, cam = open_sequence(d), load_camera(d / "TUM1.yaml")
+    tr = Tracker(cam)
+    tr.track(seq.read(0))
+    kf = tr.keyframes[0]
+    raw_uv, ids = kf.obs_uv.copy(), kf.point_ids.copy()
+    raw_pc = tr.map.pos[ids].copy()  # the first camera is the world frame
+    assert kf.obs_row_v is not None and len(kf.obs_row_v) == len(ids)
+    tr.track(seq.read(1))
+    moved_px = np.linalg.norm(kf.obs_uv - raw_uv, axis=1)
+    assert 3.0 < moved_px.max() < 15.0 and np.median(moved_px) > 0.5, (moved_px.max(), np.median(moved_px))
+    pc = tr.map.pos[ids]
+    np.testing.assert_allclose(pc[:, 2], raw_pc[:, 2], rtol=1e-12)  # each depth kept
+    np.testing.assert_allclose(cam.project(pc), kf.obs_uv, atol=1e-6)  # on its unrolled ray
+    # the disparity row moved with its pixel: bf / z unchanged
+    ok = np.isfinite(kf.obs_ur)
+    np.testing.assert_allclose((kf.obs_uv[:, 0] - kf.obs_ur)[ok], (cam.fx * 0.08 / pc[:, 2])[ok], rtol=1e-9)
+    tr.track(seq.read(2))
+    np.testing.assert_array_equal(tr.map.pos[ids], pc)  # once only
+
+    seven = open_sequence(data_path("vo", "sevenscenes_redkitchen_300"))
+    t7 = Tracker(SEVEN_SCENES)
+    t7.track(seven.read(0))
+    before = t7.keyframes[0].obs_uv.copy()
+    t7.track(seven.read(1))
+    np.testing.assert_array_equal(t7.keyframes[0].obs_uv, before)

@@ -255,17 +255,19 @@ def test_local_ba_on_a_calibrated_camera_beats_tracking_alone_where_its_keyframe
     """Issue #25, TUM fr1_rpy (calibrated, registered): each keyframe's disparity rows weigh by
     the keyframe's own disparity sigma, measured from the depth it read at its tracked points
     (`local_ba.disparity_sigma_px`: 0.2-0.3 px at rest, up to 1 px in a fast turn, against the
-    1 px of the ORB octave they had). `--local-ba` gives ATE 1.24 cm on frames 0-99 and 1.36 cm
-    on 50-149, below tracking alone (1.45, 1.50; with the octave's sigma 1.37, 1.39). On
-    100-199 1.58 (2.38 with the octave's sigma), still above tracking alone (1.10): the
-    BA-refined map tracks the motion-blurred frame 114 (41 points, a 64 mrad rolling-shutter
-    turn) 67 mm off where tracking alone has it 10 mm off, and every later keyframe inherits it."""
+    1 px of the ORB octave they had). `--local-ba` gives ATE 1.08 cm on frames 0-99 and 1.33 cm
+    on 50-149, below tracking alone (1.13, 1.52), and 1.63 cm on 100-199, below tracking alone
+    (2.05) too. Before the map's first keyframe was unrolled (`Tracker._unroll_first_keyframe`)
+    1.24, 1.36 and 1.58 cm against tracking's 1.45, 1.50 and 1.10: on 100-199 the BA-refined map
+    tracked the motion-blurred frame 114 (41 points, a 64 mrad rolling-shutter turn) 67 mm off
+    where tracking alone had it 10 mm off. Either way one setting's figure on one stretch is a
+    draw: `benches/vo_ba_segments.py --ensemble` is what tells a loss from a draw."""
     from givnav.vo import load_camera
     from givnav.vo.tracker import VoConfig
 
     d = data_path("vo", "tum_fr1_rpy_000_199")
     seq, cam = open_sequence(d), load_camera(d / "TUM1.yaml")
-    for (a, b), measured in (((0, 100), 0.01238), ((50, 150), 0.01359), ((100, 200), 0.01585)):
+    for (a, b), measured in (((0, 100), 0.01076), ((50, 150), 0.01332), ((100, 200), 0.01631)):
         res = run_vo(seq, cam, VoConfig(local_ba=True), start=a, stop=b)
         assert ate(res.trajectory(), seq.truth()).rmse_m == pytest.approx(measured, abs=3e-4), (a, b)
 
@@ -273,8 +275,8 @@ def test_local_ba_on_a_calibrated_camera_beats_tracking_alone_where_its_keyframe
 def test_point_uncertainty_weighs_a_weak_keyframes_points_less_and_keeps_the_pixel_covariance():
     """Issue #25, `VoConfig.point_uncertainty` (opt-in): each map point carries the pose error
     of the keyframe that placed it, and tracking adds it to the match's pixel variance. On TUM
-    fr1_rpy 0-199 ATE 1.476 cm against 1.527 without (1.41-1.49 against 1.53-1.81 under the
-    four settings of `benches/vo_ba_segments.py --ensemble`). The reported covariance stays the
+    fr1_rpy 0-199 ATE 1.261 cm against 1.247 without (before the first keyframe was unrolled
+    too: 1.476 against 1.527). The reported covariance stays the
     map's plus the frame's pixel-only PnP covariance: the map's share is in map_cov already."""
     from givnav.vo import load_camera
     from givnav.vo.tracker import VoConfig, point_pose_variance_m2
@@ -282,7 +284,7 @@ def test_point_uncertainty_weighs_a_weak_keyframes_points_less_and_keeps_the_pix
     d = data_path("vo", "tum_fr1_rpy_000_199")
     seq, cam = open_sequence(d), load_camera(d / "TUM1.yaml")
     res = run_vo(seq, cam, VoConfig(point_uncertainty=True))
-    assert ate(res.trajectory(), seq.truth()).rmse_m == pytest.approx(0.01476, abs=3e-4)
+    assert ate(res.trajectory(), seq.truth()).rmse_m == pytest.approx(0.01261, abs=3e-4)
     # the position std stays the default run's (measured 4.68 against 4.71 mm over frames
     # 10-59); with the inflated solve's information it would be 5.48 mm, the map counted twice
     base = run_vo(seq, cam, VoConfig(), stop=60)
@@ -433,3 +435,34 @@ def test_vo_command_takes_the_orb_pyramid_correction(tmp_path):
     assert len(runs[0]) == len(runs[1]) == 40
     moved_mm = np.linalg.norm(runs[0].pos - runs[1].pos, axis=1).max() * 1e3
     assert moved_mm > 0.5, moved_mm
+
+
+def test_the_segment_bench_scores_each_stretch_as_a_direct_run_and_adds_the_rpe(capsys, monkeypatch):
+    """`benches/vo_ba_segments.py --rpe` on two stretches of TUM fr1_rpy: each per-segment ATE
+    is what a direct run of the tracker gives, the RPE lines carry BA's and tracking's means,
+    and a gap the stretches cannot hold is refused."""
+    import importlib.util
+    import re
+    import sys
+    from pathlib import Path
+
+    from givnav.vo import load_camera
+    from givnav.vo.tracker import VoConfig
+
+    d = data_path("vo", "tum_fr1_rpy_000_199")
+    path = Path(__file__).resolve().parents[1] / "benches" / "vo_ba_segments.py"
+    spec = importlib.util.spec_from_file_location("vo_ba_segments", path)
+    bench = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "vo_ba_segments", bench)  # its worker pool pickles by module name
+    spec.loader.exec_module(bench)
+    assert bench.main([str(d), "--lengths", "50", "--step", "150", "--rpe", "1,15", "--workers", "1"]) == 0
+    out = capsys.readouterr().out
+    row = re.search(r"^\s*0-49\s+([0-9.]+)\s+([0-9.]+)", out, re.M)
+    seq, cam = open_sequence(d), load_camera(d / "TUM1.yaml")
+    for col, ba in ((1, False), (2, True)):
+        direct = ate(run_vo(seq, cam, VoConfig(local_ba=ba), start=0, stop=50).trajectory(), seq.truth()).rmse_m * 100
+        assert float(row.group(col)) == pytest.approx(direct, abs=5e-4), (ba, out)
+    lines = re.findall(r"RPE at (\d+) frames: .* translation ([0-9.]+) -> ([0-9.]+) cm, rotation ([0-9.]+) -> ([0-9.]+) deg", out)
+    assert [g[0] for g in lines] == ["1", "15"] and all(0.0 < float(x) < 5.0 for g in lines for x in g[1:]), out
+    assert bench.main([str(d), "--lengths", "50", "--rpe", "50"]) == 2
+    assert "expected frame gaps from 1 to below the shortest length (50)" in capsys.readouterr().err

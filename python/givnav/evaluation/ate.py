@@ -76,4 +76,9 @@ def rpe(est: Trajectory, ref: Trajectory, delta: int = 1, max_diff: float = 0.01
     # translation of E = Dref^-1 Dest: Rref_ij^T (dest - dref)
     err = np.einsum("nji,nj->ni", rel_r, de - dr)
     e = np.linalg.norm(err, axis=1)
-    return {"rpe_rmse_m": float(np.sqrt(np.mean(e * e))), "rpe_mean_m": float(e.mean()), "n_pairs": int(len(e)), "delta": delta}
+    # rotation of E: Rref_ij^T Rest_ij, its angle (evo_rpe --pose_relation angle_deg)
+    rel_e = np.einsum("nji,njk->nik", re_[i], re_[j])
+    cos = (np.einsum("nji,nji->n", rel_r, rel_e) - 1.0) / 2.0
+    a = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    return {"rpe_rmse_m": float(np.sqrt(np.mean(e * e))), "rpe_mean_m": float(e.mean()),
+            "rpe_rot_rmse_deg": float(np.sqrt(np.mean(a * a))), "n_pairs": int(len(e)), "delta": delta}

@@ -22,6 +22,8 @@ class Keyframe:
     obs_uv: np.ndarray = field(repr=False, default=None)
     obs_ur: np.ndarray = field(repr=False, default=None)
     obs_w: np.ndarray = field(repr=False, default=None)
+    #: the image row each observation was detected at (n,) [px] (distorted), for unrolling it later
+    obs_row_v: np.ndarray = field(repr=False, default=None)
     #: 6x6 covariance of the keyframe pose in the VO world frame ([rho, phi] of T_wc)
     cov: np.ndarray = field(repr=False, default=None)
     #: sigma [px] of this keyframe's disparities bf/z (`local_ba.disparity_sigma_px`, from its
@@ -32,6 +34,8 @@ class Keyframe:
         """Keeps the observations where `keep` (flags over point_ids) is true."""
         self.point_ids = self.point_ids[keep]
         self.obs_uv, self.obs_ur, self.obs_w = self.obs_uv[keep], self.obs_ur[keep], self.obs_w[keep]
+        if self.obs_row_v is not None:
+            self.obs_row_v = self.obs_row_v[keep]
 
 
 class PointMap:

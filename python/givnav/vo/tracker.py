@@ -61,9 +61,10 @@ class VoConfig:
     reinit_after_lost: int = 5
     #: windowed bundle adjustment after each keyframe insertion (monocular rows where the
     #: depth is not registered to the colour). Off by default: it is still worse than none on
-    #: TUM fr1_rpy 0-199 (1.63 against 1.53 cm; better on 0-99 and 50-149), where a blurred
-    #: keyframe's depth pulls its weakly held pose, and on 7-Scenes 0-99 (0.81 against 0.73
-    #: cm; better on 0-299, 2.00 against 2.38) (#25)
+    #: TUM fr1_rpy 0-199 (1.31 against 1.25 cm; better on 0-99, 50-149 and 100-199, and on
+    #: average over 18 stretches x 4 settings, `benches/vo_ba_segments.py --ensemble`, but not
+    #: on every one) and on 7-Scenes 0-99 (0.81 against 0.73 cm; better on 0-299, 2.00 against
+    #: 2.38) (#25)
     local_ba: bool = False
     #: each map point carries the pose error of the keyframe that created it (that keyframe's
     #: PnP covariance, eq. 5-6, under the weights it was tracked with -- so a keyframe placed
@@ -72,9 +73,10 @@ class VoConfig:
     #: variance, which also widens that match's outlier gate: the points of a
     #: blurred, weakly tracked keyframe -- whose error every later frame would otherwise
     #: inherit in full -- count for less. Off by default. On TUM fr1_rpy (18 segments x 4
-    #: settings, `benches/vo_ba_segments.py --ensemble`) it lowers tracking's mean ATE 1.366 ->
-    #: 1.297 cm and its 90th percentile 1.784 -> 1.595 (with `local_ba` 1.262 -> 1.270: no
-    #: better); on the demo's rendered walks the aligned VO is better in 6 of 6 runs; but on
+    #: settings, `benches/vo_ba_segments.py --ensemble`) it raises tracking's mean ATE 1.226 ->
+    #: 1.272 cm and lowers its 90th percentile 1.711 -> 1.582 (with `local_ba` 1.159 -> 1.235;
+    #: before the map's first keyframe was unrolled it lowered the mean, 1.366 -> 1.297: part
+    #: of what it caught was that keyframe's warp); on the demo's rendered walks the aligned VO is better in 6 of 6 runs; but on
     #: 7-Scenes 0-99 it is 0.730 -> 0.738 cm, and the demo's fused result is worse in 4 of 6
     #: (obstructed gain 29.2 -> 28.3 %) (#25)
     point_uncertainty: bool = False
@@ -88,7 +90,7 @@ class VoConfig:
     #: 0.791 cm, local BA 1.098 -> 0.588, BA below tracking 8 -> 9 of 12 segments, worst ratio
     #: 1.62 -> 1.08). Off by default: on the real sequences the change is inside the spread of
     #: their figures and moves them both ways (TUM fr1_rpy 18 segments x 4 settings: tracking
-    #: 1.366 -> 1.352 cm, local BA 1.262 -> 1.247, but 0-199 1.527 -> 1.787; 7-Scenes 0-99
+    #: 1.226 -> 1.225 cm, local BA 1.159 -> 1.169, 0-199 1.247 -> 1.515; 7-Scenes 0-99
     #: 0.730 -> 0.739, 0-299 2.382 -> 2.464: its depth is not registered to the colour, and read
     #: at the true position it scores worse) (#25)
     orb_pyramid_correction: bool = False
@@ -254,6 +256,8 @@ class Tracker:
         self._theta_n = 0
         self._frame_theta: np.ndarray | None = None
         self.last_state = TRACK_LOST
+        #: the map's first keyframe is still as exposed (no rotation rate yet to unroll it by)
+        self._first_kf_exposed = False
         self.frames_since_kf = 0
         #: inliers of the first frame tracked after the newest keyframe: what "tracking well" means now
         self.ref_tracked: int | None = None
@@ -309,6 +313,8 @@ class Tracker:
             self.velocity_dt_s = frame.t - self.last_t
         else:
             self.velocity = None
+        if self._first_kf_exposed and self.velocity is not None:
+            self._unroll_first_keyframe()
         self.last_pose = tr.pose_cw
         self.last_t = frame.t
         self.last_state = state
@@ -346,6 +352,34 @@ class Tracker:
             self.velocity = newest.pose_cw @ inv_pose(self.last_pose) @ self.velocity
         self.last_pose = res.pose_cw = newest.pose_cw.copy()
 
+    def _unroll_first_keyframe(self) -> None:
+        """The map's first keyframe unrolled once the first tracked frame gives a rotation rate.
+        It was taken as exposed -- there was no rate yet -- so under a turn every point it
+        placed lay on a ray up to half the frame's rolling-shutter rotation off (TUM fr1_rpy:
+        15-20 mrad at the top and bottom rows in its turns), a warp the map kept and bundle
+        adjustment held fixed as the gauge. Its rotation is what the rate says: the prior's mean
+        (`rolling_shutter.frame_rotation_prior`) when estimating per frame, readout x rate with a
+        given readout; each point keeps its depth on its unrolled ray."""
+        self._first_kf_exposed = False
+        if len(self.keyframes) != 1 or self.keyframes[0].obs_row_v is None:
+            return
+        rate = self._rate(self.velocity, self.velocity_dt_s)
+        if self.per_frame:
+            learnt = self._readout_fit.estimate(self.velocity_dt_s)
+            theta, _ = rolling_shutter.frame_rotation_prior(rate, 0.0, self.velocity_dt_s, self.readout_s, learnt)
+        elif self.readout_s > 0.0:
+            theta = self.readout_s * rate
+        else:
+            return
+        kf = self.keyframes[0]
+        uv = rolling_shutter.unroll(kf.obs_uv, rolling_shutter.row_fraction(kf.obs_row_v, self.camera), self.camera, theta)
+        z = self.map.pos[kf.point_ids] @ kf.pose_cw[2, :3] + kf.pose_cw[2, 3]
+        twc = inv_pose(kf.pose_cw)
+        self.map.pos[kf.point_ids] = self.camera.backproject(uv, z) @ twc[:3, :3].T + twc[:3, 3]
+        # u_r keeps the depth's disparity bf / z
+        kf.obs_ur = uv[:, 0] - (kf.obs_uv[:, 0] - kf.obs_ur)
+        kf.obs_uv = uv
+
     def skip(self, index: int, t: float, reason: str) -> FrameResult:
         """Records an unusable frame (unreadable, bad depth): the motion model is dropped."""
         self.velocity = None
@@ -368,6 +402,7 @@ class Tracker:
         self.last_pose = pose
         self.last_t = frame.t
         self.last_state = TRACK_INIT
+        self._first_kf_exposed = True
         self.map_cov = np.zeros((6, 6))  # the first camera defines the VO frame
         return FrameResult(frame.index, frame.t, TRACK_INIT, pose, keyframe=True, n_inliers=n, cov=np.zeros((6, 6)))
 
@@ -618,7 +653,8 @@ class Tracker:
             pc_z = (self.map.pos[tr.point_ids] @ tr.pose_cw[2, :3]) + tr.pose_cw[2, 3]
             sigma_d = local_ba.disparity_sigma_px(z[tr.feat_ids], pc_z, bf)
         self.keyframes.append(Keyframe(kf_id, frame.index, frame.t, tr.pose_cw.copy(), ids, feats.desc[fids], ids,
-                                       obs_uv=uv, obs_ur=ur, obs_w=w, disparity_sigma_px=sigma_d))
+                                       obs_uv=uv, obs_ur=ur, obs_w=w, obs_row_v=feats.kp_uv[fids, 1].copy(),
+                                       disparity_sigma_px=sigma_d))
         self.frames_since_kf = 0
         self.ref_tracked = None
         self.map.cull(kf_id)
