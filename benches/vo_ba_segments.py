@@ -116,11 +116,9 @@ def main(argv: list[str]) -> int:
         print(e if str(e).startswith("--set") else f"--set: {e}", file=sys.stderr)
         return 2
     lengths = [int(x) for x in args.lengths.split(",")]
-    try:
-        deltas = [int(x) for x in args.rpe.split(",") if x.strip()]
-    except ValueError:
-        deltas = [0]
-    if any(d < 1 for d in deltas) or any(d >= min(lengths) for d in deltas):
+    items = [x.strip() for x in args.rpe.split(",") if x.strip()]
+    deltas = [int(x) for x in items if x.isdigit()]
+    if len(deltas) < len(items) or any(not 1 <= d < min(lengths) for d in deltas):
         print(f"--rpe {args.rpe}: expected frame gaps from 1 to below the shortest length ({min(lengths)}), "
               "separated by commas", file=sys.stderr)
         return 2

@@ -55,6 +55,12 @@ def unroll(uv: np.ndarray, dt_s: np.ndarray, camera: Camera, rate_rad_s: np.ndar
     return camera.project(xr)
 
 
+def turned_back(uv: np.ndarray, v_px: np.ndarray, camera: Camera, theta_rad: np.ndarray) -> np.ndarray:
+    """Undistorted pixels (N,2) detected on rows `v_px` (N,) of a frame whose rolling-shutter
+    rotation is `theta_rad` (3,) (top row to bottom) -> the pixels of the same rays at mid-frame."""
+    return unroll(uv, row_fraction(v_px, camera), camera, theta_rad)
+
+
 def _projection_jacobian(pc: np.ndarray, camera: Camera) -> np.ndarray:
     """(N,2,6) derivative of the pixel of camera-frame points `pc` (N,3) by a left perturbation
     [rho, phi] of T_cw (the ordering of the PnP solver)."""

@@ -76,9 +76,9 @@ class VoConfig:
     #: settings, `benches/vo_ba_segments.py --ensemble`) it raises tracking's mean ATE 1.226 ->
     #: 1.272 cm and lowers its 90th percentile 1.711 -> 1.582 (with `local_ba` 1.159 -> 1.235;
     #: before the map's first keyframe was unrolled it lowered the mean, 1.366 -> 1.297: part
-    #: of what it caught was that keyframe's warp); on the demo's rendered walks the aligned VO is better in 6 of 6 runs; but on
-    #: 7-Scenes 0-99 it is 0.730 -> 0.738 cm, and the demo's fused result is worse in 4 of 6
-    #: (obstructed gain 29.2 -> 28.3 %) (#25)
+    #: of what it caught was that keyframe's warp); on the demo's rendered walks the aligned
+    #: VO is better in 6 of 6 runs; but on 7-Scenes 0-99 it is 0.730 -> 0.738 cm, and the
+    #: demo's fused result is worse in 4 of 6 (obstructed gain 29.2 -> 28.3 %) (#25)
     point_uncertainty: bool = False
     #: each ORB keypoint at the image position of the pyramid-level pixel it was found at
     #: (`OrbExtractor.true_position`): OpenCV reports a level-L keypoint as its level coordinate
@@ -363,16 +363,13 @@ class Tracker:
         self._first_kf_exposed = False
         if len(self.keyframes) != 1 or self.keyframes[0].obs_row_v is None:
             return
-        rate = self._rate(self.velocity, self.velocity_dt_s)
-        if self.per_frame:
-            learnt = self._readout_fit.estimate(self.velocity_dt_s)
-            theta, _ = rolling_shutter.frame_rotation_prior(rate, 0.0, self.velocity_dt_s, self.readout_s, learnt)
-        elif self.readout_s > 0.0:
-            theta = self.readout_s * rate
-        else:
+        if not (self.per_frame or self.readout_s > 0.0):
             return
+        learnt = self._readout_fit.estimate(self.velocity_dt_s) if self.per_frame else None
+        theta, _ = rolling_shutter.frame_rotation_prior(self._rate(self.velocity, self.velocity_dt_s), 0.0,
+                                                        self.velocity_dt_s, self.readout_s, learnt)
         kf = self.keyframes[0]
-        uv = rolling_shutter.unroll(kf.obs_uv, rolling_shutter.row_fraction(kf.obs_row_v, self.camera), self.camera, theta)
+        uv = rolling_shutter.turned_back(kf.obs_uv, kf.obs_row_v, self.camera, theta)
         z = self.map.pos[kf.point_ids] @ kf.pose_cw[2, :3] + kf.pose_cw[2, 3]
         twc = inv_pose(kf.pose_cw)
         self.map.pos[kf.point_ids] = self.camera.backproject(uv, z) @ twc[:3, :3].T + twc[:3, 3]
@@ -471,8 +468,7 @@ class Tracker:
 
     def _turned_back(self, feats: Features, theta_rad: np.ndarray) -> Features:
         """`feats` carried to mid-frame by a rolling-shutter rotation `theta_rad` (top to bottom row)."""
-        frac = rolling_shutter.row_fraction(feats.kp_uv[:, 1], self.camera)
-        return replace(feats, uv=rolling_shutter.unroll(feats.uv, frac, self.camera, theta_rad))
+        return replace(feats, uv=rolling_shutter.turned_back(feats.uv, feats.kp_uv[:, 1], self.camera, theta_rad))
 
     def frame_rotation_summary(self) -> tuple | None:
         """(readout learnt from the frames [s], its 1-sigma [s], the rotations' RMS [rad]) over
